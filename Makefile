@@ -1,0 +1,69 @@
+# PinvIK build/test entry points. Every target runs tools/setup.sh first
+# (Debian packages + .venv from requirements.txt), so a fresh checkout just works.
+
+VENV   := .venv
+PY     := $(VENV)/bin/python
+CMAKE  := $(VENV)/bin/cmake
+NINJA  := $(abspath $(VENV)/bin/ninja)
+JOBS   := -j2
+CONFIG  = $(CMAKE) -S . -G Ninja -DCMAKE_MAKE_PROGRAM=$(NINJA) -Wno-dev --log-level=WARNING
+
+export PIP_DISABLE_PIP_VERSION_CHECK := 1
+
+# Installed-module stamp: reinstall when a module source (or a file list) changes.
+MODULE_STAMP := $(VENV)/.pinvik_core.stamp
+MODULE_DEPS  := CMakeLists.txt pyproject.toml $(VENV)/.requirements.stamp \
+                $(wildcard native/src native/python native/include/pinvik \
+                           native/src/* native/python/* native/include/pinvik/*)
+
+.PHONY: setup build test test-native test-sanitize test-python bench demo clean distclean
+.NOTPARALLEL:
+
+setup:
+	@tools/setup.sh
+
+# Build the extension with scikit-build-core (incremental in build/py) and
+# install it into .venv, so `.venv/bin/python -c "import pinvik_core"` works.
+build: setup
+	@$(MAKE) --no-print-directory -s $(MODULE_STAMP)
+
+$(MODULE_STAMP): $(MODULE_DEPS)
+	@echo "build: pinvik_core (build/py) -> $(VENV)"
+	@$(PY) -m pip install -q --no-build-isolation --no-deps --config-settings=build-dir=build/py .
+	@touch $@
+
+test: test-native test-sanitize test-python
+
+test-native: setup
+	@$(CONFIG) -B build/native -DCMAKE_BUILD_TYPE=Release \
+	    -DPINVIK_TESTS=ON -DPINVIK_PYTHON=OFF -DPINVIK_SANITIZE=OFF
+	@$(CMAKE) --build build/native $(JOBS)
+	build/native/pinvik_tests
+
+# Debug (Eigen assertions on) at -O1 so ASan/UBSan runs stay quick.
+test-sanitize: setup
+	@$(CONFIG) -B build/asan -DCMAKE_BUILD_TYPE=Debug -DCMAKE_CXX_FLAGS_DEBUG="-g -O1" \
+	    -DPINVIK_TESTS=ON -DPINVIK_PYTHON=OFF -DPINVIK_SANITIZE=ON
+	@$(CMAKE) --build build/asan $(JOBS)
+	ASAN_OPTIONS=detect_leaks=1:halt_on_error=1:abort_on_error=1 \
+	UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
+	    build/asan/pinvik_tests
+
+test-python: build
+	$(PY) -m pytest tests/python
+
+bench: setup
+	@$(CONFIG) -B build/bench -DCMAKE_BUILD_TYPE=Release \
+	    -DPINVIK_BENCH=ON -DPINVIK_PYTHON=OFF -DPINVIK_TESTS=OFF -DPINVIK_SANITIZE=OFF
+	@$(CMAKE) --build build/bench $(JOBS)
+	@set -e; n=0; for b in build/bench/bin/*; do [ -x "$$b" ] || continue; \
+	    echo "== $$b"; "$$b"; n=$$((n+1)); done; echo "bench: ran $$n benchmark(s)"
+
+demo: build
+	$(PY) tools/demo_sequence.py
+
+clean:
+	rm -rf build $(MODULE_STAMP)
+
+distclean: clean
+	rm -rf $(VENV)

@@ -1,0 +1,94 @@
+// One IK problem laid out for the iterative methods: which DOFs move, their values theta, bounds and
+// weights, the residual e(theta) and its Jacobian. The methods (pinv, dls, lm, analytic) all work on it.
+#pragma once
+#include <vector>
+
+#include "pinvik/skeleton.hpp"
+#include "pinvik/rotation.hpp"
+#include "pinvik/solver.hpp"
+#include "pinvik/target.hpp"
+
+namespace pinvik {
+
+enum class DofKind : int { RotX = 0, RotY = 1, RotZ = 2, Stretch = 3, LocX = 4, LocY = 5, LocZ = 6 };
+
+struct Dof {
+  int bone;
+  DofKind kind;
+  double lower, upper;  // bounds on theta (+-inf when free)
+  double weight;        // column weight: 1 - stiffness, ik_stretch, or 1
+  double beta;          // secondary-objective weight
+  double rest;          // theta0 of the secondary objective
+};
+
+class Problem {
+ public:
+  // Validates targets and options against the skeleton; throws std::invalid_argument naming them.
+  Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt);
+
+  int dof_count() const { return static_cast<int>(dofs_.size()); }
+  int row_count() const { return rows_; }
+  const std::vector<Dof>& dofs() const { return dofs_; }
+  const std::vector<Target>& targets() const { return targets_; }
+  std::vector<Target>& targets() { return targets_; }
+  double length_scale() const { return scale_; }
+  const Skeleton& skeleton() const { return skel_; }
+  const Vec3& angles(int bone) const { return angles_[bone]; }  // swing-twist angles at the last evaluate
+  int first_dof(int bone) const { return first_dof_[bone]; }     // -1 when the bone has no DOF
+  // Bones of target t's chain (effector first), and whether `bone` is in it.
+  const std::vector<int>& chain(int t) const { return chains_[t]; }
+  bool in_chain(int t, int bone) const { return member_[t * n_ + bone] != 0; }
+
+  // Starts over from another basis (same layout): what a new Problem on that basis would hold.
+  void reset(const Mat4List& basis);
+  void set_goal(int t, const Vec3& position, const Mat3* rotation);
+  const VecX& initial_theta() const { return theta0_; }
+  void project(VecX& theta) const;  // clamp to bounds, wrap swings past pi
+
+  // FK of the bones the targets need at theta; then the quantities below refer to it.
+  void evaluate(const VecX& theta);
+  const Mat4List& pose() const { return pose_; }
+  Vec3 effector(int t) const;
+  Vec3 position_error(int t) const;  // goal - effector
+  Vec3 rotation_error(int t) const;  // log(goal * effector^T), zero without a rotation goal
+  // Rows: per target 3 position rows scaled by weight / length_scale, then 3 rotation rows scaled by
+  // weight * rotation_weight when it has a rotation goal.
+  void residual(VecX& e) const;
+  double weighted_error() const;  // |residual|^2
+  bool within_tolerance() const;
+  // d(effector position, rotation) / d theta in the residual's row scaling, so that J dtheta ~ e;
+  // column weights are not applied.
+  void jacobian(MatX& J) const;
+
+  // The basis the solver returns for theta: rotation (and stretch, root location) replaced,
+  // bones without DOFs copied bit for bit.
+  const Mat4List& basis_for(const VecX& theta);
+  void residuals(std::vector<double>& pos, std::vector<double>& rot) const;
+
+  double secondary(const VecX& theta) const;  // H(theta), unscaled by rest_weight
+
+ private:
+  void apply(const VecX& theta);
+
+  const Skeleton& skel_;
+  Mat4List basis_in_;
+  Options opt_;
+  std::vector<Target> targets_;
+  int n_;
+  int rows_ = 0;
+  double scale_ = 1.0;
+  std::vector<Dof> dofs_;
+  std::vector<std::vector<int>> chains_;
+  std::vector<char> member_;
+  std::vector<int> needed_;        // bones whose pose FK must compute, parents first
+  std::vector<int> first_dof_;     // per bone: index of its first DOF or -1
+  std::vector<BasisParts> parts_;  // split of the input basis per bone
+  std::vector<Vec3> angles_;       // working swing-twist angles per bone
+  std::vector<double> stretch_;
+  std::vector<Vec3> location_;
+  Mat4List work_basis_;
+  Mat4List pose_;
+  VecX theta0_;
+};
+
+}  // namespace pinvik

@@ -1,0 +1,63 @@
+// The IK entry points: one pose (solve) or a whole frame sequence (solve_sequence).
+#pragma once
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "pinvik/skeleton.hpp"
+#include "pinvik/target.hpp"
+
+namespace pinvik {
+
+enum class Method { Pinv, Dls, Analytic, Lm };
+Method parse_method(const std::string& name);  // "pinv", "dls", "analytic", "lm"
+const char* method_name(Method m);
+
+struct Options {
+  Method method = Method::Dls;
+  int max_iterations = 100;
+  double tolerance = 1e-5;           // position error, armature units
+  double rotation_tolerance = 1e-5;  // radians
+  double damping = 1e-3;             // smallest DLS damping (lambda^2 = damping^2 + 0.1 error^2) / LM start
+  double step = 1.0;                 // first alpha of every iteration; halved while the error grows
+  int max_halvings = 12;
+  double max_step = 0.5;             // largest change of one DOF per iteration (rad; chain lengths for location)
+  // Null-space secondary objective H = sum beta_i (theta_i - theta0_i)^2, scaled by rest_weight (0 = off).
+  // theta0 comes from `preferred` (a basis per bone; empty = rest pose), beta from `beta`
+  // (3 per bone: x, y, z; empty = 1 / (1 - stiffness)).
+  double rest_weight = 0.0;
+  Mat4List preferred;
+  std::vector<double> beta;
+  bool use_stretch = true;           // bones with ik stretch > 0 may scale along Y
+  bool root_translation = false;     // a root bone in a chain may also translate
+  int restarts = 0;                  // random restarts (seeded, deterministic) when a solve fails
+  std::uint64_t seed = 0;
+};
+
+struct Result {
+  Mat4List basis;
+  std::vector<double> residuals;           // per target, armature units
+  std::vector<double> rotation_residuals;  // per target, radians (0 when position only)
+  int iterations = 0;
+  bool converged = false;
+};
+
+struct SequenceResult {
+  int frames = 0, bones = 0, targets = 0;
+  Mat4List basis;                          // frames * bones, frame-major
+  std::vector<double> residuals;           // frames * targets
+  std::vector<double> rotation_residuals;  // frames * targets
+  std::vector<int> iterations;             // frames
+  std::vector<char> converged;             // frames
+};
+
+// Throws std::invalid_argument naming the argument on bad input; never returns non-finite numbers.
+Result solve(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt);
+
+// positions: frames * targets goals (frame-major); rotations: empty, or frames * targets matrices,
+// used for the targets whose use_rotation is set. Each frame starts from the previous frame's solution.
+SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, const std::vector<Target>& targets,
+                              const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
+                              const Options& opt);
+
+}  // namespace pinvik

@@ -1,0 +1,218 @@
+// pinvik_core.Target, Options, solve and solve_sequence.
+#include <pybind11/stl.h>
+
+#include "convert.hpp"
+#include "pinvik/solver.hpp"
+
+namespace py = pybind11;
+using namespace pinvik;
+using namespace pinvik::py_convert;
+
+namespace {
+
+py::object rotation_of(const Target& t) {
+  if (!t.use_rotation) return py::none();
+  py::array_t<double> out({3, 3});
+  Eigen::Map<RowMat3>(out.mutable_data()) = t.rotation;
+  return out;
+}
+
+void set_rotation(Target& t, const py::handle& r) {
+  t.use_rotation = !r.is_none();
+  if (t.use_rotation) t.rotation = to_mat3(r, "rotation");
+}
+
+py::array_t<double> vec3_array(const Vec3& v) {
+  py::array_t<double> out(3);
+  std::copy(v.data(), v.data() + 3, out.mutable_data());
+  return out;
+}
+
+std::vector<Target> to_targets(const py::handle& obj) {
+  std::vector<Target> out;
+  if (!py::isinstance<py::sequence>(obj) || py::isinstance<py::str>(obj))
+    throw py::value_error("targets must be a list of pinvik_core.Target");
+  for (const py::handle& t : obj) {
+    if (!py::isinstance<Target>(t)) throw py::value_error("targets must be a list of pinvik_core.Target");
+    out.push_back(t.cast<Target>());
+  }
+  return out;
+}
+
+Options to_options(const py::object& obj) { return obj.is_none() ? Options{} : obj.cast<Options>(); }
+
+py::object preferred_of(const Options& o) {
+  if (o.preferred.empty()) return py::none();
+  return from_mat4_list(o.preferred, {static_cast<py::ssize_t>(o.preferred.size())});
+}
+
+}  // namespace
+
+void bind_solver(py::module_& m) {
+  py::class_<Target>(m, "Target", "A goal for one effector bone's tail (or head), optionally with a rotation.")
+      .def(py::init([](int bone, const py::handle& position, const py::handle& rotation, double weight,
+                       double rotation_weight, int chain, bool use_tail, const py::handle& pole, double pole_angle) {
+             Target t;
+             t.bone = bone;
+             t.position = to_vec3(position, "position");
+             set_rotation(t, rotation);
+             t.weight = weight;
+             t.rotation_weight = rotation_weight;
+             t.chain = chain;
+             t.use_tail = use_tail;
+             t.use_pole = !pole.is_none();
+             if (t.use_pole) t.pole = to_vec3(pole, "pole");
+             t.pole_angle = pole_angle;
+             return t;
+           }),
+           py::arg("bone"), py::arg("position"), py::arg("rotation") = py::none(), py::arg("weight") = 1.0,
+           py::arg("rotation_weight") = 1.0, py::arg("chain") = 0, py::arg("use_tail") = true,
+           py::arg("pole") = py::none(), py::arg("pole_angle") = 0.0)
+      .def_readwrite("bone", &Target::bone)
+      .def_property(
+          "position", [](const Target& t) { return vec3_array(t.position); },
+          [](Target& t, const py::handle& p) { t.position = to_vec3(p, "position"); })
+      .def_property("rotation", &rotation_of, &set_rotation)
+      .def_readwrite("weight", &Target::weight)
+      .def_readwrite("rotation_weight", &Target::rotation_weight)
+      .def_readwrite("chain", &Target::chain)
+      .def_readwrite("use_tail", &Target::use_tail)
+      .def_property(
+          "pole", [](const Target& t) -> py::object { return t.use_pole ? py::object(vec3_array(t.pole)) : py::none(); },
+          [](Target& t, const py::handle& p) {
+            t.use_pole = !p.is_none();
+            if (t.use_pole) t.pole = to_vec3(p, "pole");
+          })
+      .def_readwrite("pole_angle", &Target::pole_angle)
+      .def("__repr__", [](const Target& t) {
+        return "Target(bone=" + std::to_string(t.bone) + ", chain=" + std::to_string(t.chain) +
+               (t.use_rotation ? ", rotation" : "") + ")";
+      });
+
+  py::class_<Options>(m, "Options", "Solver settings; every field is also a keyword of the constructor.")
+      .def(py::init([](const std::string& method, int max_iterations, double tolerance, double rotation_tolerance,
+                       double damping, double step, int max_halvings, double max_step, double rest_weight,
+                       const py::handle& preferred, const py::handle& beta, bool use_stretch, bool root_translation,
+                       int restarts, std::uint64_t seed) {
+             Options o;
+             o.method = parse_method(method);
+             o.max_iterations = max_iterations;
+             o.tolerance = tolerance;
+             o.rotation_tolerance = rotation_tolerance;
+             o.damping = damping;
+             o.step = step;
+             o.max_halvings = max_halvings;
+             o.max_step = max_step;
+             o.rest_weight = rest_weight;
+             if (!preferred.is_none()) o.preferred = to_mat4_list(preferred, "preferred", -1);
+             if (!beta.is_none()) {
+               FloatArray b = as_float_array(beta, "beta");
+               require_shape(b, {-1, 3}, "beta", "(n, 3)");
+               o.beta.assign(b.data(), b.data() + b.size());
+             }
+             o.use_stretch = use_stretch;
+             o.root_translation = root_translation;
+             o.restarts = restarts;
+             o.seed = seed;
+             return o;
+           }),
+           py::arg("method") = "dls", py::arg("max_iterations") = 100, py::arg("tolerance") = 1e-5,
+           py::arg("rotation_tolerance") = 1e-5, py::arg("damping") = 1e-3, py::arg("step") = 1.0,
+           py::arg("max_halvings") = 12, py::arg("max_step") = 0.5, py::arg("rest_weight") = 0.0,
+           py::arg("preferred") = py::none(), py::arg("beta") = py::none(), py::arg("use_stretch") = true,
+           py::arg("root_translation") = false, py::arg("restarts") = 0, py::arg("seed") = 0)
+      .def_property(
+          "method", [](const Options& o) { return std::string(method_name(o.method)); },
+          [](Options& o, const std::string& s) { o.method = parse_method(s); })
+      .def_readwrite("max_iterations", &Options::max_iterations)
+      .def_readwrite("tolerance", &Options::tolerance)
+      .def_readwrite("rotation_tolerance", &Options::rotation_tolerance)
+      .def_readwrite("damping", &Options::damping)
+      .def_readwrite("step", &Options::step)
+      .def_readwrite("max_halvings", &Options::max_halvings)
+      .def_readwrite("max_step", &Options::max_step)
+      .def_readwrite("rest_weight", &Options::rest_weight)
+      .def_property_readonly("preferred", &preferred_of)
+      .def_readwrite("use_stretch", &Options::use_stretch)
+      .def_readwrite("root_translation", &Options::root_translation)
+      .def_readwrite("restarts", &Options::restarts)
+      .def_readwrite("seed", &Options::seed);
+
+  py::class_<Result>(m, "Result", "One solved pose.")
+      .def_property_readonly("basis",
+                             [](const Result& r) {
+                               return from_mat4_list(r.basis, {static_cast<py::ssize_t>(r.basis.size())});
+                             })
+      .def_property_readonly("residuals",
+                             [](const Result& r) {
+                               return from_vec(r.residuals, {static_cast<py::ssize_t>(r.residuals.size())});
+                             })
+      .def_property_readonly("rotation_residuals",
+                             [](const Result& r) {
+                               return from_vec(r.rotation_residuals,
+                                               {static_cast<py::ssize_t>(r.rotation_residuals.size())});
+                             })
+      .def_readonly("iterations", &Result::iterations)
+      .def_readonly("converged", &Result::converged);
+
+  py::class_<SequenceResult>(m, "SequenceResult", "A solved frame sequence, frame-major.")
+      .def_property_readonly("basis",
+                             [](const SequenceResult& s) {
+                               return from_mat4_list(s.basis, {s.frames, s.bones});
+                             })
+      .def_property_readonly("residuals", [](const SequenceResult& s) { return from_vec(s.residuals, {s.frames, s.targets}); })
+      .def_property_readonly(
+          "rotation_residuals",
+          [](const SequenceResult& s) { return from_vec(s.rotation_residuals, {s.frames, s.targets}); })
+      .def_property_readonly("iterations",
+                             [](const SequenceResult& s) {
+                               py::array_t<int> out(s.frames);
+                               std::copy(s.iterations.begin(), s.iterations.end(), out.mutable_data());
+                               return out;
+                             })
+      .def_property_readonly("converged", [](const SequenceResult& s) {
+        py::array_t<bool> out(s.frames);
+        std::copy(s.converged.begin(), s.converged.end(), out.mutable_data());
+        return out;
+      });
+
+  m.def(
+      "solve",
+      [](const Skeleton& skel, const py::handle& basis, const py::handle& targets, const py::object& options) {
+        const Mat4List b = to_mat4_list(basis, "basis", skel.bone_count());
+        const std::vector<Target> t = to_targets(targets);
+        const Options o = to_options(options);
+        py::gil_scoped_release release;
+        return solve(skel, b, t, o);
+      },
+      py::arg("skeleton"), py::arg("basis"), py::arg("targets"), py::arg("options") = py::none(),
+      "Solve one pose; basis (n,4,4) is matrix_basis per bone and the starting point.");
+
+  m.def(
+      "solve_sequence",
+      [](const Skeleton& skel, const py::handle& basis0, const py::handle& targets, const py::handle& positions,
+         const py::handle& rotations, const py::object& options) {
+        const Mat4List b = to_mat4_list(basis0, "basis0", skel.bone_count());
+        const std::vector<Target> t = to_targets(targets);
+        const auto k = static_cast<py::ssize_t>(t.size());
+        FloatArray pos = as_float_array(positions, "positions");
+        require_shape(pos, {-1, k, 3}, "positions", "(frames, " + std::to_string(k) + ", 3)");
+        const py::ssize_t frames = pos.shape(0);
+        std::vector<Vec3> p(frames * k);
+        for (size_t i = 0; i < p.size(); ++i) p[i] = Eigen::Map<const Vec3>(pos.data() + 3 * i);
+        std::vector<Mat3> r;
+        if (!rotations.is_none()) {
+          FloatArray rot = as_float_array(rotations, "rotations");
+          require_shape(rot, {frames, k, 3, 3}, "rotations",
+                        "(" + std::to_string(frames) + ", " + std::to_string(k) + ", 3, 3)");
+          r.resize(frames * k);
+          for (size_t i = 0; i < r.size(); ++i) r[i] = Eigen::Map<const RowMat3>(rot.data() + 9 * i);
+        }
+        const Options o = to_options(options);
+        py::gil_scoped_release release;
+        return solve_sequence(skel, b, t, p, r, o);
+      },
+      py::arg("skeleton"), py::arg("basis0"), py::arg("targets"), py::arg("positions"),
+      py::arg("rotations") = py::none(), py::arg("options") = py::none(),
+      "Solve F frames of goals in one call, each frame warm-started from the previous one.");
+}

@@ -1,0 +1,163 @@
+#include <algorithm>
+#include <cmath>
+
+#include "methods.hpp"
+#include "pinvik/linear.hpp"
+
+namespace pinvik::detail {
+namespace {
+
+// DLS damping grows with the error (lambda^2 = damping^2 + kErrorDamping * E, after Sugihara's
+// error-damped Levenberg-Marquardt): large errors, unreachable goals and stretched chains take short
+// steps, and near the goal the step becomes Gauss-Newton.
+constexpr double kErrorDamping = 0.1;
+
+// Scales a step so no DOF moves more than max_step (rad, or chain lengths for a location).
+void clamp_step(const Problem& P, const Options& opt, VecX& step) {
+  double worst = 0.0;
+  for (int j = 0; j < step.size(); ++j) {
+    const bool loc = static_cast<int>(P.dofs()[j].kind) >= 4;
+    worst = std::max(worst, std::abs(step[j]) / (opt.max_step * (loc ? P.length_scale() : 1.0)));
+  }
+  if (worst > 1.0) step /= worst;
+}
+
+// True when DOF j sits on a bound and the step pushes it further out.
+bool pushes_out(const Dof& d, double theta, double step) {
+  return (theta <= d.lower && step < 0) || (theta >= d.upper && step > 0);
+}
+
+// Two accepted steps in a row that gain almost nothing: the best reach of an unreachable goal.
+bool stalled(double before, double after, int& count) {
+  count = (before - after <= 1e-9 * before) ? count + 1 : 0;
+  return count >= 2;
+}
+
+}  // namespace
+
+int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iterations) {
+  const int d = P.dof_count();
+  const bool secondary = opt.rest_weight > 0;
+  double beta_max = 0.0;
+  for (const Dof& dof : P.dofs()) beta_max = std::max(beta_max, dof.beta);
+  const double gamma = secondary ? opt.rest_weight / std::max(1.0, opt.rest_weight * beta_max) : 0.0;
+
+  VecX w(d), e, dx, step(d), z(d), trial;
+  MatX J, Jw;
+  P.evaluate(theta);
+  double E = P.weighted_error();
+  double H = P.secondary(theta);
+  int it = 0, stalls = 0;
+  for (; it < max_iterations; ++it) {
+    const bool reached = P.within_tolerance();
+    if (reached && !secondary) break;
+    P.residual(e);
+    P.jacobian(J);
+    for (int j = 0; j < d; ++j) {
+      w[j] = P.dofs()[j].weight;
+      z[j] = -gamma * P.dofs()[j].beta * (theta[j] - P.dofs()[j].rest);
+    }
+    // Active set: DOFs held at a bound by the step are taken out and the rest solve again.
+    for (int pass = 0; pass <= d; ++pass) {
+      Jw = J * w.asDiagonal();
+      if (reached) dx.setZero(d);
+      else if (opt.method == Method::Pinv) pinv_solve(Jw, e, dx);
+      else dls_solve(Jw, e, opt.damping * opt.damping + kErrorDamping * E, dx);
+      step = w.cwiseProduct(dx);
+      if (secondary) step += w.cwiseProduct(null_space_project(Jw, w.cwiseProduct(z)));
+      bool changed = false;
+      for (int j = 0; j < d; ++j)
+        if (w[j] != 0 && pushes_out(P.dofs()[j], theta[j], step[j])) w[j] = 0, changed = true;
+      if (!changed) break;
+    }
+    clamp_step(P, opt, step);
+    if (reached && step.cwiseAbs().maxCoeff() < 1e-9) break;  // rest objective settled
+
+    double alpha = opt.step;
+    bool accepted = false;
+    const double E_before = E;
+    for (int h = 0; h <= opt.max_halvings && !accepted; ++h, alpha *= 0.5) {
+      trial = theta + alpha * step;
+      P.project(trial);
+      P.evaluate(trial);
+      const double E2 = P.weighted_error();
+      const double H2 = P.secondary(trial);
+      accepted = reached ? (P.within_tolerance() && H2 < H) : (E2 < E);
+      if (accepted) theta = trial, E = E2, H = H2;
+    }
+    if (!accepted) {  // no step helps: a local minimum or the best reach
+      P.evaluate(theta);
+      ++it;
+      break;
+    }
+    if (!reached && stalled(E_before, E, stalls)) {
+      ++it;
+      break;
+    }
+  }
+  return it;
+}
+
+int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max_iterations) {
+  const int d = P.dof_count();
+  VecX w(d), e, g, dx, step, trial;
+  MatX J, Jw, A;
+  P.evaluate(theta);
+  double E = P.weighted_error();
+  double mu = -1.0, nu = 2.0;
+  bool fresh = false;  // J and e belong to theta
+  int it = 0, stalls = 0;
+  for (; it < max_iterations; ++it) {
+    if (P.within_tolerance()) break;
+    if (!fresh) {
+      P.residual(e);
+      P.jacobian(J);
+      fresh = true;
+    }
+    for (int j = 0; j < d; ++j) w[j] = P.dofs()[j].weight;
+    for (int pass = 0; pass <= d; ++pass) {
+      Jw = J * w.asDiagonal();
+      A.noalias() = Jw.transpose() * Jw;
+      g.noalias() = Jw.transpose() * e;
+      if (mu < 0) mu = std::max(opt.damping * opt.damping, 1e-12) * std::max(1.0, A.diagonal().maxCoeff());
+      A.diagonal().array() += mu;
+      dx = A.llt().solve(g);
+      if (!dx.allFinite()) dx.setZero(d);
+      step = w.cwiseProduct(dx);
+      bool changed = false;
+      for (int j = 0; j < d; ++j)
+        if (w[j] != 0 && pushes_out(P.dofs()[j], theta[j], step[j])) w[j] = 0, changed = true;
+      if (!changed) break;
+    }
+    clamp_step(P, opt, step);
+    trial = theta + step;
+    P.project(trial);
+    P.evaluate(trial);
+    const double E2 = P.weighted_error();
+    const double predicted = E - (e - J * (trial - theta)).squaredNorm();
+    if (E2 < E) {
+      const double rho = predicted > 0 ? (E - E2) / predicted : 1.0;
+      mu *= std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * rho - 1.0, 3));
+      nu = 2.0;
+      theta = trial;
+      fresh = false;
+      const double E_before = E;
+      E = E2;
+      if (stalled(E_before, E, stalls)) {
+        ++it;
+        break;
+      }
+    } else {
+      mu *= nu;
+      nu *= 2.0;
+      P.evaluate(theta);
+      if (!(mu < 1e30)) {
+        ++it;
+        break;
+      }
+    }
+  }
+  return it;
+}
+
+}  // namespace pinvik::detail

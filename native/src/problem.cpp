@@ -1,0 +1,324 @@
+#include "pinvik/problem.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "pinvik/fk.hpp"
+#include "validate.hpp"
+
+namespace pinvik {
+
+using detail::at;
+using detail::require;
+
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kSwingCap = M_PI - 1e-9;  // swings beyond pi would decompose to other angles
+
+void validate_options(const Options& o, int n) {
+  require(o.max_iterations >= 0 && o.max_iterations <= 100000000, "options.max_iterations must be >= 0");
+  require(std::isfinite(o.tolerance) && o.tolerance > 0, "options.tolerance must be finite and > 0");
+  require(std::isfinite(o.rotation_tolerance) && o.rotation_tolerance > 0,
+          "options.rotation_tolerance must be finite and > 0");
+  require(std::isfinite(o.damping) && o.damping >= 0, "options.damping must be finite and >= 0");
+  require(std::isfinite(o.step) && o.step > 0 && o.step <= 1, "options.step must lie in (0, 1]");
+  require(o.max_halvings >= 0 && o.max_halvings <= 60, "options.max_halvings must lie in [0, 60]");
+  require(std::isfinite(o.max_step) && o.max_step > 0, "options.max_step must be finite and > 0");
+  require(std::isfinite(o.rest_weight) && o.rest_weight >= 0, "options.rest_weight must be finite and >= 0");
+  require(o.restarts >= 0 && o.restarts <= 1000000, "options.restarts must be >= 0");
+  require(o.preferred.empty() || static_cast<int>(o.preferred.size()) == n,
+          "options.preferred must be empty or hold one basis per bone");
+  for (size_t i = 0; i < o.preferred.size(); ++i) detail::require_affine(o.preferred[i], at("options.preferred", i));
+  require(o.beta.empty() || static_cast<int>(o.beta.size()) == 3 * n,
+          "options.beta must be empty or hold 3 values per bone");
+  for (size_t i = 0; i < o.beta.size(); ++i)
+    require(std::isfinite(o.beta[i]) && o.beta[i] >= 0, at("options.beta", i) + " must be finite and >= 0");
+}
+
+void validate_target(const Target& t, int index, int n) {
+  const std::string name = at("targets", index);
+  require(t.bone >= 0 && t.bone < n,
+          name + ".bone = " + std::to_string(t.bone) + " is out of range [0, " + std::to_string(n) + ")");
+  require(t.position.allFinite(), name + ".position contains a non-finite number");
+  require(std::isfinite(t.weight) && t.weight >= 0, name + ".weight must be finite and >= 0");
+  require(std::isfinite(t.rotation_weight) && t.rotation_weight >= 0,
+          name + ".rotation_weight must be finite and >= 0");
+  require(t.chain >= 0, name + ".chain must be >= 0");
+  require(t.pole.allFinite() && std::isfinite(t.pole_angle), name + ".pole contains a non-finite number");
+  if (t.use_rotation) {
+    require(t.rotation.allFinite(), name + ".rotation contains a non-finite number");
+    const double err = (t.rotation.transpose() * t.rotation - Mat3::Identity()).cwiseAbs().maxCoeff();
+    require(err < 1e-3 && t.rotation.determinant() > 0, name + ".rotation is not a rotation matrix");
+  }
+}
+
+}  // namespace
+
+Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt)
+    : skel_(skel), opt_(opt), targets_(targets), n_(skel.bone_count()) {
+  check_basis(skel, basis, "basis");
+  validate_options(opt, n_);
+  require(!targets.empty(), "targets is empty: give at least one target");
+  const int k = static_cast<int>(targets_.size());
+  for (int t = 0; t < k; ++t) {
+    validate_target(targets_[t], t, n_);
+    if (targets_[t].use_rotation) targets_[t].rotation = orthonormalize(targets_[t].rotation);
+  }
+
+  // Chains: the bones whose rotation moves each effector point, limited by `chain`.
+  chains_.resize(k);
+  member_.assign(static_cast<size_t>(k) * n_, 0);
+  std::vector<char> needed(n_, 0), moving(n_, 0);
+  for (int t = 0; t < k; ++t) {
+    const Target& tg = targets_[t];
+    int b = tg.bone, count = 0;
+    while (b >= 0 && (tg.chain == 0 || count < tg.chain)) {
+      if (tg.use_tail || b != tg.bone) {  // a head does not move with its own bone
+        chains_[t].push_back(b);
+        member_[t * n_ + b] = 1;
+        moving[b] = 1;
+      }
+      b = skel.parent(b);
+      ++count;
+    }
+    for (int a = tg.bone; a >= 0; a = skel.parent(a)) needed[a] = 1;
+  }
+  for (int i = 0; i < n_; ++i)
+    if (needed[i]) needed_.push_back(i);
+
+  // Length scale: makes damping and step limits independent of the armature's units.
+  scale_ = 0.0;
+  for (int i = 0; i < n_; ++i) {
+    if (!moving[i]) continue;
+    scale_ += skel.length(i);
+    const int p = skel.parent(i);
+    if (p >= 0 && moving[p])  // how far the head sits from the parent's tail (0 when connected)
+      scale_ += (skel.offset(i).block<3, 1>(0, 3) - Vec3(0, skel.length(p), 0)).norm();
+  }
+  if (!(scale_ > 1e-9)) scale_ = 1.0;
+
+  parts_.resize(n_);
+  angles_.assign(n_, Vec3::Zero());
+  stretch_.assign(n_, 1.0);
+  location_.assign(n_, Vec3::Zero());
+  first_dof_.assign(n_, -1);
+  for (int b = 0; b < n_; ++b) {
+    if (!moving[b]) continue;
+    const JointSettings& ik = skel.ik(b);
+    Vec3 rest_angles = Vec3::Zero();
+    Vec3 rest_location = Vec3::Zero();
+    if (!opt.preferred.empty()) {
+      const BasisParts pp = split_basis(opt.preferred[b]);
+      rest_angles = swing_twist_angles(pp.rotation);
+      rest_location = pp.location;
+    }
+    const int first = static_cast<int>(dofs_.size());
+    for (int a = 0; a < 3; ++a) {
+      if (ik.lock[a]) continue;
+      Dof d{b, static_cast<DofKind>(a), -kInf, kInf, 1.0 - ik.stiffness[a], 0.0, rest_angles[a]};
+      if (ik.use_limit[a]) d.lower = ik.min[a], d.upper = ik.max[a];
+      d.beta = opt.beta.empty() ? 1.0 / (1.0 - ik.stiffness[a]) : opt.beta[3 * b + a];
+      dofs_.push_back(d);
+    }
+    if (opt.use_stretch && ik.stretch > 0) dofs_.push_back(Dof{b, DofKind::Stretch, 1e-3, 1e3, ik.stretch, 1.0, 1.0});
+    if (opt.root_translation && skel.parent(b) < 0)
+      for (int a = 0; a < 3; ++a)
+        dofs_.push_back(Dof{b, static_cast<DofKind>(4 + a), -kInf, kInf, 1.0, 1.0, rest_location[a]});
+    if (static_cast<int>(dofs_.size()) > first) first_dof_[b] = first;
+  }
+  for (const Target& t : targets_) rows_ += t.use_rotation ? 6 : 3;
+  pose_.assign(n_, Mat4::Identity());
+  reset(basis);
+}
+
+void Problem::reset(const Mat4List& basis) {
+  basis_in_ = basis;
+  work_basis_ = basis;
+  theta0_.resize(dof_count());
+  for (int b = 0; b < n_; ++b) {
+    if (first_dof_[b] < 0) continue;
+    parts_[b] = split_basis(basis[b]);
+    angles_[b] = swing_twist_angles(parts_[b].rotation);
+    stretch_[b] = 1.0;
+    location_[b] = parts_[b].location;
+  }
+  for (int j = 0; j < dof_count(); ++j) {
+    const Dof& dof = dofs_[j];
+    const int k = static_cast<int>(dof.kind);
+    theta0_[j] = k < 3 ? angles_[dof.bone][k] : dof.kind == DofKind::Stretch ? 1.0 : location_[dof.bone][k - 4];
+  }
+  project(theta0_);
+}
+
+void Problem::set_goal(int t, const Vec3& position, const Mat3* rotation) {
+  targets_[t].position = position;
+  if (rotation && targets_[t].use_rotation) targets_[t].rotation = orthonormalize(*rotation);
+}
+
+void Problem::project(VecX& theta) const {
+  const int d = dof_count();
+  for (int j = 0; j < d; ++j) theta[j] = std::clamp(theta[j], dofs_[j].lower, dofs_[j].upper);
+  // A limited swing must stay below pi, or the returned rotation would read back as other angles.
+  for (int b = 0; b < n_; ++b) {
+    if (first_dof_[b] < 0) continue;
+    int jx = -1, jz = -1;
+    for (int j = first_dof_[b]; j < d && dofs_[j].bone == b; ++j) {
+      if (dofs_[j].kind == DofKind::RotX) jx = j;
+      if (dofs_[j].kind == DofKind::RotZ) jz = j;
+    }
+    const auto limited = [&](int j) { return j >= 0 && (std::isfinite(dofs_[j].lower) || std::isfinite(dofs_[j].upper)); };
+    if (!limited(jx) && !limited(jz)) continue;
+    double x = jx >= 0 ? theta[jx] : angles_[b].x();
+    double z = jz >= 0 ? theta[jz] : angles_[b].z();
+    const double norm = std::hypot(x, z);
+    if (norm <= kSwingCap) continue;
+    x *= kSwingCap / norm, z *= kSwingCap / norm;
+    if (jx >= 0) theta[jx] = std::clamp(x, dofs_[jx].lower, dofs_[jx].upper);
+    if (jz >= 0) theta[jz] = std::clamp(z, dofs_[jz].lower, dofs_[jz].upper);
+  }
+}
+
+void Problem::apply(const VecX& theta) {
+  const int d = dof_count();
+  for (int j = 0; j < d; ++j) {
+    const Dof& dof = dofs_[j];
+    const int k = static_cast<int>(dof.kind);
+    if (k < 3) angles_[dof.bone][k] = theta[j];
+    else if (dof.kind == DofKind::Stretch) stretch_[dof.bone] = theta[j];
+    else location_[dof.bone][k - 4] = theta[j];
+  }
+  for (int b = 0; b < n_; ++b) {
+    if (first_dof_[b] < 0) continue;
+    work_basis_[b] = replace_rotation(basis_in_[b], parts_[b], swing_twist_quat(angles_[b]), stretch_[b]);
+    if (opt_.root_translation && skel_.parent(b) < 0) work_basis_[b].block<3, 1>(0, 3) = location_[b];
+  }
+}
+
+void Problem::evaluate(const VecX& theta) {
+  apply(theta);
+  for (int i : needed_) {
+    const int p = skel_.parent(i);
+    pose_[i].noalias() = (p < 0 ? skel_.offset(i) : Mat4(pose_[p] * skel_.offset(i))) * work_basis_[i];
+  }
+}
+
+Vec3 Problem::effector(int t) const {
+  const Target& tg = targets_[t];
+  const Mat4& M = pose_[tg.bone];
+  Vec3 s = M.block<3, 1>(0, 3);
+  if (tg.use_tail) s += M.block<3, 1>(0, 1) * skel_.length(tg.bone);
+  return s;
+}
+
+Vec3 Problem::position_error(int t) const { return targets_[t].position - effector(t); }
+
+Vec3 Problem::rotation_error(int t) const {
+  const Target& tg = targets_[t];
+  if (!tg.use_rotation) return Vec3::Zero();
+  const Mat3 R = orthonormalize(pose_[tg.bone].topLeftCorner<3, 3>());
+  return so3_log(tg.rotation * R.transpose());
+}
+
+void Problem::residual(VecX& e) const {
+  e.resize(rows_);
+  int r = 0;
+  for (int t = 0; t < static_cast<int>(targets_.size()); ++t) {
+    const Target& tg = targets_[t];
+    e.segment<3>(r) = position_error(t) * (tg.weight / scale_);
+    r += 3;
+    if (tg.use_rotation) {
+      e.segment<3>(r) = rotation_error(t) * (tg.weight * tg.rotation_weight);
+      r += 3;
+    }
+  }
+}
+
+double Problem::weighted_error() const {
+  VecX e;
+  residual(e);
+  return e.squaredNorm();
+}
+
+bool Problem::within_tolerance() const {
+  for (int t = 0; t < static_cast<int>(targets_.size()); ++t) {
+    const Target& tg = targets_[t];
+    if (tg.weight == 0) continue;
+    if (!(position_error(t).norm() <= opt_.tolerance)) return false;
+    if (tg.use_rotation && tg.rotation_weight > 0 && !(rotation_error(t).norm() <= opt_.rotation_tolerance))
+      return false;
+  }
+  return true;
+}
+
+void Problem::jacobian(MatX& J) const {
+  const int d = dof_count();
+  const int k = static_cast<int>(targets_.size());
+  J.setZero(rows_, d);
+  std::vector<int> row_of(k);
+  std::vector<Vec3> eff(k);
+  for (int t = 0, r = 0; t < k; ++t) {
+    row_of[t] = r;
+    r += targets_[t].use_rotation ? 6 : 3;
+    eff[t] = effector(t);
+  }
+  int j = 0;
+  while (j < d) {
+    const int b = dofs_[j].bone;
+    const int p = skel_.parent(b);
+    const Mat3 off = skel_.offset(b).topLeftCorner<3, 3>();
+    const Mat3 A = p < 0 ? off : Mat3(pose_[p].topLeftCorner<3, 3>() * off);
+    const double det = A.determinant();
+    const bool invertible = std::isfinite(det) && std::abs(det) > 1e-300;
+    const Mat3 A_inv = invertible ? Mat3(A.inverse()) : Mat3::Zero();
+    const double unit = invertible ? std::cbrt(std::abs(det)) : 1.0;
+    const Vec3 head = pose_[b].block<3, 1>(0, 3);
+    const Vec3 phi(angles_[b].x(), 0.0, angles_[b].z());
+    const Mat3 Jl = so3_left_jacobian(phi);
+    const Mat3 R = swing_twist_quat(angles_[b]).toRotationMatrix();
+    for (; j < d && dofs_[j].bone == b; ++j) {
+      const DofKind kind = dofs_[j].kind;
+      Vec3 v_local = Vec3::Zero();
+      if (kind == DofKind::RotX) v_local = Jl.col(0);
+      if (kind == DofKind::RotZ) v_local = Jl.col(2);
+      if (kind == DofKind::RotY) v_local = so3_exp(phi).col(1);
+      const bool rot = static_cast<int>(kind) < 3;
+      for (int t = 0; t < k; ++t) {
+        if (!in_chain(t, b)) continue;
+        const Target& tg = targets_[t];
+        const Vec3 u = A_inv * (eff[t] - head);
+        Vec3 dp;
+        if (rot) dp = A * v_local.cross(u);
+        else if (kind == DofKind::Stretch) dp = A * R.col(1) * (R.col(1).dot(u) / stretch_[b]);
+        else dp = A.col(static_cast<int>(kind) - 4);
+        J.block<3, 1>(row_of[t], j) = dp * (tg.weight / scale_);
+        if (tg.use_rotation && rot)
+          J.block<3, 1>(row_of[t] + 3, j) = (A * v_local) * (tg.weight * tg.rotation_weight / unit);
+      }
+    }
+  }
+}
+
+const Mat4List& Problem::basis_for(const VecX& theta) {
+  apply(theta);
+  return work_basis_;
+}
+
+void Problem::residuals(std::vector<double>& pos, std::vector<double>& rot) const {
+  const int k = static_cast<int>(targets_.size());
+  pos.resize(k);
+  rot.resize(k);
+  for (int t = 0; t < k; ++t) {
+    pos[t] = position_error(t).norm();
+    rot[t] = rotation_error(t).norm();
+  }
+}
+
+double Problem::secondary(const VecX& theta) const {
+  double h = 0.0;
+  for (int j = 0; j < dof_count(); ++j) h += dofs_[j].beta * (theta[j] - dofs_[j].rest) * (theta[j] - dofs_[j].rest);
+  return h;
+}
+
+}  // namespace pinvik

@@ -1,0 +1,110 @@
+#include "pinvik/rotation.hpp"
+
+#include <cmath>
+
+namespace pinvik {
+namespace {
+
+Mat3 hat(const Vec3& w) {
+  Mat3 W;
+  W << 0, -w.z(), w.y(), w.z(), 0, -w.x(), -w.y(), w.x(), 0;
+  return W;
+}
+
+// 2 * atan2(|v|, w) / |v|, the factor that turns a unit quaternion's vector part into its log.
+double log_factor(double vnorm, double w) {
+  if (vnorm < 1e-12) return 2.0 / w;  // w ~ 1 here
+  return 2.0 * std::atan2(vnorm, w) / vnorm;
+}
+
+}  // namespace
+
+Mat3 so3_exp(const Vec3& w) {
+  const double t = w.norm();
+  if (t < 1e-300) return Mat3::Identity();
+  return Eigen::AngleAxisd(t, w / t).toRotationMatrix();
+}
+
+Vec3 so3_log(const Mat3& R) {
+  Quat q(R);
+  q.normalize();
+  if (q.w() < 0) q.coeffs() = -q.coeffs();
+  const Vec3 v = q.vec();
+  return v * log_factor(v.norm(), q.w());
+}
+
+Mat3 so3_left_jacobian(const Vec3& w) {
+  const double t = w.norm();
+  const Mat3 W = hat(w);
+  double a, b;  // (1 - cos t) / t^2, (t - sin t) / t^3
+  if (t < 1e-4) {
+    const double t2 = t * t;
+    a = 0.5 - t2 / 24.0;
+    b = 1.0 / 6.0 - t2 / 120.0;
+  } else {
+    a = (1.0 - std::cos(t)) / (t * t);
+    b = (t - std::sin(t)) / (t * t * t);
+  }
+  return Mat3::Identity() + a * W + b * W * W;
+}
+
+Vec3 swing_twist_angles(const Quat& q_in) {
+  Quat q = q_in.normalized();
+  if (q.w() < 0) q.coeffs() = -q.coeffs();
+  const double n = std::hypot(q.w(), q.y());
+  double twist = 0.0;
+  Quat swing = q;
+  if (n > 1e-12) {
+    const double c = q.w() / n, s = q.y() / n;
+    twist = 2.0 * std::atan2(s, c);
+    // swing = q * conj(twist): its y part vanishes, its w is n >= 0.
+    swing = Quat(n, q.x() * c + q.z() * s, 0.0, q.z() * c - q.x() * s);
+  }
+  const Vec3 v(swing.x(), 0.0, swing.z());
+  const Vec3 phi = v * log_factor(v.norm(), swing.w());
+  return Vec3(phi.x(), twist, phi.z());
+}
+
+Quat swing_twist_quat(const Vec3& a) {
+  const Vec3 phi(a.x(), 0.0, a.z());
+  const double t = phi.norm();
+  Quat swing = Quat::Identity();
+  if (t > 1e-300) swing = Quat(Eigen::AngleAxisd(t, phi / t));
+  const Quat twist(Eigen::AngleAxisd(a.y(), Vec3::UnitY()));
+  return swing * twist;
+}
+
+Mat3 orthonormalize(const Mat3& A) {
+  Mat3 B = A;
+  for (int c = 0; c < 3; ++c) {
+    const double n = B.col(c).norm();
+    if (!(n > 1e-300)) return Mat3::Identity();
+    B.col(c) /= n;
+  }
+  if (B.determinant() < 0) B = -B;
+  Quat q(B);
+  q.normalize();
+  return q.toRotationMatrix();
+}
+
+BasisParts split_basis(const Mat4& basis) {
+  BasisParts p;
+  p.location = basis.block<3, 1>(0, 3);
+  const Mat3 A = basis.topLeftCorner<3, 3>();
+  for (int c = 0; c < 3; ++c) p.scale[c] = A.col(c).norm();
+  if (A.determinant() < 0) p.scale = -p.scale;  // Blender negates all three sizes
+  Mat3 R = Mat3::Identity();
+  if (p.scale.cwiseAbs().minCoeff() > 1e-300) R = orthonormalize(A * p.scale.cwiseInverse().asDiagonal());
+  p.rotation = Quat(R).normalized();
+  return p;
+}
+
+Mat4 replace_rotation(const Mat4& original, const BasisParts& parts, const Quat& q, double y_stretch) {
+  Mat4 out = original;
+  Vec3 s = parts.scale;
+  s.y() *= y_stretch;
+  out.topLeftCorner<3, 3>() = q.toRotationMatrix() * s.asDiagonal();
+  return out;
+}
+
+}  // namespace pinvik

@@ -1,0 +1,154 @@
+#include <cmath>
+
+#include "methods.hpp"
+#include "pinvik/fk.hpp"
+#include "pinvik/problem.hpp"
+#include "pinvik/solver.hpp"
+#include "validate.hpp"
+
+namespace pinvik {
+namespace {
+
+// splitmix64: a tiny, fully specified generator, so restarts are identical on every machine.
+struct Random {
+  std::uint64_t state;
+  double uniform() {
+    std::uint64_t z = (state += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    z ^= z >> 31;
+    return static_cast<double>(z >> 11) * 0x1.0p-53;
+  }
+};
+
+int run_method(Problem& P, VecX& theta, const Options& opt, int max_iterations) {
+  if (opt.method == Method::Lm) return detail::run_levenberg_marquardt(P, theta, opt, max_iterations);
+  return detail::run_jacobian_steps(P, theta, opt, max_iterations);
+}
+
+// A random start inside the bounds; free angles anywhere in [-pi, pi], other DOFs where they were.
+VecX random_start(const Problem& P, const VecX& theta, Random& rng) {
+  VecX out = theta;
+  for (int j = 0; j < P.dof_count(); ++j) {
+    const Dof& d = P.dofs()[j];
+    if (static_cast<int>(d.kind) >= 3) continue;
+    const double lo = std::isfinite(d.lower) ? d.lower : -M_PI;
+    const double hi = std::isfinite(d.upper) ? d.upper : M_PI;
+    out[j] = lo + (hi - lo) * rng.uniform();
+  }
+  P.project(out);
+  return out;
+}
+
+void solve_problem(Problem& P, const Options& opt, Result& r) {
+  VecX theta = P.initial_theta();
+  int iterations = 0;
+  if (opt.method == Method::Analytic) {
+    Options polish = opt;
+    polish.method = Method::Dls;
+    detail::run_two_bone(P, theta);
+    iterations = 1;
+    if (!P.within_tolerance() && opt.max_iterations > 1)  // limits, locks or a rotation goal: refine
+      iterations += run_method(P, theta, polish, opt.max_iterations - 1);
+  } else {
+    iterations = run_method(P, theta, opt, opt.max_iterations);
+  }
+  P.evaluate(theta);
+  if (!P.within_tolerance() && opt.restarts > 0) {
+    Options again = opt;
+    if (again.method == Method::Analytic) again.method = Method::Dls;
+    VecX best = theta;
+    double best_error = P.weighted_error();
+    Random rng{opt.seed};
+    for (int k = 0; k < opt.restarts; ++k) {
+      VecX start = random_start(P, best, rng);
+      iterations += run_method(P, start, again, opt.max_iterations);
+      P.evaluate(start);
+      const double err = P.weighted_error();
+      const bool done = P.within_tolerance();
+      if (err < best_error || done) best = start, best_error = err;
+      if (done) break;
+    }
+    theta = best;
+    P.evaluate(theta);
+  }
+  r.basis = P.basis_for(theta);
+  P.evaluate(theta);
+  P.residuals(r.residuals, r.rotation_residuals);
+  r.iterations = iterations;
+  r.converged = P.within_tolerance();
+}
+
+}  // namespace
+
+Method parse_method(const std::string& name) {
+  if (name == "pinv") return Method::Pinv;
+  if (name == "dls") return Method::Dls;
+  if (name == "analytic") return Method::Analytic;
+  if (name == "lm") return Method::Lm;
+  throw std::invalid_argument("method must be one of 'pinv', 'dls', 'analytic', 'lm', not '" + name + "'");
+}
+
+const char* method_name(Method m) {
+  switch (m) {
+    case Method::Pinv: return "pinv";
+    case Method::Dls: return "dls";
+    case Method::Analytic: return "analytic";
+    case Method::Lm: return "lm";
+  }
+  return "?";
+}
+
+Result solve(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt) {
+  Problem P(skel, basis, targets, opt);
+  if (opt.method == Method::Analytic) detail::check_two_bone(P);
+  Result r;
+  solve_problem(P, opt, r);
+  return r;
+}
+
+SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, const std::vector<Target>& targets,
+                              const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
+                              const Options& opt) {
+  Problem P(skel, basis0, targets, opt);
+  if (opt.method == Method::Analytic) detail::check_two_bone(P);
+  const int k = static_cast<int>(targets.size());
+  const int n = skel.bone_count();
+  detail::require(positions.size() % k == 0, "positions must hold frames x targets goals");
+  const int frames = static_cast<int>(positions.size() / k);
+  detail::require(rotations.empty() || rotations.size() == positions.size(),
+                  "rotations must be empty or hold frames x targets matrices");
+  for (size_t i = 0; i < positions.size(); ++i) {
+    const std::string at = "[" + std::to_string(i / k) + ", " + std::to_string(i % k) + "]";
+    detail::require(positions[i].allFinite(), "positions" + at + " contains a non-finite number");
+    if (rotations.empty() || !targets[i % k].use_rotation) continue;
+    const Mat3& R = rotations[i];
+    detail::require(R.allFinite(), "rotations" + at + " contains a non-finite number");
+    detail::require((R.transpose() * R - Mat3::Identity()).cwiseAbs().maxCoeff() < 1e-3 && R.determinant() > 0,
+                    "rotations" + at + " is not a rotation matrix");
+  }
+
+  SequenceResult s;
+  s.frames = frames, s.bones = n, s.targets = k;
+  s.basis.resize(static_cast<size_t>(frames) * n);
+  s.residuals.resize(static_cast<size_t>(frames) * k);
+  s.rotation_residuals.resize(s.residuals.size());
+  s.iterations.resize(frames);
+  s.converged.resize(frames);
+  Result r;
+  for (int f = 0; f < frames; ++f) {
+    if (f > 0) P.reset(r.basis);  // warm start: exactly what solve() on the previous result sees
+    for (int t = 0; t < k; ++t)
+      P.set_goal(t, positions[f * k + t], rotations.empty() ? nullptr : &rotations[f * k + t]);
+    solve_problem(P, opt, r);
+    std::copy(r.basis.begin(), r.basis.end(), s.basis.begin() + static_cast<long>(f) * n);
+    std::copy(r.residuals.begin(), r.residuals.end(), s.residuals.begin() + static_cast<long>(f) * k);
+    std::copy(r.rotation_residuals.begin(), r.rotation_residuals.end(),
+              s.rotation_residuals.begin() + static_cast<long>(f) * k);
+    s.iterations[f] = r.iterations;
+    s.converged[f] = r.converged;
+  }
+  return s;
+}
+
+}  // namespace pinvik

@@ -1,0 +1,93 @@
+// The lecture's law-of-cosines two-bone IK, in 3D: bend the lower bone to the distance the goal needs,
+// swing the limb onto the goal, then turn it about root->goal so the bend lies towards the pole.
+#include <cmath>
+
+#include "methods.hpp"
+#include "validate.hpp"
+
+namespace pinvik::detail {
+namespace {
+
+// Basis rotation of a bone whose world-space linear part is turned by Q about its head.
+Quat turned(const Mat3& P_lin, const Quat& R, const Mat3& Q) {
+  const Mat3 M = P_lin.inverse() * Q * P_lin * R.toRotationMatrix();
+  return Quat(orthonormalize(M)).normalized();
+}
+
+Mat3 parent_linear(const Problem& P, int b) {
+  const Skeleton& sk = P.skeleton();
+  const Mat3 off = sk.offset(b).topLeftCorner<3, 3>();
+  const int p = sk.parent(b);
+  return p < 0 ? off : Mat3(P.pose()[p].topLeftCorner<3, 3>() * off);
+}
+
+void write_angles(const Problem& P, int bone, const Quat& q, VecX& theta) {
+  const Vec3 a = swing_twist_angles(q);
+  const int first = P.first_dof(bone);
+  if (first < 0) return;
+  for (int j = first; j < P.dof_count() && P.dofs()[j].bone == bone; ++j) {
+    const int k = static_cast<int>(P.dofs()[j].kind);
+    if (k < 3) theta[j] = a[k];
+  }
+}
+
+}  // namespace
+
+void check_two_bone(const Problem& P) {
+  for (int t = 0; t < static_cast<int>(P.targets().size()); ++t) {
+    const std::vector<int>& c = P.chain(t);
+    require(c.size() == 2 && P.skeleton().parent(c[0]) == c[1],
+            "method 'analytic' solves two-bone chains: targets[" + std::to_string(t) + "] moves " +
+                std::to_string(c.size()) + " bone(s); give it chain=2 (chain=3 with use_tail=False)");
+  }
+}
+
+void run_two_bone(Problem& P, VecX& theta) {
+  for (int t = 0; t < static_cast<int>(P.targets().size()); ++t) {
+    P.evaluate(theta);
+    const Target& tg = P.targets()[t];
+    const int b2 = P.chain(t)[0], b1 = P.chain(t)[1];
+    const Vec3 h1 = P.pose()[b1].block<3, 1>(0, 3);
+    const Vec3 h2 = P.pose()[b2].block<3, 1>(0, 3);
+    const Vec3 s = P.effector(t);
+    const Vec3 a = h2 - h1, c = s - h2, v = tg.position - h1;
+    const double l1 = a.norm(), l2 = c.norm(), dist = v.norm();
+    if (!(l1 > 1e-12 && l2 > 1e-12 && dist > 1e-12)) continue;
+
+    // Bend: the angle between upper and lower bone that puts the effector at the goal's distance.
+    const double reach = std::clamp(dist, std::abs(l1 - l2), l1 + l2);
+    const double cos_inner = std::clamp((l1 * l1 + l2 * l2 - reach * reach) / (2 * l1 * l2), -1.0, 1.0);
+    const double bend_wanted = M_PI - std::acos(cos_inner);
+    const double bend_now = std::atan2(a.cross(c).norm(), a.dot(c));
+    Vec3 n = a.cross(c);
+    if (n.norm() < 1e-9 * l1 * l2) {  // straight or folded: bend about the lower bone's X axis
+      n = P.pose()[b2].block<3, 1>(0, 0);
+      n -= a * (a.dot(n) / (l1 * l1));
+      if (n.norm() < 1e-12) n = a.unitOrthogonal();
+    }
+    const Mat3 bend = Eigen::AngleAxisd(bend_wanted - bend_now, n.normalized()).toRotationMatrix();
+
+    // Swing the bent limb onto the goal, then turn it about root->goal towards the pole.
+    const Vec3 s_bent = h2 + bend * c;
+    Mat3 swing = Quat::FromTwoVectors(s_bent - h1, v).toRotationMatrix();
+    if (tg.use_pole) {
+      const Vec3 u = v / dist;
+      Vec3 elbow = swing * a;
+      Vec3 pole = tg.pole - h1;
+      elbow -= u * u.dot(elbow);
+      pole -= u * u.dot(pole);
+      if (elbow.norm() > 1e-12 && pole.norm() > 1e-12) {
+        const double turn = std::atan2(u.dot(elbow.cross(pole)), elbow.dot(pole)) + tg.pole_angle;
+        swing = Eigen::AngleAxisd(turn, u).toRotationMatrix() * swing;
+      }
+    }
+    const Quat r1 = swing_twist_quat(P.angles(b1));
+    const Quat r2 = swing_twist_quat(P.angles(b2));
+    write_angles(P, b1, turned(parent_linear(P, b1), r1, swing), theta);
+    write_angles(P, b2, turned(parent_linear(P, b2), r2, bend), theta);
+    P.project(theta);
+  }
+  P.evaluate(theta);
+}
+
+}  // namespace pinvik::detail

@@ -1,0 +1,28 @@
+// Input checks at the core's boundary: each failure throws std::invalid_argument naming the argument.
+#pragma once
+#include <stdexcept>
+#include <string>
+
+#include "pinvik/types.hpp"
+
+namespace pinvik::detail {
+
+inline void require(bool ok, const std::string& message) {
+  if (!ok) throw std::invalid_argument(message);
+}
+
+inline std::string at(const std::string& name, int i) { return name + "[" + std::to_string(i) + "]"; }
+
+template <class M>
+void require_finite(const M& m, const std::string& name) {
+  require(m.allFinite(), name + " contains a non-finite number");
+}
+
+inline void require_affine(const Mat4& m, const std::string& name) {
+  require_finite(m, name);
+  const Eigen::RowVector4d bottom = m.row(3);
+  require((bottom - Eigen::RowVector4d(0, 0, 0, 1)).cwiseAbs().maxCoeff() <= 1e-6,
+          name + " is not an affine 4x4 matrix (last row must be 0 0 0 1)");
+}
+
+}  // namespace pinvik::detail
