@@ -1,0 +1,128 @@
+"""PinvIK native IK solver: Blender-convention skeletons, Jacobian and closed-form IK.
+
+All arrays are float64 numpy arrays; matrices are row-major (n, 4, 4) as numpy prints them.
+Bad input raises ValueError naming the argument.
+"""
+from typing import Optional, Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+
+FloatArray = npt.NDArray[np.float64]
+Vec3Like = Sequence[float] | FloatArray
+
+class Skeleton:
+    """Bones in parent-before-child order: rest = Bone.matrix_local, lengths = Bone.length."""
+    def __init__(self, parents: npt.ArrayLike, rest: npt.ArrayLike, lengths: npt.ArrayLike) -> None: ...
+    @property
+    def bone_count(self) -> int: ...
+    @property
+    def parents(self) -> list[int]: ...
+    def set_ik(
+        self,
+        bone: int,
+        lock: tuple[bool, bool, bool] = (False, False, False),
+        use_limit: tuple[bool, bool, bool] = (False, False, False),
+        min: Vec3Like = (0.0, 0.0, 0.0),
+        max: Vec3Like = (0.0, 0.0, 0.0),
+        stiffness: Vec3Like = (0.0, 0.0, 0.0),
+        stretch: float = 0.0,
+    ) -> None:
+        """Blender's lock_ik_*, use_ik_limit_*, ik_min_*/ik_max_* (radians), ik_stiffness_*, ik_stretch."""
+    def get_ik(self, bone: int) -> dict: ...
+    def fk(self, basis: npt.ArrayLike) -> FloatArray:
+        """PoseBone.matrix (n,4,4) of every bone from matrix_basis (n,4,4)."""
+
+def swing_twist(basis: npt.ArrayLike) -> FloatArray:
+    """(n,3) angles (x, y, z) the limits bound: rotation = exp([x,0,z]) @ rotY(y)."""
+
+class Target:
+    bone: int
+    position: FloatArray
+    rotation: Optional[FloatArray]
+    weight: float
+    rotation_weight: float
+    chain: int
+    use_tail: bool
+    pole: Optional[FloatArray]
+    pole_angle: float
+    def __init__(
+        self,
+        bone: int,
+        position: Vec3Like,
+        rotation: Optional[npt.ArrayLike] = None,
+        weight: float = 1.0,
+        rotation_weight: float = 1.0,
+        chain: int = 0,
+        use_tail: bool = True,
+        pole: Optional[Vec3Like] = None,
+        pole_angle: float = 0.0,
+    ) -> None: ...
+
+class Options:
+    method: str  # "pinv", "dls", "analytic", "lm"
+    max_iterations: int
+    tolerance: float
+    rotation_tolerance: float
+    damping: float
+    step: float
+    max_halvings: int
+    max_step: float
+    rest_weight: float
+    use_stretch: bool
+    root_translation: bool
+    restarts: int
+    seed: int
+    @property
+    def preferred(self) -> Optional[FloatArray]: ...
+    def __init__(
+        self,
+        method: str = "dls",
+        max_iterations: int = 100,
+        tolerance: float = 1e-5,
+        rotation_tolerance: float = 1e-5,
+        damping: float = 1e-3,
+        step: float = 1.0,
+        max_halvings: int = 12,
+        max_step: float = 0.5,
+        rest_weight: float = 0.0,
+        preferred: Optional[npt.ArrayLike] = None,
+        beta: Optional[npt.ArrayLike] = None,
+        use_stretch: bool = True,
+        root_translation: bool = False,
+        restarts: int = 0,
+        seed: int = 0,
+    ) -> None: ...
+
+class Result:
+    @property
+    def basis(self) -> FloatArray: ...  # (n,4,4)
+    @property
+    def residuals(self) -> FloatArray: ...  # (k,)
+    @property
+    def rotation_residuals(self) -> FloatArray: ...  # (k,)
+    @property
+    def iterations(self) -> int: ...
+    @property
+    def converged(self) -> bool: ...
+
+class SequenceResult:
+    @property
+    def basis(self) -> FloatArray: ...  # (F,n,4,4)
+    @property
+    def residuals(self) -> FloatArray: ...  # (F,k)
+    @property
+    def rotation_residuals(self) -> FloatArray: ...  # (F,k)
+    @property
+    def iterations(self) -> npt.NDArray[np.int32]: ...  # (F,)
+    @property
+    def converged(self) -> npt.NDArray[np.bool_]: ...  # (F,)
+
+def solve(skeleton: Skeleton, basis: npt.ArrayLike, targets: Sequence[Target],
+          options: Optional[Options] = None) -> Result: ...
+def solve_sequence(skeleton: Skeleton, basis0: npt.ArrayLike, targets: Sequence[Target],
+                   positions: npt.ArrayLike, rotations: Optional[npt.ArrayLike] = None,
+                   options: Optional[Options] = None) -> SequenceResult:
+    """positions (F,k,3); rotations (F,k,3,3) apply to the targets created with a rotation."""

@@ -1,0 +1,79 @@
+"""Skeleton construction, IK settings and FK through the bindings."""
+import numpy as np
+import pinvik_core as pk
+import pytest
+
+from conftest import chain_rig, numpy_fk, random_rotation
+
+
+def test_fk_matches_blender_formula(rng):
+    parents, rest, lengths = chain_rig(6, seed=3)
+    skel = pk.Skeleton(parents, rest, lengths)
+    basis = np.tile(np.eye(4), (6, 1, 1))
+    for b in basis:
+        b[:3, :3] = random_rotation(rng) * rng.uniform(0.5, 2.0)
+        b[:3, 3] = rng.normal(size=3)
+    np.testing.assert_allclose(skel.fk(basis), numpy_fk(parents, rest, basis), atol=1e-12)
+    assert skel.bone_count == 6
+    assert skel.parents == list(parents)
+
+
+def test_set_ik_round_trip():
+    skel = pk.Skeleton(*chain_rig(3))
+    skel.set_ik(1, lock=(True, False, False), use_limit=(False, True, True), min=(0, -1, -0.5),
+                max=(0, 1, 0.5), stiffness=(0.1, 0.2, 0.3), stretch=0.25)
+    ik = skel.get_ik(1)
+    assert ik["lock"] == (True, False, False)
+    assert ik["use_limit"] == (False, True, True)
+    assert ik["min"] == (0, -1, -0.5) and ik["max"] == (0, 1, 0.5)
+    assert ik["stiffness"] == pytest.approx((0.1, 0.2, 0.3))
+    assert ik["stretch"] == 0.25
+    assert skel.get_ik(0)["lock"] == (False, False, False)
+
+
+@pytest.mark.parametrize("change, name", [
+    (lambda p, r, l: (np.array([0, 0, 1]), r, l), "parents[0]"),
+    (lambda p, r, l: (np.array([-1, 2, 1]), r, l), "parents[1]"),
+    (lambda p, r, l: (p.astype(float), r, l), "parents"),
+    (lambda p, r, l: (p, r[:2], l), "rest"),
+    (lambda p, r, l: (p, r[:, :3, :3], l), "rest"),
+    (lambda p, r, l: (p, r, l[:2]), "lengths"),
+    (lambda p, r, l: (p, r, np.array([1.0, -1.0, 1.0])), "lengths[1]"),
+    (lambda p, r, l: (p, np.where(np.eye(4, dtype=bool), np.nan, r), l), "rest[0]"),
+])
+def test_bad_skeleton_names_argument(change, name):
+    parents, rest, lengths = chain_rig(3)
+    with pytest.raises(ValueError, match=name.replace("[", r"\[").replace("]", r"\]")):
+        pk.Skeleton(*change(parents, rest, lengths))
+
+
+@pytest.mark.parametrize("kwargs, text", [
+    (dict(bone=5), "bone 5"),
+    (dict(bone=-1), "bone -1"),
+    (dict(bone=0, use_limit=(True, False, False), min=(1, 0, 0), max=(-1, 0, 0)), "min x"),
+    (dict(bone=0, stiffness=(0, 1.0, 0)), "stiffness y"),
+    (dict(bone=0, stretch=2.0), "stretch"),
+    (dict(bone=0, min=(0, 0)), "min"),
+])
+def test_bad_ik_settings_name_argument(kwargs, text):
+    skel = pk.Skeleton(*chain_rig(3))
+    with pytest.raises(ValueError, match=text):
+        skel.set_ik(**kwargs)
+
+
+def test_fk_rejects_wrong_shape_and_nan():
+    skel = pk.Skeleton(*chain_rig(3))
+    with pytest.raises(ValueError, match=r"basis must have shape \(3, 4, 4\)"):
+        skel.fk(np.tile(np.eye(4), (2, 1, 1)))
+    bad = np.tile(np.eye(4), (3, 1, 1))
+    bad[2, 0, 3] = np.inf
+    with pytest.raises(ValueError, match=r"basis\[2\]"):
+        skel.fk(bad)
+
+
+def test_swing_twist_reads_back_limits_angles():
+    basis = np.tile(np.eye(4), (2, 1, 1))
+    c, s = np.cos(0.3), np.sin(0.3)
+    basis[0, :3, :3] = [[1, 0, 0], [0, c, -s], [0, s, c]]  # 0.3 rad about X: pure swing
+    basis[1, :3, :3] = [[c, 0, s], [0, 1, 0], [-s, 0, c]]  # 0.3 rad about Y: pure twist
+    np.testing.assert_allclose(pk.swing_twist(basis), [[0.3, 0, 0], [0, 0.3, 0]], atol=1e-12)

@@ -1,0 +1,168 @@
+"""solve and solve_sequence through the bindings: shapes, round trips, errors, guarantees."""
+import numpy as np
+import pinvik_core as pk
+import pytest
+
+from conftest import chain_rig, numpy_fk, random_rotation, tail
+
+METHODS = ["pinv", "dls", "lm"]
+
+
+def identity(n):
+    return np.tile(np.eye(4), (n, 1, 1))
+
+
+def random_goal(rng, parents, rest, lengths, bone):
+    basis = identity(len(parents))
+    for b in basis:
+        b[:3, :3] = random_rotation(rng)
+    pose = numpy_fk(parents, rest, basis)
+    return tail(pose, lengths, bone), pose[bone, :3, :3]
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_solve_reaches_goal_in_numpy_fk(method, rng):
+    parents, rest, lengths = chain_rig(5, seed=7)
+    skel = pk.Skeleton(parents, rest, lengths)
+    goal, goal_rot = random_goal(rng, parents, rest, lengths, 4)
+    r = pk.solve(skel, identity(5), [pk.Target(4, goal, rotation=goal_rot)], pk.Options(method=method))
+    assert r.converged
+    assert r.basis.shape == (5, 4, 4) and r.residuals.shape == (1,) and r.rotation_residuals.shape == (1,)
+    pose = numpy_fk(parents, rest, r.basis)
+    reached = np.linalg.norm(tail(pose, lengths, 4) - goal)
+    assert reached <= 1e-5 and reached == pytest.approx(r.residuals[0], abs=1e-12)
+    cos = (np.trace(goal_rot @ pose[4, :3, :3].T) - 1) / 2
+    assert np.arccos(np.clip(cos, -1, 1)) <= 1e-5 + 1e-7
+    assert 0 < r.iterations <= 100
+
+
+def test_analytic_two_bone(rng):
+    parents, rest, lengths = chain_rig(2, seed=2)
+    skel = pk.Skeleton(parents, rest, lengths)
+    goal, _ = random_goal(rng, parents, rest, lengths, 1)
+    r = pk.solve(skel, identity(2), [pk.Target(1, goal, chain=2)], pk.Options(method="analytic"))
+    assert r.converged and r.iterations == 1 and r.residuals[0] <= 1e-9
+    with pytest.raises(ValueError, match="two-bone"):
+        pk.solve(skel, identity(2), [pk.Target(1, goal, chain=1)], pk.Options(method="analytic"))
+
+
+def test_location_scale_and_untouched_bones_are_kept(rng):
+    parents = np.array([-1, 0, 1, 0])  # bone 3 branches off the root, outside the chain of bone 2
+    _, rest, lengths = chain_rig(4, seed=4)
+    rest[3] = rest[1]
+    skel = pk.Skeleton(parents, rest, lengths)
+    basis = identity(4)
+    for b in basis:
+        b[:3, :3] = random_rotation(rng) @ np.diag(rng.uniform(0.5, 1.5, 3))
+        b[:3, 3] = rng.normal(size=3) * 0.1
+    goal = tail(numpy_fk(parents, rest, basis), lengths, 2) + [0.2, 0.1, -0.1]
+    r = pk.solve(skel, basis, [pk.Target(2, goal, chain=2)])
+    assert r.converged
+    assert np.array_equal(r.basis[3], basis[3]) and np.array_equal(r.basis[0], basis[0])
+    np.testing.assert_array_equal(r.basis[:, :3, 3], basis[:, :3, 3])
+    np.testing.assert_array_equal(r.basis[:, 3], basis[:, 3])
+    np.testing.assert_allclose(np.linalg.norm(r.basis[:, :3, :3], axis=1),
+                               np.linalg.norm(basis[:, :3, :3], axis=1), rtol=1e-12)
+
+
+def test_unreachable_is_finite_and_not_converged():
+    parents, rest, lengths = chain_rig(3, seed=5)
+    skel = pk.Skeleton(parents, rest, lengths)
+    for method in METHODS:
+        r = pk.solve(skel, identity(3), [pk.Target(2, [100.0, 0, 0])], pk.Options(method=method))
+        assert not r.converged
+        assert np.isfinite(r.basis).all() and np.isfinite(r.residuals).all()
+        root = rest[0, :3, 3]
+        assert r.residuals[0] == pytest.approx(np.linalg.norm([100.0, 0, 0] - root) - lengths.sum(), rel=1e-3)
+
+
+def test_limits_hold(rng):
+    parents, rest, lengths = chain_rig(4, seed=6)
+    skel = pk.Skeleton(parents, rest, lengths)
+    for b in range(4):
+        skel.set_ik(b, use_limit=(True, True, True), min=(-0.3, -0.2, -0.4), max=(0.2, 0.1, 0.3))
+    for method in METHODS:
+        goal, _ = random_goal(rng, parents, rest, lengths, 3)
+        r = pk.solve(skel, identity(4), [pk.Target(3, goal)], pk.Options(method=method))
+        angles = pk.swing_twist(r.basis)
+        assert (angles >= np.array([-0.3, -0.2, -0.4]) - 1e-9).all()
+        assert (angles <= np.array([0.2, 0.1, 0.3]) + 1e-9).all()
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_sequence_equals_frame_by_frame(method):
+    parents, rest, lengths = chain_rig(4, seed=8)
+    skel = pk.Skeleton(parents, rest, lengths)
+    start = tail(numpy_fk(parents, rest, identity(4)), lengths, 3)
+    frames = 12
+    positions = np.array([[start + 0.3 * np.array([np.sin(f / 3), np.cos(f / 4) - 1, 0.1 * f / frames])]
+                          for f in range(frames)])
+    targets = [pk.Target(3, start)]
+    opt = pk.Options(method=method)
+    s = pk.solve_sequence(skel, identity(4), targets, positions, options=opt)
+    assert s.basis.shape == (frames, 4, 4, 4) and s.residuals.shape == (frames, 1)
+    assert s.iterations.shape == (frames,) and s.converged.dtype == bool
+    basis = identity(4)
+    for f in range(frames):
+        r = pk.solve(skel, basis, [pk.Target(3, positions[f, 0])], opt)
+        assert np.array_equal(r.basis, s.basis[f])
+        assert np.array_equal(r.residuals, s.residuals[f]) and r.iterations == s.iterations[f]
+        basis = r.basis
+    assert s.converged.all()
+
+
+def test_sequence_rotations_apply_to_rotation_targets(rng):
+    parents, rest, lengths = chain_rig(5, seed=9)
+    skel = pk.Skeleton(parents, rest, lengths)
+    goals = [random_goal(rng, parents, rest, lengths, 4) for _ in range(3)]
+    positions = np.array([[g[0]] for g in goals])
+    rotations = np.array([[g[1]] for g in goals])
+    s = pk.solve_sequence(skel, identity(5), [pk.Target(4, goals[0][0], rotation=np.eye(3))], positions, rotations)
+    assert s.converged.all() and (s.rotation_residuals <= 1e-5).all()
+    with pytest.raises(ValueError, match=r"rotations must have shape \(3, 1, 3, 3\)"):
+        pk.solve_sequence(skel, identity(5), [pk.Target(4, goals[0][0])], positions, rotations[:2])
+
+
+def test_determinism_bit_identical():
+    parents, rest, lengths = chain_rig(6, seed=10)
+    skel = pk.Skeleton(parents, rest, lengths)
+    opt = pk.Options(method="dls", restarts=3, seed=42, max_iterations=20)
+    targets = [pk.Target(5, [0.3, 1.0, -0.2], rotation=np.eye(3))]
+    a = pk.solve(skel, identity(6), targets, opt)
+    b = pk.solve(skel, identity(6), targets, opt)
+    assert a.basis.tobytes() == b.basis.tobytes() and a.iterations == b.iterations
+
+
+@pytest.mark.parametrize("call, text", [
+    (lambda s, b: pk.solve(s, b[:2], [pk.Target(2, [0, 0, 0])]), r"basis must have shape \(3, 4, 4\)"),
+    (lambda s, b: pk.solve(s, b, [pk.Target(7, [0, 0, 0])]), r"targets\[0\]\.bone = 7"),
+    (lambda s, b: pk.solve(s, b, [pk.Target(2, [0, np.nan, 0])]), r"targets\[0\]\.position"),
+    (lambda s, b: pk.solve(s, b, [pk.Target(2, [0, 0, 0], rotation=np.ones((3, 3)))]), r"targets\[0\]\.rotation"),
+    (lambda s, b: pk.solve(s, b, []), "targets is empty"),
+    (lambda s, b: pk.solve(s, b, [1, 2]), "targets must be a list"),
+    (lambda s, b: pk.solve(s, b, [pk.Target(2, [0, 0, 0], weight=-1)]), r"targets\[0\]\.weight"),
+    (lambda s, b: pk.Target(2, [0, 0]), r"position must have shape \(3,\)"),
+    (lambda s, b: pk.Options(method="newton"), "method must be one of"),
+    (lambda s, b: pk.solve(s, b, [pk.Target(2, [0, 0, 0])], pk.Options(tolerance=0)), "options.tolerance"),
+    (lambda s, b: pk.solve_sequence(s, b, [pk.Target(2, [0, 0, 0])], np.zeros((4, 2, 3))),
+     r"positions must have shape \(frames, 1, 3\)"),
+    (lambda s, b: pk.solve_sequence(s, b, [pk.Target(2, [0, 0, 0])], np.full((4, 1, 3), np.inf)),
+     r"positions\[0, 0\]"),
+])
+def test_bad_input_names_argument(call, text):
+    skel = pk.Skeleton(*chain_rig(3))
+    with pytest.raises(ValueError, match=text):
+        call(skel, identity(3))
+
+
+def test_target_and_options_properties():
+    t = pk.Target(1, [1, 2, 3], chain=2, use_tail=False, pole=[0, 0, 1], pole_angle=0.5)
+    assert t.bone == 1 and t.chain == 2 and not t.use_tail and t.rotation is None
+    np.testing.assert_array_equal(t.position, [1, 2, 3])
+    np.testing.assert_array_equal(t.pole, [0, 0, 1])
+    t.rotation = np.eye(3)
+    np.testing.assert_array_equal(t.rotation, np.eye(3))
+    o = pk.Options(method="lm", max_iterations=7)
+    assert o.method == "lm" and o.max_iterations == 7
+    o.method = "pinv"
+    assert o.method == "pinv"
