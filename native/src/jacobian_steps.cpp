@@ -33,6 +33,18 @@ bool stalled(double before, double after, int& count) {
   return count >= 2;
 }
 
+// With coupling C (effectors moved by DOFs outside their chain), dx = G y with (I + C G) y = e: each
+// target's error still drives only its own chain, and the chains below a shared ancestor also make up
+// for the ancestor's motion, so the full linearisation (J + C) dx = e holds. Chains nest, so I + C G is
+// block-triangular with unit diagonal and always invertible.
+VecX coupled_step(const MatX& Cw, const VecX& e, const MatX& G) {
+  MatX M = Cw * G;
+  M.diagonal().array() += 1.0;
+  VecX y = M.partialPivLu().solve(e);
+  if (!y.allFinite()) y = e;
+  return G * y;
+}
+
 }  // namespace
 
 int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iterations) {
@@ -43,7 +55,8 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
   const double gamma = secondary ? opt.rest_weight / std::max(1.0, opt.rest_weight * beta_max) : 0.0;
 
   VecX w(d), e, dx, step(d), z(d), trial;
-  MatX J, Jw;
+  MatX J, Jw, C, Cw;
+  const bool coupled = P.has_coupling();
   P.evaluate(theta);
   double E = P.weighted_error();
   double H = P.secondary(theta);
@@ -52,7 +65,7 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
     const bool reached = P.within_tolerance();
     if (reached && !secondary) break;
     P.residual(e);
-    P.jacobian(J);
+    P.jacobian(J, coupled ? &C : nullptr);
     for (int j = 0; j < d; ++j) {
       w[j] = P.dofs()[j].weight;
       z[j] = -gamma * P.dofs()[j].beta * (theta[j] - P.dofs()[j].rest);
@@ -60,22 +73,27 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
     // Active set: DOFs held at a bound by the step are taken out and the rest solve again.
     for (int pass = 0; pass <= d; ++pass) {
       Jw = J * w.asDiagonal();
-      if (reached) dx.setZero(d);
-      else if (opt.method == Method::Pinv) pinv_solve(Jw, e, dx);
-      else dls_solve(Jw, e, opt.damping * opt.damping + kErrorDamping * E, dx);
+      const double lambda2 = opt.damping * opt.damping + kErrorDamping * E;
+      if (coupled) {
+        Cw = C * w.asDiagonal();
+        dx = coupled_step(Cw, e, opt.method == Method::Pinv ? pinv_matrix(Jw) : dls_matrix(Jw, lambda2));
+      } else if (opt.method == Method::Pinv) {
+        pinv_solve(Jw, e, dx);
+      } else {
+        dls_solve(Jw, e, lambda2, dx);
+      }
       step = w.cwiseProduct(dx);
-      if (secondary) step += w.cwiseProduct(null_space_project(Jw, w.cwiseProduct(z)));
+      if (secondary) step += w.cwiseProduct(null_space_project(coupled ? MatX(Jw + Cw) : Jw, w.cwiseProduct(z)));
       bool changed = false;
       for (int j = 0; j < d; ++j)
         if (w[j] != 0 && pushes_out(P.dofs()[j], theta[j], step[j])) w[j] = 0, changed = true;
       if (!changed) break;
     }
     clamp_step(P, opt, step);
-    if (reached && step.cwiseAbs().maxCoeff() < 1e-9) break;  // rest objective settled
 
     double alpha = opt.step;
     bool accepted = false;
-    const double E_before = E;
+    const double E_before = E, H_before = H;
     for (int h = 0; h <= opt.max_halvings && !accepted; ++h, alpha *= 0.5) {
       trial = theta + alpha * step;
       P.project(trial);
@@ -84,6 +102,12 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
       const double H2 = P.secondary(trial);
       accepted = reached ? (P.within_tolerance() && H2 < H) : (E2 < E);
       if (accepted) theta = trial, E = E2, H = H2;
+    }
+    // The rest objective has settled once it gains less than 0.1% per step.
+    if (reached && (!accepted || H > (1.0 - 1e-3) * H_before)) {
+      if (!accepted) P.evaluate(theta);
+      ++it;
+      break;
     }
     if (!accepted) {  // no step helps: a local minimum or the best reach
       P.evaluate(theta);
@@ -101,7 +125,8 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
 int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max_iterations) {
   const int d = P.dof_count();
   VecX w(d), e, g, dx, step, trial;
-  MatX J, Jw, A;
+  MatX J, Jw, A, C, Cw;
+  const bool coupled = P.has_coupling();
   P.evaluate(theta);
   double E = P.weighted_error();
   double mu = -1.0, nu = 2.0;
@@ -111,7 +136,7 @@ int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max
     if (P.within_tolerance()) break;
     if (!fresh) {
       P.residual(e);
-      P.jacobian(J);
+      P.jacobian(J, coupled ? &C : nullptr);
       fresh = true;
     }
     for (int j = 0; j < d; ++j) w[j] = P.dofs()[j].weight;
@@ -121,7 +146,12 @@ int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max
       g.noalias() = Jw.transpose() * e;
       if (mu < 0) mu = std::max(opt.damping * opt.damping, 1e-12) * std::max(1.0, A.diagonal().maxCoeff());
       A.diagonal().array() += mu;
-      dx = A.llt().solve(g);
+      if (coupled) {
+        Cw = C * w.asDiagonal();
+        dx = coupled_step(Cw, e, A.llt().solve(MatX(Jw.transpose())));
+      } else {
+        dx = A.llt().solve(g);
+      }
       if (!dx.allFinite()) dx.setZero(d);
       step = w.cwiseProduct(dx);
       bool changed = false;
@@ -134,7 +164,7 @@ int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max
     P.project(trial);
     P.evaluate(trial);
     const double E2 = P.weighted_error();
-    const double predicted = E - (e - J * (trial - theta)).squaredNorm();
+    const double predicted = E - (e - (coupled ? MatX(J + C) : J) * (trial - theta)).squaredNorm();
     if (E2 < E) {
       const double rho = predicted > 0 ? (E - E2) / predicted : 1.0;
       mu *= std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * rho - 1.0, 3));

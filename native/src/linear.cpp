@@ -34,6 +34,32 @@ void dls_solve(const MatX& J, const VecX& e, double lambda2, VecX& x) {
   if (!x.allFinite()) pinv_solve(J, e, x);
 }
 
+MatX pinv_matrix(const MatX& J) {
+  const MatX I = MatX::Identity(J.rows(), J.rows());
+  MatX G(J.cols(), J.rows());
+  VecX x;
+  for (Eigen::Index c = 0; c < J.rows(); ++c) {
+    pinv_solve(J, I.col(c), x);
+    G.col(c) = x;
+  }
+  return G;
+}
+
+MatX dls_matrix(const MatX& J, double lambda2) {
+  MatX G;
+  if (J.rows() <= J.cols()) {
+    MatX A = J * J.transpose();
+    A.diagonal().array() += lambda2;
+    G = J.transpose() * A.llt().solve(MatX::Identity(J.rows(), J.rows()));
+  } else {
+    MatX A = J.transpose() * J;
+    A.diagonal().array() += lambda2;
+    G = A.llt().solve(J.transpose());
+  }
+  if (!G.allFinite()) G = pinv_matrix(J);
+  return G;
+}
+
 VecX null_space_project(const MatX& J, const VecX& z) {
   VecX correction;
   pinv_solve(J, J * z, correction);

@@ -85,6 +85,10 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
     }
     for (int a = tg.bone; a >= 0; a = skel.parent(a)) needed[a] = 1;
   }
+  moves_.assign(static_cast<size_t>(k) * n_, 0);
+  for (int t = 0; t < k; ++t)
+    for (int a = targets_[t].bone; a >= 0; a = skel.parent(a))
+      if (targets_[t].use_tail || a != targets_[t].bone) moves_[t * n_ + a] = 1;
   for (int i = 0; i < n_; ++i)
     if (needed[i]) needed_.push_back(i);
 
@@ -129,6 +133,9 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
     if (static_cast<int>(dofs_.size()) > first) first_dof_[b] = first;
   }
   for (const Target& t : targets_) rows_ += t.use_rotation ? 6 : 3;
+  for (int t = 0; t < k; ++t)
+    for (int b = 0; b < n_; ++b)
+      if (first_dof_[b] >= 0 && moves_[t * n_ + b] && !member_[t * n_ + b]) has_coupling_ = true;
   pose_.assign(n_, Mat4::Identity());
   reset(basis);
 }
@@ -252,10 +259,11 @@ bool Problem::within_tolerance() const {
   return true;
 }
 
-void Problem::jacobian(MatX& J) const {
+void Problem::jacobian(MatX& J, MatX* coupling) const {
   const int d = dof_count();
   const int k = static_cast<int>(targets_.size());
   J.setZero(rows_, d);
+  if (coupling) coupling->setZero(rows_, d);
   std::vector<int> row_of(k);
   std::vector<Vec3> eff(k);
   for (int t = 0, r = 0; t < k; ++t) {
@@ -285,16 +293,17 @@ void Problem::jacobian(MatX& J) const {
       if (kind == DofKind::RotY) v_local = so3_exp(phi).col(1);
       const bool rot = static_cast<int>(kind) < 3;
       for (int t = 0; t < k; ++t) {
-        if (!in_chain(t, b)) continue;
+        MatX* out = in_chain(t, b) ? &J : (coupling && moves_[t * n_ + b]) ? coupling : nullptr;
+        if (!out) continue;
         const Target& tg = targets_[t];
         const Vec3 u = A_inv * (eff[t] - head);
         Vec3 dp;
         if (rot) dp = A * v_local.cross(u);
         else if (kind == DofKind::Stretch) dp = A * R.col(1) * (R.col(1).dot(u) / stretch_[b]);
         else dp = A.col(static_cast<int>(kind) - 4);
-        J.block<3, 1>(row_of[t], j) = dp * (tg.weight / scale_);
+        out->block<3, 1>(row_of[t], j) = dp * (tg.weight / scale_);
         if (tg.use_rotation && rot)
-          J.block<3, 1>(row_of[t] + 3, j) = (A * v_local) * (tg.weight * tg.rotation_weight / unit);
+          out->block<3, 1>(row_of[t] + 3, j) = (A * v_local) * (tg.weight * tg.rotation_weight / unit);
       }
     }
   }

@@ -58,7 +58,10 @@ class Problem {
   bool within_tolerance() const;
   // d(effector position, rotation) / d theta in the residual's row scaling, so that J dtheta ~ e;
   // column weights are not applied.
-  void jacobian(MatX& J) const;
+  // `coupling`, when given, gets the columns the chain rule leaves out: DOFs outside a target's chain
+  // that still move its effector (a shared ancestor such as a chest under head and arm chains).
+  void jacobian(MatX& J, MatX* coupling = nullptr) const;
+  bool has_coupling() const { return has_coupling_; }
 
   // The basis the solver returns for theta: rotation (and stretch, root location) replaced,
   // bones without DOFs copied bit for bit.
@@ -80,6 +83,8 @@ class Problem {
   std::vector<Dof> dofs_;
   std::vector<std::vector<int>> chains_;
   std::vector<char> member_;
+  std::vector<char> moves_;   // per target and bone: the bone's DOFs move the effector point
+  bool has_coupling_ = false;
   std::vector<int> needed_;        // bones whose pose FK must compute, parents first
   std::vector<int> first_dof_;     // per bone: index of its first DOF or -1
   std::vector<BasisParts> parts_;  // split of the input basis per bone

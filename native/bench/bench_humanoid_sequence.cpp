@@ -1,0 +1,353 @@
+// Humanoid animation benchmark: pinvik::solve_sequence on a Blender-style humanoid tree (pelvis root,
+// spine, neck, head, two arms, two legs; ball joints with limits, hinge elbows and knees) following a
+// smooth, reachable goal path (FK of a smoothly varying random pose), warm-started frame to frame.
+// Then how the time per frame grows with the number of bones and with the number of targets.
+//
+// usage: bench_humanoid_sequence [frames=240] [max_runs=5]
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "pinvik/fk.hpp"
+#include "pinvik/rotation.hpp"
+#include "pinvik/skeleton.hpp"
+#include "pinvik/solver.hpp"
+#include "pinvik/target.hpp"
+
+using pinvik::Mat3;
+using pinvik::Mat4;
+using pinvik::Mat4List;
+using pinvik::Vec3;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+// --- rig ------------------------------------------------------------------------------------------------
+struct Rig {
+  std::vector<int> parents;
+  Mat4List rest;
+  std::vector<double> lengths;
+  std::vector<pinvik::JointSettings> ik;
+  std::vector<pinvik::Target> targets;  // left hand, right hand, head, left foot, right foot
+  std::vector<std::string> target_names;
+
+  int add(int parent, const Vec3& head, const Vec3& tail, const Vec3& x_hint, const pinvik::JointSettings& js) {
+    const Vec3 y = (tail - head).normalized();
+    Vec3 x = x_hint - y * y.dot(x_hint);
+    x.normalize();
+    Mat4 R = Mat4::Identity();
+    R.block<3, 1>(0, 0) = x;
+    R.block<3, 1>(0, 1) = y;
+    R.block<3, 1>(0, 2) = x.cross(y);
+    R.block<3, 1>(0, 3) = head;
+    parents.push_back(parent);
+    rest.push_back(R);
+    lengths.push_back((tail - head).norm());
+    ik.push_back(js);
+    return static_cast<int>(parents.size()) - 1;
+  }
+  int bones() const { return static_cast<int>(parents.size()); }
+};
+
+pinvik::JointSettings locked() {
+  pinvik::JointSettings s;
+  s.lock = {{true, true, true}};
+  return s;
+}
+// Ball joint: swing x, z within +-swing, twist y within +-twist.
+pinvik::JointSettings ball(double swing, double twist) {
+  pinvik::JointSettings s;
+  s.use_limit = {{true, true, true}};
+  s.min = Vec3(-swing, -twist, -swing);
+  s.max = Vec3(swing, twist, swing);
+  return s;
+}
+// Hinge about the bone's local X (Y, Z locked), x in [lo, hi].
+pinvik::JointSettings hinge(double lo, double hi) {
+  pinvik::JointSettings s;
+  s.lock = {{false, true, true}};
+  s.use_limit = {{true, false, false}};
+  s.min = Vec3(lo, 0, 0);
+  s.max = Vec3(hi, 0, 0);
+  return s;
+}
+
+// A limb of n >= 2 bones from `root` along `dir` (unit), total length `len` (+ a locked end bone of
+// length `end_len` along `end_dir` when n >= 3). Bone 0 is a ball joint; the others alternate hinge and
+// ball; ranges are divided by the count of bones of that kind so the limb's reach stays human. As riggers
+// do for IK, the rest pose is slightly bent (`bend` radians in all, shared by the hinges, about the
+// hinge axis, the positive direction of the hinges) and the hinge limits are relative to it:
+// [-bend_i, max_i - bend_i], i.e. from straight to fully flexed. Returns the effector bone.
+int add_limb(Rig& rig, int parent, const Vec3& root, const Vec3& dir, double len, const Vec3& hinge_axis,
+             double ball_swing, double ball_twist, double hinge_max, int n, const Vec3& end_dir, double end_len,
+             double bend) {
+  const int moving = n >= 3 ? n - 1 : n;
+  int hinges = 0, balls = 0;
+  for (int k = 1; k < moving; ++k) (k % 2 ? hinges : balls)++;
+  const double bend_i = bend / std::max(1, hinges), max_i = hinge_max / std::max(1, hinges);
+  Vec3 d = Eigen::AngleAxisd(-0.5 * bend, hinge_axis) * dir;
+  int b = parent;
+  Vec3 head = root;
+  for (int k = 0; k < moving; ++k) {
+    pinvik::JointSettings js;
+    if (k == 0) {
+      js = ball(ball_swing, ball_twist);
+    } else if (k % 2) {
+      js = hinge(-bend_i, max_i - bend_i);
+      d = Eigen::AngleAxisd(bend_i, hinge_axis) * d;
+    } else {
+      js = ball(0.6 * ball_swing / balls, 0.6 * ball_twist / balls);
+    }
+    const Vec3 tail = head + d * (len / moving);
+    b = rig.add(b, head, tail, hinge_axis, js);
+    head = tail;
+  }
+  if (n >= 3) b = rig.add(b, head, head + end_dir * end_len, hinge_axis, locked());
+  return b;
+}
+
+// Blender axes: Z up, -Y forward, +X the character's left.
+Rig make_humanoid(int spine_n, int neck_n, int limb_n, double bend = 0.15) {
+  Rig rig;
+  const int pelvis = rig.add(-1, Vec3(0, 0, 1.0), Vec3(0, 0, 1.1), Vec3::UnitX(), locked());
+  int b = pelvis;
+  const double spine_bottom = 1.1, spine_top = 1.55;
+  for (int k = 0; k < spine_n; ++k) {
+    const double z0 = spine_bottom + (spine_top - spine_bottom) * k / spine_n;
+    const double z1 = spine_bottom + (spine_top - spine_bottom) * (k + 1) / spine_n;
+    b = rig.add(b, Vec3(0, 0, z0), Vec3(0, 0, z1), Vec3::UnitX(), ball(1.2 / spine_n, 0.9 / spine_n));
+  }
+  const int chest = b;
+  for (int k = 0; k < neck_n; ++k) {
+    const double z0 = spine_top + 0.1 * k / neck_n, z1 = spine_top + 0.1 * (k + 1) / neck_n;
+    b = rig.add(b, Vec3(0, 0, z0), Vec3(0, 0, z1), Vec3::UnitX(), ball(0.5 / neck_n, 0.7 / neck_n));
+  }
+  pinvik::JointSettings head_js = ball(0.4, 0.0);
+  head_js.lock = {{false, true, false}};
+  head_js.use_limit = {{true, false, true}};
+  const int head = rig.add(b, Vec3(0, 0, spine_top + 0.1), Vec3(0, 0, spine_top + 0.32), Vec3::UnitX(), head_js);
+
+  int hands[2], feet[2];
+  for (int side = 0; side < 2; ++side) {
+    const double s = side == 0 ? 1.0 : -1.0;  // left = +X
+    // Elbow axis: world -Z on the left, +Z on the right, so positive bends bring the hand forward (-Y).
+    hands[side] = add_limb(rig, chest, Vec3(0.18 * s, 0, 1.5), Vec3(s, 0, 0), 0.54, Vec3(0, 0, -s), 1.3, 1.0, 2.4,
+                           limb_n, Vec3(s, 0, 0), 0.08, bend);
+    // Knee axis: world +X, positive bends the shin backwards (+Y).
+    feet[side] = add_limb(rig, pelvis, Vec3(0.1 * s, 0, 1.0), Vec3(0, 0, -1), 0.88, Vec3::UnitX(), 1.0, 0.6, 2.4,
+                          limb_n, Vec3(0, -1, 0), 0.15, bend);
+  }
+  auto target = [&](int bone, int chain, const char* name) {
+    pinvik::Target t;
+    t.bone = bone;
+    t.chain = chain;
+    rig.targets.push_back(t);
+    rig.target_names.push_back(name);
+  };
+  target(hands[0], 0, "hand.L");  // to the root: hand, arm, spine (pelvis is locked)
+  target(hands[1], 0, "hand.R");
+  target(head, 0, "head");
+  target(feet[0], limb_n, "foot.L");  // to the limb root (thigh)
+  target(feet[1], limb_n, "foot.R");
+  return rig;
+}
+
+pinvik::Skeleton make_skeleton(const Rig& rig) {
+  pinvik::Skeleton s(rig.parents, rig.rest, rig.lengths);
+  for (int i = 0; i < rig.bones(); ++i) s.set_ik(i, rig.ik[i]);
+  return s;
+}
+
+// --- goal path ---------------------------------------------------------------------------------------------
+// Every unlocked axis follows c + a sin(2 pi f t / F + phi), inside its limits (a <= 45% of the range);
+// goals = FK of that pose, so every frame is reachable by every subset of the targets.
+std::vector<Vec3> goal_path(const Rig& rig, const pinvik::Skeleton& skel, int frames, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  struct Wave {
+    double c, a, f, phi;
+  };
+  std::vector<std::array<Wave, 3>> waves(rig.bones());
+  for (int b = 0; b < rig.bones(); ++b)
+    for (int ax = 0; ax < 3; ++ax) {
+      const pinvik::JointSettings& js = rig.ik[b];
+      Wave w{0, 0, 0, 0};
+      if (!js.lock[ax]) {
+        const double lo = js.use_limit[ax] ? js.min[ax] : -1.0, hi = js.use_limit[ax] ? js.max[ax] : 1.0;
+        w.c = 0.5 * (lo + hi);
+        w.a = (0.2 + 0.25 * u01(rng)) * (hi - lo);
+        w.f = 0.5 + 1.0 * u01(rng);  // cycles per clip
+        w.phi = 2 * M_PI * u01(rng);
+      }
+      waves[b][ax] = w;
+    }
+  const int k = static_cast<int>(rig.targets.size());
+  std::vector<Vec3> goals(static_cast<size_t>(frames) * k);
+  Mat4List basis(rig.bones(), Mat4::Identity()), pose;
+  for (int f = 0; f < frames; ++f) {
+    for (int b = 0; b < rig.bones(); ++b) {
+      Vec3 a;
+      for (int ax = 0; ax < 3; ++ax) {
+        const Wave& w = waves[b][ax];
+        a[ax] = w.c + w.a * std::sin(2 * M_PI * w.f * f / frames + w.phi);
+      }
+      basis[b] = Mat4::Identity();
+      basis[b].topLeftCorner<3, 3>() = pinvik::swing_twist_quat(a).toRotationMatrix();
+    }
+    pinvik::forward_kinematics(skel, basis, pose);
+    for (int t = 0; t < k; ++t) {
+      const Mat4& P = pose[rig.targets[t].bone];
+      goals[static_cast<size_t>(f) * k + t] = P.block<3, 1>(0, 3) + P.block<3, 1>(0, 1) * skel.length(rig.targets[t].bone);
+    }
+  }
+  return goals;
+}
+
+// --- measurement ---------------------------------------------------------------------------------------------
+struct Measure {
+  int bones = 0, dofs = 0, rows = 0, runs = 0;
+  double us_frame = 0, mean_iter = 0, converged = 0, max_res = 0, mean_res = 0;
+};
+
+int count_dofs(const Rig& rig, int k) {
+  // DOFs of the bones in the first k targets' chains.
+  std::vector<char> moving(rig.bones(), 0);
+  for (int t = 0; t < k; ++t) {
+    const pinvik::Target& tg = rig.targets[t];
+    int b = tg.bone, c = 0;
+    while (b >= 0 && (tg.chain == 0 || c < tg.chain)) moving[b] = 1, b = rig.parents[b], ++c;
+  }
+  int d = 0;
+  for (int b = 0; b < rig.bones(); ++b)
+    if (moving[b])
+      for (int ax = 0; ax < 3; ++ax) d += !rig.ik[b].lock[ax];
+  return d;
+}
+
+Measure measure(const Rig& rig, const pinvik::Skeleton& skel, const std::vector<Vec3>& all_goals, int k,
+                int frames, pinvik::Method method, int max_runs) {
+  const int k_all = static_cast<int>(rig.targets.size());
+  std::vector<pinvik::Target> targets(rig.targets.begin(), rig.targets.begin() + k);
+  std::vector<Vec3> goals(static_cast<size_t>(frames) * k);
+  for (int f = 0; f < frames; ++f)
+    for (int t = 0; t < k; ++t) goals[static_cast<size_t>(f) * k + t] = all_goals[static_cast<size_t>(f) * k_all + t];
+  const Mat4List rest_basis(rig.bones(), Mat4::Identity());
+  pinvik::Options opt;
+  opt.method = method;
+
+  std::vector<double> times;
+  pinvik::SequenceResult s;
+  double spent = 0;
+  for (int r = 0; r < max_runs; ++r) {
+    const auto t0 = Clock::now();
+    s = pinvik::solve_sequence(skel, rest_basis, targets, goals, {}, opt);
+    const double dt = std::chrono::duration<double>(Clock::now() - t0).count();
+    times.push_back(dt);
+    spent += dt;
+    if (r >= 1 && spent > 1.5) break;  // keep the whole benchmark around a minute
+  }
+  std::sort(times.begin(), times.end());
+  Measure m;
+  m.bones = rig.bones();
+  m.dofs = count_dofs(rig, k);
+  m.rows = 3 * k;
+  m.runs = static_cast<int>(times.size());
+  m.us_frame = times[times.size() / 2] * 1e6 / frames;
+  double it = 0, conv = 0, sum_res = 0;
+  for (int f = 0; f < frames; ++f) it += s.iterations[f], conv += s.converged[f];
+  for (double r : s.residuals) m.max_res = std::max(m.max_res, r), sum_res += r;
+  m.mean_iter = it / frames;
+  m.converged = conv / frames;
+  m.mean_res = sum_res / s.residuals.size();
+  return m;
+}
+
+void header(const char* first) {
+  std::printf("%-8s %6s %5s %5s %5s %10s %9s %9s %7s %10s %10s %5s\n", first, "method", "bones", "dofs", "rows",
+              "us/frame", "mean_it", "us/iter", "conv%", "max_res_m", "mean_res_m", "runs");
+}
+void row(const std::string& first, const char* method, const Measure& m) {
+  std::printf("%-8s %6s %5d %5d %5d %10.1f %9.2f %9.2f %7.2f %10.2e %10.2e %5d\n", first.c_str(), method, m.bones,
+              m.dofs, m.rows, m.us_frame, m.mean_iter, m.mean_iter > 0 ? m.us_frame / m.mean_iter : 0.0,
+              100 * m.converged, m.max_res, m.mean_res, m.runs);
+  std::fflush(stdout);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc > 1 && (std::string(argv[1]) == "-h" || std::string(argv[1]) == "--help")) {
+    std::printf("usage: %s [frames=240] [max_runs=5]\n", argv[0]);
+    return 0;
+  }
+  const int frames = argc > 1 ? std::atoi(argv[1]) : 240;
+  const int max_runs = argc > 2 ? std::atoi(argv[2]) : 5;
+  if (frames <= 0 || max_runs <= 0) {
+    std::fprintf(stderr, "bench_humanoid_sequence: frames and max_runs must be > 0\n");
+    return 1;
+  }
+  const auto t_start = Clock::now();
+  const std::uint64_t seed = 7;
+
+  const Rig base = make_humanoid(3, 1, 3);
+  const pinvik::Skeleton base_skel = make_skeleton(base);
+  const std::vector<Vec3> base_goals = goal_path(base, base_skel, frames, seed);
+
+  std::printf("Humanoid sequence: solve_sequence from the rest pose, %d frames, each frame warm-started from the\n"
+              "previous one. Goals = FK of a smooth random pose (every unlocked axis a sine inside its limits), so\n"
+              "all are reachable. Position targets only (tails of hand.L, hand.R, head, foot.L, foot.R; hands and\n"
+              "head chain to the root through the spine, feet to the thigh); pelvis and hands/feet locked, spine/\n"
+              "neck/shoulders/hips ball joints, elbows/knees hinges on X, head swing only. Options: defaults\n"
+              "(tolerance 1e-5, max_iterations 100, damping 0.03) but method. us/frame = median over runs of\n"
+              "solve_sequence wall time / frames; mean_it, conv%% and residuals from the last run; us/iter =\n"
+              "us/frame / mean_it.\n\n",
+              frames);
+
+  std::printf("Base humanoid (spine 3, neck 1, limbs of 3 bones), 5 targets:\n");
+  header("rig");
+  for (const char* meth : {"pinv", "dls", "lm"})
+    row("base", meth, measure(base, base_skel, base_goals, 5, frames, pinvik::parse_method(meth), max_runs));
+
+  {
+    // The same rig with straight rest limbs: every elbow/knee hinge then rests exactly on its lower limit.
+    const Rig straight = make_humanoid(3, 1, 3, 0.0);
+    const pinvik::Skeleton straight_skel = make_skeleton(straight);
+    const std::vector<Vec3> straight_goals = goal_path(straight, straight_skel, frames, seed);
+    for (const char* meth : {"dls", "lm"})
+      row("straight", meth,
+          measure(straight, straight_skel, straight_goals, 5, frames, pinvik::parse_method(meth), max_runs));
+    std::printf("(straight = the base rig with straight rest limbs, elbows and knees resting ON their hinge limit\n"
+                " [0, 2.4]; base = rest bent by 0.15 rad, limits [-0.15, 2.25] relative to rest.)\n");
+  }
+
+  std::printf("\nTime versus bones (5 targets; the spine, neck and limbs are subdivided):\n");
+  header("spine/neck/limb");
+  struct Size {
+    int spine, neck, limb;
+  };
+  const Size sizes[] = {{1, 0, 2}, {3, 1, 3}, {6, 2, 7}, {12, 3, 16}};
+  for (const char* meth : {"dls", "lm"}) {
+    for (const Size& z : sizes) {
+      const Rig rig = make_humanoid(z.spine, z.neck, z.limb);
+      const pinvik::Skeleton skel = make_skeleton(rig);
+      const std::vector<Vec3> goals = goal_path(rig, skel, frames, seed);
+      const std::string tag = std::to_string(z.spine) + "/" + std::to_string(z.neck) + "/" + std::to_string(z.limb);
+      row(tag, meth, measure(rig, skel, goals, 5, frames, pinvik::parse_method(meth), max_runs));
+    }
+  }
+
+  std::printf("\nTime versus targets (base humanoid; the first k of hand.L, hand.R, head, foot.L, foot.R):\n");
+  header("targets");
+  for (const char* meth : {"dls", "lm"})
+    for (int k = 1; k <= 5; ++k)
+      row(std::to_string(k), meth, measure(base, base_skel, base_goals, k, frames, pinvik::parse_method(meth), max_runs));
+
+  std::printf("\ntotal benchmark time %.1f s\n", std::chrono::duration<double>(Clock::now() - t_start).count());
+  return 0;
+}
