@@ -14,7 +14,6 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <functional>
 #include <random>
 #include <string>
 #include <vector>
@@ -198,6 +197,13 @@ struct Pose {
   Mat3 R;
 };
 
+KDL::Frame to_kdl(const Pose& pose) {
+  Mat4 T = Mat4::Identity();
+  T.topLeftCorner<3, 3>() = pose.R;
+  T.block<3, 1>(0, 3) = pose.p;
+  return to_kdl(T);
+}
+
 Pose kdl_fk(KDL::ChainFkSolverPos_recursive& fk, const double* q) {
   KDL::JntArray jq(kJoints);
   for (int i = 0; i < kJoints; ++i) jq(i) = q[i];
@@ -233,7 +239,7 @@ struct Row {
   bool has_iter = true;
   std::vector<double> us;
   // failure analysis (pinvik rows without restarts): stalled before max_iterations vs ran out
-  int stalled = 0, ran_out = 0;
+  int stalled = 0, ran_out = 0, at_pi = 0;
   std::vector<double> fail_pos;
 };
 
@@ -244,7 +250,7 @@ double percentile(std::vector<double> v, double q) {
   return v[std::min(v.size() - 1, k == 0 ? 0 : k - 1)];
 }
 
-// Checks a returned joint vector against the goal with the KDL-independent FK of `fk_pose`.
+// Scores one solve: `q` are the returned joint values (limits), `got` the tip pose they give (tolerances).
 void score(Row& row, const Model& m, const double* q, const Pose& got, const Pose& goal, bool reported) {
   bool inside = true;
   for (int i = 0; i < kJoints; ++i)
@@ -289,6 +295,7 @@ int main(int argc, char** argv) {
   const int kdl_n = std::min(N, argc > 3 ? std::atoi(argv[3]) : N);
   if (N <= 0 || max_iter <= 0 || kdl_n <= 0) die("N, max_iterations and kdl_N must be > 0");
 
+  const auto t_start = Clock::now();
   Model m;
   bool clamped = false;
   for (int i = 0; i < kJoints; ++i) {
@@ -365,44 +372,51 @@ int main(int argc, char** argv) {
   std::printf("  reported%% = the solver's own success flag (pinvik converged / KDL return >= 0).\n\n");
   print_header();
 
-  std::vector<Row> pinvik_rows;
   // --- pinvik -----------------------------------------------------------------------------------------------
-  const char* methods[] = {"pinv", "dls", "lm"};
-  for (int restarts : {0, 20}) {
-    for (const char* meth : methods) {
-      pinvik::Options opt;
-      opt.method = pinvik::parse_method(meth);
-      opt.tolerance = kPosTol;
-      opt.rotation_tolerance = kRotTol;
-      opt.max_iterations = max_iter;
-      opt.restarts = restarts;
-      opt.seed = 12345;
-      Row row;
-      row.name = std::string("pinvik ") + meth + (restarts ? " restarts=20" : "");
-      row.n = N;
-      row.us.reserve(N);
-      std::vector<pinvik::Target> targets(1);
-      targets[0].bone = m.tip_bone;
-      targets[0].use_rotation = true;
-      for (int s = 0; s < N; ++s) {
-        targets[0].position = goals[s].p;
-        targets[0].rotation = goals[s].R * m.rot_offset;
-        const auto t0 = Clock::now();
-        const pinvik::Result r = pinvik::solve(skel, seed_basis, targets, opt);
-        const auto t1 = Clock::now();
-        row.us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
-        row.iter_sum += r.iterations;
-        double q[kJoints];
-        for (int i = 0; i < kJoints; ++i) q[i] = pinvik::swing_twist_angles(pinvik::split_basis(r.basis[i]).rotation).x();
-        const Pose got = pinvik_fk(m, r.basis);
-        const int before = row.solved;
-        score(row, m, q, got, {goals[s].p, goals[s].R * m.rot_offset}, r.converged);
-        if (row.solved == before) (r.iterations >= max_iter ? row.ran_out : row.stalled)++;
+  auto run_pinvik = [&](const Model& mm, const char* meth, int restarts, const std::string& name) {
+    pinvik::Options opt;
+    opt.method = pinvik::parse_method(meth);
+    opt.tolerance = kPosTol;
+    opt.rotation_tolerance = kRotTol;
+    opt.max_iterations = max_iter;
+    opt.restarts = restarts;
+    opt.seed = 12345;
+    Row row;
+    row.name = name;
+    row.n = N;
+    row.us.reserve(N);
+    std::vector<pinvik::Target> targets(1);
+    targets[0].bone = mm.tip_bone;
+    targets[0].use_rotation = true;
+    for (int s = 0; s < N; ++s) {
+      targets[0].position = goals[s].p;
+      targets[0].rotation = goals[s].R * mm.rot_offset;
+      const auto t0 = Clock::now();
+      const pinvik::Result r = pinvik::solve(*mm.skel, seed_basis, targets, opt);
+      const auto t1 = Clock::now();
+      row.us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
+      row.iter_sum += r.iterations;
+      double q[kJoints];
+      for (int i = 0; i < kJoints; ++i) q[i] = pinvik::swing_twist_angles(pinvik::split_basis(r.basis[i]).rotation).x();
+      const Pose got = pinvik_fk(mm, r.basis);
+      const int before = row.solved;
+      score(row, mm, q, got, {goals[s].p, goals[s].R * mm.rot_offset}, r.converged);
+      if (row.solved == before) {
+        (r.iterations >= max_iter ? row.ran_out : row.stalled)++;
+        bool cap = false;
+        for (int i = 0; i < kJoints; ++i)
+          cap |= (mm.hi[i] >= M_PI && q[i] > M_PI - 1e-6) || (mm.lo[i] <= -M_PI && q[i] < -M_PI + 1e-6);
+        row.at_pi += cap;
       }
-      print_row(row);
-      pinvik_rows.push_back(row);
     }
-  }
+    print_row(row);
+    return row;
+  };
+  std::vector<Row> pinvik_rows;
+  const char* methods[] = {"pinv", "dls", "lm"};
+  for (int restarts : {0, 20})
+    for (const char* meth : methods)
+      pinvik_rows.push_back(run_pinvik(m, meth, restarts, std::string("pinvik ") + meth + (restarts ? " restarts=20" : "")));
 
   // --- KDL -------------------------------------------------------------------------------------------------
   {
@@ -414,12 +428,7 @@ int main(int argc, char** argv) {
     row.n = kdl_n;
     KDL::JntArray out(kJoints);
     for (int s = 0; s < kdl_n; ++s) {
-      const KDL::Frame goal = to_kdl([&] {
-        Mat4 T = Mat4::Identity();
-        T.topLeftCorner<3, 3>() = goals[s].R;
-        T.block<3, 1>(0, 3) = goals[s].p;
-        return T;
-      }());
+      const KDL::Frame goal = to_kdl(goals[s]);
       const long c0 = vel.calls;
       const auto t0 = Clock::now();
       const int rc = nrjl.CartToJnt(seed, goal, out);
@@ -440,10 +449,7 @@ int main(int argc, char** argv) {
     row.n = kdl_n;
     KDL::JntArray out(kJoints);
     for (int s = 0; s < kdl_n; ++s) {
-      Mat4 T = Mat4::Identity();
-      T.topLeftCorner<3, 3>() = goals[s].R;
-      T.block<3, 1>(0, 3) = goals[s].p;
-      const KDL::Frame goal = to_kdl(T);
+      const KDL::Frame goal = to_kdl(goals[s]);
       const auto t0 = Clock::now();
       const int rc = lma.CartToJnt(seed, goal, out);
       const auto t1 = Clock::now();
@@ -466,14 +472,36 @@ int main(int argc, char** argv) {
               "solved). mean_iter: pinvik = Result.iterations (summed over restarts), NR_JL = velocity-IK steps,\n"
               "LMA = lastNrOfIter. lim_fail / tol_fail can overlap.\n");
 
-  std::printf("\npinvik failures without restarts (solver stopped before max_iterations = stalled at a local\n"
-              "minimum / limit; ran_out = hit max_iterations); position error of the failures:\n");
-  std::printf("%-28s %8s %8s %8s %12s %12s\n", "solver", "failed", "stalled", "ran_out", "median_dp_m", "max_dp_m");
-  for (const Row& r : pinvik_rows) {
-    if (r.name.find("restarts") != std::string::npos) continue;
+  std::printf("\npinvik failures without restarts (stalled = the solver stopped before max_iterations: a local\n"
+              "minimum, usually against a limit; ran_out = hit max_iterations; at_pi = a joint whose limit is pi\n"
+              "ended within 1e-6 of pi); position error of the failures:\n");
+  std::printf("%-28s %8s %8s %8s %8s %12s %12s\n", "solver", "failed", "stalled", "ran_out", "at_pi", "median_dp_m",
+              "max_dp_m");
+  auto print_failures = [&](const Row& r) {
     const double med = percentile(r.fail_pos, 0.5);
     const double mx = r.fail_pos.empty() ? 0 : *std::max_element(r.fail_pos.begin(), r.fail_pos.end());
-    std::printf("%-28s %8d %8d %8d %12.3e %12.3e\n", r.name.c_str(), r.n - r.solved, r.stalled, r.ran_out, med, mx);
-  }
+    std::printf("%-28s %8d %8d %8d %8d %12.3e %12.3e\n", r.name.c_str(), r.n - r.solved, r.stalled, r.ran_out, r.at_pi,
+                med, mx);
+  };
+  for (const Row& r : pinvik_rows)
+    if (r.name.find("restarts") == std::string::npos) print_failures(r);
+
+  // Diagnostic: the same goals with joint 6's upper limit just below pi. Problem::project caps a limited
+  // swing at pi - 1e-9 while the DOF's bound stays pi, so a joint pushed to its pi limit sits 1e-9 inside
+  // it, the active set never holds it, and the step it keeps asking for stalls the line search.
+  std::printf("\nDiagnostic [pinvik only, same goals and seed]: joint 6 upper limit pi - 1e-4 instead of pi.\n");
+  print_header();
+  Model m2 = m;
+  m2.hi[5] = M_PI - 1e-4;
+  pinvik::Skeleton skel2 = build_skeleton(G, tip, m2);
+  m2.skel = &skel2;
+  std::vector<Row> diag_rows;
+  for (const char* meth : methods)
+    diag_rows.push_back(run_pinvik(m2, meth, 0, std::string("pinvik ") + meth + " [q6 <= pi-1e-4]"));
+  std::printf("%-28s %8s %8s %8s %8s %12s %12s\n", "solver", "failed", "stalled", "ran_out", "at_pi", "median_dp_m",
+              "max_dp_m");
+  for (const Row& r : diag_rows) print_failures(r);
+
+  std::printf("\ntotal benchmark time %.1f s\n", std::chrono::duration<double>(Clock::now() - t_start).count());
   return 0;
 }

@@ -3,7 +3,7 @@
 // smooth, reachable goal path (FK of a smoothly varying random pose), warm-started frame to frame.
 // Then how the time per frame grows with the number of bones and with the number of targets.
 //
-// usage: bench_humanoid_sequence [frames=240] [max_runs=5]
+// usage: bench_humanoid_sequence [frames=480] [max_runs=7]
 #include <algorithm>
 #include <array>
 #include <chrono>
@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <random>
+#include <utility>
 #include <string>
 #include <vector>
 
@@ -78,13 +79,14 @@ pinvik::JointSettings hinge(double lo, double hi) {
   return s;
 }
 
-// A limb of n >= 2 bones from `root` along `dir` (unit), total length `len` (+ a locked end bone of
-// length `end_len` along `end_dir` when n >= 3). Bone 0 is a ball joint; the others alternate hinge and
-// ball; ranges are divided by the count of bones of that kind so the limb's reach stays human. As riggers
-// do for IK, the rest pose is slightly bent (`bend` radians in all, shared by the hinges, about the
-// hinge axis, the positive direction of the hinges) and the hinge limits are relative to it:
-// [-bend_i, max_i - bend_i], i.e. from straight to fully flexed. Returns the effector bone.
-int add_limb(Rig& rig, int parent, const Vec3& root, const Vec3& dir, double len, const Vec3& hinge_axis,
+// A limb of n >= 2 bones from `root` along `dir` (unit), total length `len`; when n >= 3 the last bone
+// is a locked end bone (hand, foot) of length `end_len` along `end_dir`. Bone 0 is a ball joint; the
+// others alternate hinge and ball; ranges are divided by the count of bones of that kind so the limb's
+// reach stays human. As riggers do for IK, the rest pose is slightly bent (`bend` radians in all, shared
+// by the hinges, about the hinge axis, the positive direction of the hinges) and the hinge limits are
+// relative to it: [-bend_i, max_i - bend_i], i.e. from straight to fully flexed.
+// Returns {last moving bone (wrist / ankle at its tail), last bone (end bone, or the same)}.
+std::pair<int, int> add_limb(Rig& rig, int parent, const Vec3& root, const Vec3& dir, double len, const Vec3& hinge_axis,
              double ball_swing, double ball_twist, double hinge_max, int n, const Vec3& end_dir, double end_len,
              double bend) {
   const int moving = n >= 3 ? n - 1 : n;
@@ -108,12 +110,15 @@ int add_limb(Rig& rig, int parent, const Vec3& root, const Vec3& dir, double len
     b = rig.add(b, head, tail, hinge_axis, js);
     head = tail;
   }
+  const int last_moving = b;
   if (n >= 3) b = rig.add(b, head, head + end_dir * end_len, hinge_axis, locked());
-  return b;
+  return {last_moving, b};
 }
 
 // Blender axes: Z up, -Y forward, +X the character's left.
-Rig make_humanoid(int spine_n, int neck_n, int limb_n, double bend = 0.15) {
+// Targets: hands and feet at the wrist / ankle (the tail of the limb's last moving bone, as IK rigs put
+// them), or with toe_targets the feet at the tip of the locked foot bone, which is then in the chain.
+Rig make_humanoid(int spine_n, int neck_n, int limb_n, double bend = 0.15, bool toe_targets = false) {
   Rig rig;
   const int pelvis = rig.add(-1, Vec3(0, 0, 1.0), Vec3(0, 0, 1.1), Vec3::UnitX(), locked());
   int b = pelvis;
@@ -133,7 +138,7 @@ Rig make_humanoid(int spine_n, int neck_n, int limb_n, double bend = 0.15) {
   head_js.use_limit = {{true, false, true}};
   const int head = rig.add(b, Vec3(0, 0, spine_top + 0.1), Vec3(0, 0, spine_top + 0.32), Vec3::UnitX(), head_js);
 
-  int hands[2], feet[2];
+  std::pair<int, int> hands[2], feet[2];
   for (int side = 0; side < 2; ++side) {
     const double s = side == 0 ? 1.0 : -1.0;  // left = +X
     // Elbow axis: world -Z on the left, +Z on the right, so positive bends bring the hand forward (-Y).
@@ -150,11 +155,13 @@ Rig make_humanoid(int spine_n, int neck_n, int limb_n, double bend = 0.15) {
     rig.targets.push_back(t);
     rig.target_names.push_back(name);
   };
-  target(hands[0], 0, "hand.L");  // to the root: hand, arm, spine (pelvis is locked)
-  target(hands[1], 0, "hand.R");
+  const int leg_moving = limb_n >= 3 ? limb_n - 1 : limb_n;
+  target(hands[0].first, 0, "hand.L");  // to the root: arm, spine (pelvis is locked)
+  target(hands[1].first, 0, "hand.R");
   target(head, 0, "head");
-  target(feet[0], limb_n, "foot.L");  // to the limb root (thigh)
-  target(feet[1], limb_n, "foot.R");
+  for (int side = 0; side < 2; ++side)  // to the limb root (thigh)
+    target(toe_targets ? feet[side].second : feet[side].first, toe_targets ? limb_n : leg_moving,
+           side == 0 ? "foot.L" : "foot.R");
   return rig;
 }
 
@@ -167,7 +174,10 @@ pinvik::Skeleton make_skeleton(const Rig& rig) {
 // --- goal path ---------------------------------------------------------------------------------------------
 // Every unlocked axis follows c + a sin(2 pi f t / F + phi), inside its limits (a <= 45% of the range);
 // goals = FK of that pose, so every frame is reachable by every subset of the targets.
-std::vector<Vec3> goal_path(const Rig& rig, const pinvik::Skeleton& skel, int frames, std::uint64_t seed) {
+// With ramp > 0 the pose is blended in from the rest pose over the first `ramp` frames (smoothstep), so
+// the path starts where solve_sequence starts; ramp = 0 jumps straight into the motion at frame 0.
+std::vector<Vec3> goal_path(const Rig& rig, const pinvik::Skeleton& skel, int frames, std::uint64_t seed,
+                            int ramp) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> u01(0.0, 1.0);
   struct Wave {
@@ -191,11 +201,13 @@ std::vector<Vec3> goal_path(const Rig& rig, const pinvik::Skeleton& skel, int fr
   std::vector<Vec3> goals(static_cast<size_t>(frames) * k);
   Mat4List basis(rig.bones(), Mat4::Identity()), pose;
   for (int f = 0; f < frames; ++f) {
+    const double u = ramp > 0 ? std::min(1.0, static_cast<double>(f) / ramp) : 1.0;
+    const double blend = u * u * (3 - 2 * u);
     for (int b = 0; b < rig.bones(); ++b) {
       Vec3 a;
       for (int ax = 0; ax < 3; ++ax) {
         const Wave& w = waves[b][ax];
-        a[ax] = w.c + w.a * std::sin(2 * M_PI * w.f * f / frames + w.phi);
+        a[ax] = blend * (w.c + w.a * std::sin(2 * M_PI * w.f * f / frames + w.phi));
       }
       basis[b] = Mat4::Identity();
       basis[b].topLeftCorner<3, 3>() = pinvik::swing_twist_quat(a).toRotationMatrix();
@@ -212,7 +224,7 @@ std::vector<Vec3> goal_path(const Rig& rig, const pinvik::Skeleton& skel, int fr
 // --- measurement ---------------------------------------------------------------------------------------------
 struct Measure {
   int bones = 0, dofs = 0, rows = 0, runs = 0;
-  double us_frame = 0, mean_iter = 0, converged = 0, max_res = 0, mean_res = 0;
+  double us_frame = 0, us_best = 0, mean_iter = 0, converged = 0, max_res = 0, mean_res = 0;
 };
 
 int count_dofs(const Rig& rig, int k) {
@@ -250,7 +262,7 @@ Measure measure(const Rig& rig, const pinvik::Skeleton& skel, const std::vector<
     const double dt = std::chrono::duration<double>(Clock::now() - t0).count();
     times.push_back(dt);
     spent += dt;
-    if (r >= 1 && spent > 1.5) break;  // keep the whole benchmark around a minute
+    if (r >= 2 && spent > 2.0) break;  // keep the whole benchmark around a minute
   }
   std::sort(times.begin(), times.end());
   Measure m;
@@ -259,6 +271,7 @@ Measure measure(const Rig& rig, const pinvik::Skeleton& skel, const std::vector<
   m.rows = 3 * k;
   m.runs = static_cast<int>(times.size());
   m.us_frame = times[times.size() / 2] * 1e6 / frames;
+  m.us_best = times.front() * 1e6 / frames;
   double it = 0, conv = 0, sum_res = 0;
   for (int f = 0; f < frames; ++f) it += s.iterations[f], conv += s.converged[f];
   for (double r : s.residuals) m.max_res = std::max(m.max_res, r), sum_res += r;
@@ -269,13 +282,13 @@ Measure measure(const Rig& rig, const pinvik::Skeleton& skel, const std::vector<
 }
 
 void header(const char* first) {
-  std::printf("%-8s %6s %5s %5s %5s %10s %9s %9s %7s %10s %10s %5s\n", first, "method", "bones", "dofs", "rows",
-              "us/frame", "mean_it", "us/iter", "conv%", "max_res_m", "mean_res_m", "runs");
+  std::printf("%-15s %6s %5s %5s %4s %9s %9s %8s %8s %7s %10s %10s %4s\n", first, "method", "bones", "dofs", "rows",
+              "us/frame", "best_us", "mean_it", "us/iter", "conv%", "max_res_m", "mean_res_m", "runs");
 }
 void row(const std::string& first, const char* method, const Measure& m) {
-  std::printf("%-8s %6s %5d %5d %5d %10.1f %9.2f %9.2f %7.2f %10.2e %10.2e %5d\n", first.c_str(), method, m.bones,
-              m.dofs, m.rows, m.us_frame, m.mean_iter, m.mean_iter > 0 ? m.us_frame / m.mean_iter : 0.0,
-              100 * m.converged, m.max_res, m.mean_res, m.runs);
+  std::printf("%-15s %6s %5d %5d %4d %9.1f %9.1f %8.2f %8.2f %7.2f %10.2e %10.2e %4d\n", first.c_str(), method,
+              m.bones, m.dofs, m.rows, m.us_frame, m.us_best, m.mean_iter,
+              m.mean_iter > 0 ? m.us_frame / m.mean_iter : 0.0, 100 * m.converged, m.max_res, m.mean_res, m.runs);
   std::fflush(stdout);
 }
 
@@ -283,31 +296,33 @@ void row(const std::string& first, const char* method, const Measure& m) {
 
 int main(int argc, char** argv) {
   if (argc > 1 && (std::string(argv[1]) == "-h" || std::string(argv[1]) == "--help")) {
-    std::printf("usage: %s [frames=240] [max_runs=5]\n", argv[0]);
+    std::printf("usage: %s [frames=480] [max_runs=7]\n", argv[0]);
     return 0;
   }
-  const int frames = argc > 1 ? std::atoi(argv[1]) : 240;
-  const int max_runs = argc > 2 ? std::atoi(argv[2]) : 5;
+  const int frames = argc > 1 ? std::atoi(argv[1]) : 480;
+  const int max_runs = argc > 2 ? std::atoi(argv[2]) : 7;
   if (frames <= 0 || max_runs <= 0) {
     std::fprintf(stderr, "bench_humanoid_sequence: frames and max_runs must be > 0\n");
     return 1;
   }
   const auto t_start = Clock::now();
   const std::uint64_t seed = 7;
+  const int ramp = std::max(1, frames / 6);
 
   const Rig base = make_humanoid(3, 1, 3);
   const pinvik::Skeleton base_skel = make_skeleton(base);
-  const std::vector<Vec3> base_goals = goal_path(base, base_skel, frames, seed);
+  const std::vector<Vec3> base_goals = goal_path(base, base_skel, frames, seed, ramp);
 
   std::printf("Humanoid sequence: solve_sequence from the rest pose, %d frames, each frame warm-started from the\n"
-              "previous one. Goals = FK of a smooth random pose (every unlocked axis a sine inside its limits), so\n"
-              "all are reachable. Position targets only (tails of hand.L, hand.R, head, foot.L, foot.R; hands and\n"
-              "head chain to the root through the spine, feet to the thigh); pelvis and hands/feet locked, spine/\n"
-              "neck/shoulders/hips ball joints, elbows/knees hinges on X, head swing only. Options: defaults\n"
-              "(tolerance 1e-5, max_iterations 100, damping 0.03) but method. us/frame = median over runs of\n"
-              "solve_sequence wall time / frames; mean_it, conv%% and residuals from the last run; us/iter =\n"
-              "us/frame / mean_it.\n\n",
-              frames);
+              "previous one. Goals = FK of a smooth random pose (every unlocked axis a sine inside its limits,\n"
+              "blended in from rest over the first %d frames), so all are reachable. Position targets only:\n"
+              "wrists, head tail, ankles; hands and head chain to the root through the spine, feet to the thigh.\n"
+              "Pelvis and the hand/foot end bones locked (not in any chain); spine, neck, shoulders, hips ball\n"
+              "joints; elbows, knees hinges on X (rest bent 0.15 rad); head swing only. Options: defaults\n"
+              "(tolerance 1e-5, max_iterations 100, damping 0.03, no restarts) but method. us/frame = median over\n"
+              "runs of the solve_sequence wall time / frames, best_us the fastest run; mean_it, conv%% and\n"
+              "residuals from the last run; us/iter = us/frame / mean_it.\n\n",
+              frames, ramp);
 
   std::printf("Base humanoid (spine 3, neck 1, limbs of 3 bones), 5 targets:\n");
   header("rig");
@@ -315,15 +330,24 @@ int main(int argc, char** argv) {
     row("base", meth, measure(base, base_skel, base_goals, 5, frames, pinvik::parse_method(meth), max_runs));
 
   {
-    // The same rig with straight rest limbs: every elbow/knee hinge then rests exactly on its lower limit.
+    // Failure modes: the same motion without the blend-in (frame 0 far from rest), and the rig with
+    // straight rest limbs, whose elbow/knee hinges then rest exactly on their limit.
+    const std::vector<Vec3> jump_goals = goal_path(base, base_skel, frames, seed, 0);
     const Rig straight = make_humanoid(3, 1, 3, 0.0);
     const pinvik::Skeleton straight_skel = make_skeleton(straight);
-    const std::vector<Vec3> straight_goals = goal_path(straight, straight_skel, frames, seed);
-    for (const char* meth : {"dls", "lm"})
-      row("straight", meth,
-          measure(straight, straight_skel, straight_goals, 5, frames, pinvik::parse_method(meth), max_runs));
-    std::printf("(straight = the base rig with straight rest limbs, elbows and knees resting ON their hinge limit\n"
-                " [0, 2.4]; base = rest bent by 0.15 rad, limits [-0.15, 2.25] relative to rest.)\n");
+    const std::vector<Vec3> straight_goals = goal_path(straight, straight_skel, frames, seed, ramp);
+    const Rig toe = make_humanoid(3, 1, 3, 0.15, true);
+    const pinvik::Skeleton toe_skel = make_skeleton(toe);
+    const std::vector<Vec3> toe_goals = goal_path(toe, toe_skel, frames, seed, ramp);
+    for (const char* meth : {"dls", "lm"}) {
+      const pinvik::Method m = pinvik::parse_method(meth);
+      row("jump", meth, measure(base, base_skel, jump_goals, 5, frames, m, max_runs));
+      row("straight", meth, measure(straight, straight_skel, straight_goals, 5, frames, m, max_runs));
+      row("toe", meth, measure(toe, toe_skel, toe_goals, 5, frames, m, max_runs));
+    }
+    std::printf("(jump = base rig, no blend-in: frame 0 asks for the mid-range pose, far from rest; straight =\n"
+                " base motion on a rig with straight rest limbs, elbow/knee hinges resting ON their limit [0, 2.4];\n"
+                " toe = foot targets at the tip of the locked, forward-pointing foot bone instead of the ankle.)\n");
   }
 
   std::printf("\nTime versus bones (5 targets; the spine, neck and limbs are subdivided):\n");
@@ -336,7 +360,7 @@ int main(int argc, char** argv) {
     for (const Size& z : sizes) {
       const Rig rig = make_humanoid(z.spine, z.neck, z.limb);
       const pinvik::Skeleton skel = make_skeleton(rig);
-      const std::vector<Vec3> goals = goal_path(rig, skel, frames, seed);
+      const std::vector<Vec3> goals = goal_path(rig, skel, frames, seed, ramp);
       const std::string tag = std::to_string(z.spine) + "/" + std::to_string(z.neck) + "/" + std::to_string(z.limb);
       row(tag, meth, measure(rig, skel, goals, 5, frames, pinvik::parse_method(meth), max_runs));
     }

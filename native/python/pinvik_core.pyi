@@ -86,7 +86,7 @@ class Options:
         damping: float = 1e-3,
         step: float = 1.0,
         max_halvings: int = 12,
-        max_step: float = 0.5,
+        max_step: float = 1.0,
         rest_weight: float = 0.0,
         preferred: Optional[npt.ArrayLike] = None,
         beta: Optional[npt.ArrayLike] = None,

@@ -124,8 +124,8 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
 
 int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max_iterations) {
   const int d = P.dof_count();
-  VecX w(d), e, g, dx, step, trial;
-  MatX J, Jw, A, C, Cw;
+  VecX w(d), e, dx, step, trial;
+  MatX J, Jw, C, Cw;
   const bool coupled = P.has_coupling();
   P.evaluate(theta);
   double E = P.weighted_error();
@@ -142,15 +142,13 @@ int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max
     for (int j = 0; j < d; ++j) w[j] = P.dofs()[j].weight;
     for (int pass = 0; pass <= d; ++pass) {
       Jw = J * w.asDiagonal();
-      A.noalias() = Jw.transpose() * Jw;
-      g.noalias() = Jw.transpose() * e;
-      if (mu < 0) mu = std::max(opt.damping * opt.damping, 1e-12) * std::max(1.0, A.diagonal().maxCoeff());
-      A.diagonal().array() += mu;
+      // (Jw^T Jw + mu I)^-1 Jw^T e, solved in the smaller of the row and DOF spaces.
+      if (mu < 0) mu = std::max(opt.damping * opt.damping, 1e-12) * std::max(1.0, Jw.colwise().squaredNorm().maxCoeff());
       if (coupled) {
         Cw = C * w.asDiagonal();
-        dx = coupled_step(Cw, e, A.llt().solve(MatX(Jw.transpose())));
+        dx = coupled_step(Cw, e, dls_matrix(Jw, mu));
       } else {
-        dx = A.llt().solve(g);
+        dls_solve(Jw, e, mu, dx);
       }
       if (!dx.allFinite()) dx.setZero(d);
       step = w.cwiseProduct(dx);

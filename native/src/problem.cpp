@@ -123,6 +123,10 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
       if (ik.lock[a]) continue;
       Dof d{b, static_cast<DofKind>(a), -kInf, kInf, 1.0 - ik.stiffness[a], 0.0, rest_angles[a]};
       if (ik.use_limit[a]) d.lower = ik.min[a], d.upper = ik.max[a];
+      if (ik.use_limit[a] && a != 1) {  // swings stop short of pi (project() caps them there)
+        d.lower = std::clamp(d.lower, -kSwingCap, kSwingCap);
+        d.upper = std::clamp(d.upper, -kSwingCap, kSwingCap);
+      }
       d.beta = opt.beta.empty() ? 1.0 / (1.0 - ik.stiffness[a]) : opt.beta[3 * b + a];
       dofs_.push_back(d);
     }
@@ -137,6 +141,9 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
     for (int b = 0; b < n_; ++b)
       if (first_dof_[b] >= 0 && moves_[t * n_ + b] && !member_[t * n_ + b]) has_coupling_ = true;
   pose_.assign(n_, Mat4::Identity());
+  effector_.assign(k, Vec3::Zero());
+  position_error_.assign(k, Vec3::Zero());
+  rotation_error_.assign(k, Vec3::Zero());
   reset(basis);
 }
 
@@ -209,23 +216,16 @@ void Problem::evaluate(const VecX& theta) {
     const int p = skel_.parent(i);
     pose_[i].noalias() = (p < 0 ? skel_.offset(i) : Mat4(pose_[p] * skel_.offset(i))) * work_basis_[i];
   }
-}
-
-Vec3 Problem::effector(int t) const {
-  const Target& tg = targets_[t];
-  const Mat4& M = pose_[tg.bone];
-  Vec3 s = M.block<3, 1>(0, 3);
-  if (tg.use_tail) s += M.block<3, 1>(0, 1) * skel_.length(tg.bone);
-  return s;
-}
-
-Vec3 Problem::position_error(int t) const { return targets_[t].position - effector(t); }
-
-Vec3 Problem::rotation_error(int t) const {
-  const Target& tg = targets_[t];
-  if (!tg.use_rotation) return Vec3::Zero();
-  const Mat3 R = orthonormalize(pose_[tg.bone].topLeftCorner<3, 3>());
-  return so3_log(tg.rotation * R.transpose());
+  for (size_t t = 0; t < targets_.size(); ++t) {
+    const Target& tg = targets_[t];
+    const Mat4& M = pose_[tg.bone];
+    effector_[t] = M.block<3, 1>(0, 3);
+    if (tg.use_tail) effector_[t] += M.block<3, 1>(0, 1) * skel_.length(tg.bone);
+    position_error_[t] = tg.position - effector_[t];
+    rotation_error_[t].setZero();
+    if (tg.use_rotation)
+      rotation_error_[t] = so3_log(tg.rotation * orthonormalize(M.topLeftCorner<3, 3>()).transpose());
+  }
 }
 
 void Problem::residual(VecX& e) const {

@@ -73,6 +73,13 @@ void solve_problem(Problem& P, const Options& opt, Result& r) {
     P.evaluate(theta);
   }
   r.basis = P.basis_for(theta);
+  // Last line of defence for "never NaN": should a step ever go non-finite, return the start.
+  bool finite = theta.allFinite();
+  for (const Mat4& m : r.basis) finite = finite && m.allFinite();
+  if (!finite) {
+    theta = P.initial_theta();
+    r.basis = P.basis_for(theta);
+  }
   P.evaluate(theta);
   P.residuals(r.residuals, r.rotation_residuals);
   r.iterations = iterations;

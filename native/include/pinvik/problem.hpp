@@ -48,9 +48,9 @@ class Problem {
   // FK of the bones the targets need at theta; then the quantities below refer to it.
   void evaluate(const VecX& theta);
   const Mat4List& pose() const { return pose_; }
-  Vec3 effector(int t) const;
-  Vec3 position_error(int t) const;  // goal - effector
-  Vec3 rotation_error(int t) const;  // log(goal * effector^T), zero without a rotation goal
+  const Vec3& effector(int t) const { return effector_[t]; }
+  const Vec3& position_error(int t) const { return position_error_[t]; }  // goal - effector
+  const Vec3& rotation_error(int t) const { return rotation_error_[t]; }  // log(goal * effector^T), or 0
   // Rows: per target 3 position rows scaled by weight / length_scale, then 3 rotation rows scaled by
   // weight * rotation_weight when it has a rotation goal.
   void residual(VecX& e) const;
@@ -93,6 +93,7 @@ class Problem {
   std::vector<Vec3> location_;
   Mat4List work_basis_;
   Mat4List pose_;
+  std::vector<Vec3> effector_, position_error_, rotation_error_;  // of the last evaluate
   VecX theta0_;
 };
 

@@ -21,7 +21,7 @@ struct Options {
   double damping = 1e-3;             // smallest DLS damping (lambda^2 = damping^2 + 0.1 error^2) / LM start
   double step = 1.0;                 // first alpha of every iteration; halved while the error grows
   int max_halvings = 12;
-  double max_step = 0.5;             // largest change of one DOF per iteration (rad; chain lengths for location)
+  double max_step = 1.0;             // largest change of one DOF per iteration (rad; chain lengths for location)
   // Null-space secondary objective H = sum beta_i (theta_i - theta0_i)^2, scaled by rest_weight (0 = off).
   // theta0 comes from `preferred` (a basis per bone; empty = rest pose), beta from `beta`
   // (3 per bone: x, y, z; empty = 1 / (1 - stiffness)).
