@@ -45,6 +45,44 @@ VecX coupled_step(const MatX& Cw, const VecX& e, const MatX& G) {
   return G * y;
 }
 
+// One step at theta: the damped or the plain pseudo-inverse step plus the null-space term, with an
+// active set: DOFs that sit on a bound and would be pushed out leave the system, the rest solve again.
+struct StepInput {
+  const MatX& J;
+  const MatX* C;  // coupling, or null
+  const VecX& e;
+  const VecX& z;  // secondary-objective descent, zero when off
+  double E;
+  bool damped, secondary;
+};
+
+VecX jacobian_step(const Problem& P, const Options& opt, const StepInput& in, const VecX& theta) {
+  const int d = P.dof_count();
+  VecX w(d), dx, step;
+  for (int j = 0; j < d; ++j) w[j] = P.dofs()[j].weight;
+  MatX Jw, Cw;
+  for (int pass = 0; pass <= d; ++pass) {
+    Jw = in.J * w.asDiagonal();
+    const double lambda2 = opt.damping * opt.damping + kErrorDamping * in.E;
+    if (in.C) {
+      Cw = *in.C * w.asDiagonal();
+      dx = coupled_step(Cw, in.e, in.damped ? dls_matrix(Jw, lambda2) : pinv_matrix(Jw));
+    } else if (in.damped) {
+      dls_solve(Jw, in.e, lambda2, dx);
+    } else {
+      pinv_solve(Jw, in.e, dx);
+    }
+    step = w.cwiseProduct(dx);
+    if (in.secondary) step += w.cwiseProduct(null_space_project(in.C ? MatX(Jw + Cw) : Jw, w.cwiseProduct(in.z)));
+    bool changed = false;
+    for (int j = 0; j < d; ++j)
+      if (w[j] != 0 && pushes_out(P.dofs()[j], theta[j], step[j])) w[j] = 0, changed = true;
+    if (!changed) break;
+  }
+  clamp_step(P, opt, step);
+  return step;
+}
+
 }  // namespace
 
 int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iterations) {
@@ -54,8 +92,8 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
   for (const Dof& dof : P.dofs()) beta_max = std::max(beta_max, dof.beta);
   const double gamma = secondary ? opt.rest_weight / std::max(1.0, opt.rest_weight * beta_max) : 0.0;
 
-  VecX w(d), e, dx, step(d), z(d), trial;
-  MatX J, Jw, C, Cw;
+  VecX e, z(d), trial;
+  MatX J, C;
   const bool coupled = P.has_coupling();
   P.evaluate(theta);
   double E = P.weighted_error();
@@ -66,55 +104,41 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
     if (reached && !secondary) break;
     P.residual(e);
     P.jacobian(J, coupled ? &C : nullptr);
-    for (int j = 0; j < d; ++j) {
-      w[j] = P.dofs()[j].weight;
-      z[j] = -gamma * P.dofs()[j].beta * (theta[j] - P.dofs()[j].rest);
-    }
-    // Active set: DOFs held at a bound by the step are taken out and the rest solve again.
-    for (int pass = 0; pass <= d; ++pass) {
-      Jw = J * w.asDiagonal();
-      const double lambda2 = opt.damping * opt.damping + kErrorDamping * E;
-      if (coupled) {
-        Cw = C * w.asDiagonal();
-        dx = coupled_step(Cw, e, opt.method == Method::Pinv ? pinv_matrix(Jw) : dls_matrix(Jw, lambda2));
-      } else if (opt.method == Method::Pinv) {
-        pinv_solve(Jw, e, dx);
-      } else {
-        dls_solve(Jw, e, lambda2, dx);
-      }
-      step = w.cwiseProduct(dx);
-      if (secondary) step += w.cwiseProduct(null_space_project(coupled ? MatX(Jw + Cw) : Jw, w.cwiseProduct(z)));
-      bool changed = false;
-      for (int j = 0; j < d; ++j)
-        if (w[j] != 0 && pushes_out(P.dofs()[j], theta[j], step[j])) w[j] = 0, changed = true;
-      if (!changed) break;
-    }
-    clamp_step(P, opt, step);
+    for (int j = 0; j < d; ++j) z[j] = -gamma * P.dofs()[j].beta * (theta[j] - P.dofs()[j].rest);
 
-    double alpha = opt.step;
-    bool accepted = false;
+    // The lecture's rule: theta += alpha * step, alpha halved while the error does not drop (once the
+    // goals are met: while they would not stay met or H would not drop). pinv's undamped step is
+    // useless near a singularity (a limb aimed past its reach), so when its line search fails or needs
+    // more than two halvings the damped step is tried from the same theta too, and the better kept.
+    const VecX start = theta;
     const double E_before = E, H_before = H;
-    for (int h = 0; h <= opt.max_halvings && !accepted; ++h, alpha *= 0.5) {
-      trial = theta + alpha * step;
-      P.project(trial);
-      P.evaluate(trial);
-      const double E2 = P.weighted_error();
-      const double H2 = P.secondary(trial);
-      accepted = reached ? (P.within_tolerance() && H2 < H) : (E2 < E);
-      if (accepted) theta = trial, E = E2, H = H2;
+    bool accepted = false, at_theta = true;
+    for (int attempt = 0; attempt < 2; ++attempt) {
+      const bool damped = opt.method != Method::Pinv || attempt == 1;
+      const VecX step = jacobian_step(P, opt, {J, coupled ? &C : nullptr, e, z, E_before, damped, secondary}, start);
+      double alpha = opt.step;
+      bool ok = false;
+      int h = 0;
+      for (; h <= opt.max_halvings && !ok; ++h, alpha *= 0.5) {
+        trial = start + alpha * step;
+        P.project(trial);
+        P.evaluate(trial);
+        const double E2 = P.weighted_error();
+        const double H2 = P.secondary(trial);
+        ok = reached ? (P.within_tolerance() && H2 < H_before) : (E2 < E);  // E: the best so far
+        if (ok) theta = trial, E = E2, H = H2;
+      }
+      accepted = accepted || ok;
+      at_theta = ok;
+      if (damped || reached || (ok && h <= 3)) break;
     }
-    // The rest objective has settled once it gains less than 0.1% per step.
-    if (reached && (!accepted || H > (1.0 - 1e-3) * H_before)) {
-      if (!accepted) P.evaluate(theta);
+    if (!at_theta) P.evaluate(theta);
+    if (!accepted) {  // no step helps: a local minimum, the best reach, or the rest objective settled
       ++it;
       break;
     }
-    if (!accepted) {  // no step helps: a local minimum or the best reach
-      P.evaluate(theta);
-      ++it;
-      break;
-    }
-    if (!reached && stalled(E_before, E, stalls)) {
+    const bool settled = reached ? H > (1.0 - 1e-3) * H_before : stalled(E_before, E, stalls);
+    if (settled) {  // gains below 0.1% of H, or two steps in a row that gain almost nothing
       ++it;
       break;
     }

@@ -14,6 +14,12 @@ using detail::require;
 
 namespace {
 
+Mat3 skew(const Vec3& w) {
+  Mat3 W;
+  W << 0, -w.z(), w.y(), w.z(), 0, -w.x(), -w.y(), w.x(), 0;
+  return W;
+}
+
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kSwingCap = M_PI - 1e-9;  // swings beyond pi would decompose to other angles
 
@@ -183,12 +189,18 @@ void Problem::project(VecX& theta) const {
       if (dofs_[j].kind == DofKind::RotZ) jz = j;
     }
     const auto limited = [&](int j) { return j >= 0 && (std::isfinite(dofs_[j].lower) || std::isfinite(dofs_[j].upper)); };
-    if (!limited(jx) && !limited(jz)) continue;
+    // With one swing axis locked the swing must stay below pi too, or the locked angle reads back as
+    // another value (and the next frame of a sequence starts from that).
+    const bool one_locked = (jx < 0) != (jz < 0);
+    if (!one_locked && !limited(jx) && !limited(jz)) continue;
     double x = jx >= 0 ? theta[jx] : angles_[b].x();
     double z = jz >= 0 ? theta[jz] : angles_[b].z();
     const double norm = std::hypot(x, z);
     if (norm <= kSwingCap) continue;
-    x *= kSwingCap / norm, z *= kSwingCap / norm;
+    const double cap2 = kSwingCap * kSwingCap;
+    if (jx < 0) z = std::copysign(std::sqrt(std::max(0.0, cap2 - x * x)), z);       // x locked
+    else if (jz < 0) x = std::copysign(std::sqrt(std::max(0.0, cap2 - z * z)), x);  // z locked
+    else x *= kSwingCap / norm, z *= kSwingCap / norm;
     if (jx >= 0) theta[jx] = std::clamp(x, dofs_[jx].lower, dofs_[jx].upper);
     if (jz >= 0) theta[jz] = std::clamp(z, dofs_[jz].lower, dofs_[jz].upper);
   }
@@ -266,10 +278,22 @@ void Problem::jacobian(MatX& J, MatX* coupling) const {
   if (coupling) coupling->setZero(rows_, d);
   std::vector<int> row_of(k);
   std::vector<Vec3> eff(k);
+  // Rotation rows: the residual's rotation is the polar factor R of the effector's linear part
+  // M = R P. For dM = K M, R^T dR = [w]x with w = (tr(P) I - P)^-1 vee(R^T dM - dM^T R), and the
+  // world angular velocity is R w; exact also when scale or stretch above the effector shears M.
+  std::vector<Mat3> M_eff(k), R_eff(k), G_eff(k);
   for (int t = 0, r = 0; t < k; ++t) {
     row_of[t] = r;
     r += targets_[t].use_rotation ? 6 : 3;
     eff[t] = effector(t);
+    if (!targets_[t].use_rotation) continue;
+    M_eff[t] = pose_[targets_[t].bone].topLeftCorner<3, 3>();
+    R_eff[t] = orthonormalize(M_eff[t]);
+    Mat3 P = R_eff[t].transpose() * M_eff[t];
+    P = 0.5 * (P + P.transpose());
+    const Mat3 T = P.trace() * Mat3::Identity() - P;
+    const double det = T.determinant();
+    G_eff[t] = std::isfinite(det) && std::abs(det) > 1e-300 ? Mat3(T.inverse()) : Mat3::Zero();
   }
   int j = 0;
   while (j < d) {
@@ -280,7 +304,6 @@ void Problem::jacobian(MatX& J, MatX* coupling) const {
     const double det = A.determinant();
     const bool invertible = std::isfinite(det) && std::abs(det) > 1e-300;
     const Mat3 A_inv = invertible ? Mat3(A.inverse()) : Mat3::Zero();
-    const double unit = invertible ? std::cbrt(std::abs(det)) : 1.0;
     const Vec3 head = pose_[b].block<3, 1>(0, 3);
     const Vec3 phi(angles_[b].x(), 0.0, angles_[b].z());
     const Mat3 Jl = so3_left_jacobian(phi);
@@ -302,8 +325,15 @@ void Problem::jacobian(MatX& J, MatX* coupling) const {
         else if (kind == DofKind::Stretch) dp = A * R.col(1) * (R.col(1).dot(u) / stretch_[b]);
         else dp = A.col(static_cast<int>(kind) - 4);
         out->block<3, 1>(row_of[t], j) = dp * (tg.weight / scale_);
-        if (tg.use_rotation && rot)
-          out->block<3, 1>(row_of[t] + 3, j) = (A * v_local) * (tg.weight * tg.rotation_weight / unit);
+        if (tg.use_rotation && static_cast<int>(kind) < 4) {
+          // dM = K M with K = A [v]x A^-1 (rotation) or A R e_y e_y^T R^T A^-1 / stretch.
+          const Mat3 K = rot ? Mat3(A * skew(v_local) * A_inv)
+                             : Mat3(A * R.col(1) * R.col(1).transpose() * A_inv / stretch_[b]);
+          const Mat3 dM = K * M_eff[t];
+          const Mat3 S = R_eff[t].transpose() * dM - dM.transpose() * R_eff[t];
+          const Vec3 w = G_eff[t] * Vec3(S(2, 1), S(0, 2), S(1, 0));
+          out->block<3, 1>(row_of[t] + 3, j) = (R_eff[t] * w) * (tg.weight * tg.rotation_weight);
+        }
       }
     }
   }

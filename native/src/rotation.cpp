@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include <Eigen/SVD>
+
 namespace pinvik {
 namespace {
 
@@ -75,16 +77,22 @@ Quat swing_twist_quat(const Vec3& a) {
 }
 
 Mat3 orthonormalize(const Mat3& A) {
-  Mat3 B = A;
-  for (int c = 0; c < 3; ++c) {
-    const double n = B.col(c).norm();
-    if (!(n > 1e-300)) return Mat3::Identity();
-    B.col(c) /= n;
+  // The polar factor U V^T (the nearest rotation; for a scaled rotation its rotation), negated for a
+  // negative determinant as Blender negates all three sizes. Differentiable, see Problem::jacobian.
+  for (int c = 0; c < 3; ++c)
+    if (!(A.col(c).norm() > 1e-300)) return Mat3::Identity();
+  // Fast path, the usual case: a rotation times a uniform scale is its own polar factor, scaled.
+  const Mat3 AtA = A.transpose() * A;
+  const double c2 = AtA.trace() / 3.0;
+  if ((AtA - c2 * Mat3::Identity()).cwiseAbs().maxCoeff() <= 1e-13 * c2) {
+    Mat3 R = A / std::sqrt(c2);
+    if (R.determinant() < 0) R = -R;
+    return R;
   }
-  if (B.determinant() < 0) B = -B;
-  Quat q(B);
-  q.normalize();
-  return q.toRotationMatrix();
+  Eigen::JacobiSVD<Mat3> svd(A, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Mat3 R = svd.matrixU() * svd.matrixV().transpose();
+  if (R.determinant() < 0) R = -R;
+  return R;
 }
 
 BasisParts split_basis(const Mat4& basis) {

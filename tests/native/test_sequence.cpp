@@ -1,0 +1,208 @@
+// solve_sequence equals chaining solve() frame by frame, bit for bit; identical solves are
+// bit-identical, restarts included.
+#include "rigs.hpp"
+
+using namespace rigs;
+using pinvik::Options;
+using pinvik::Result;
+using pinvik::SequenceResult;
+
+namespace {
+
+struct Scene {
+  Skeleton skel;
+  Mat4List basis0;
+  std::vector<Target> targets;
+  std::vector<Vec3> positions;  // frames x targets
+  std::vector<Mat3> rotations;  // frames x targets, or empty
+};
+
+// Moving goals: FK of an animated pose (each chain joint swinging sinusoidally), so most frames are
+// reachable; on frames 12-15 the first target's goal jumps out of reach.
+void moving_goals(Rng& g, Scene& sc, int frames) {
+  const Skeleton& s = sc.skel;
+  std::vector<Vec3> amp, phase;
+  for (int b = 0; b < s.bone_count(); ++b) amp.push_back(random_vec(g, 0.6)), phase.push_back(random_vec(g, 3));
+  sc.positions.clear();
+  sc.rotations.clear();
+  bool any_rotation = false;
+  for (const Target& t : sc.targets) any_rotation = any_rotation || t.use_rotation;
+  for (int f = 0; f < frames; ++f) {
+    Mat4List basis = sc.basis0;  // bones outside every chain stay as they start
+    for (int b = 0; b < s.bone_count(); ++b) {
+      bool moves = false;
+      for (const Target& t : sc.targets) moves = moves || chain_members(s, t)[b];
+      if (!moves) continue;
+      Vec3 a;
+      for (int k = 0; k < 3; ++k) a[k] = amp[b][k] * std::sin(0.3 * f + phase[b][k]);
+      basis[b] = affine(joint_rotation(a), Vec3::Zero());
+    }
+    const Mat4List pose = reference_fk(s, basis);
+    for (size_t t = 0; t < sc.targets.size(); ++t) {
+      Vec3 p = effector_point(s, pose, sc.targets[t]);
+      if (t == 0 && f >= 12 && f <= 15) p += Vec3(10, 0, 0);
+      sc.positions.push_back(p);
+      if (any_rotation) sc.rotations.push_back(polar_rotation(pose[sc.targets[t].bone].topLeftCorner<3, 3>()));
+    }
+  }
+}
+
+Mat4List random_start(Rng& g, const Skeleton& s) { return random_pose(g, s, 0.4, 0.4); }
+
+Scene chain_scene(Rng& g, int frames, bool with_rotations) {
+  Scene sc{random_chain(g, 6), {}, {}, {}, {}};
+  sc.basis0 = random_start(g, sc.skel);
+  Target tip;
+  tip.bone = 5;
+  tip.use_rotation = with_rotations;
+  Target mid;
+  mid.bone = 2;
+  mid.weight = 0.5;
+  sc.targets = {tip, mid};
+  moving_goals(g, sc, frames);  // the mid target's rotations are ignored (no use_rotation)
+  return sc;
+}
+
+Scene tree_limbs_scene(Rng& g, int frames) {
+  const Tree tree = humanoid_tree();
+  Scene sc{tree.skel, {}, {}, {}, {}};
+  sc.basis0 = random_start(g, sc.skel);
+  for (int e : tree.effectors) {
+    Target t;
+    t.bone = e;
+    t.chain = 2;
+    sc.targets.push_back(t);
+  }
+  moving_goals(g, sc, frames);
+  return sc;
+}
+
+// solve() frame by frame, each frame starting from the previous frame's result basis.
+std::vector<Result> chained(const Scene& sc, const Options& opt) {
+  const int k = static_cast<int>(sc.targets.size());
+  const int frames = static_cast<int>(sc.positions.size()) / k;
+  std::vector<Result> out;
+  Mat4List basis = sc.basis0;
+  for (int f = 0; f < frames; ++f) {
+    std::vector<Target> targets = sc.targets;
+    for (int t = 0; t < k; ++t) {
+      targets[t].position = sc.positions[f * k + t];
+      if (!sc.rotations.empty() && targets[t].use_rotation) targets[t].rotation = sc.rotations[f * k + t];
+    }
+    out.push_back(pinvik::solve(sc.skel, basis, targets, opt));
+    basis = out.back().basis;
+  }
+  return out;
+}
+
+void expect_sequence_equals_chained(const Scene& sc, const Options& opt, const std::string& label) {
+  const SequenceResult seq = pinvik::solve_sequence(sc.skel, sc.basis0, sc.targets, sc.positions, sc.rotations, opt);
+  const std::vector<Result> ref = chained(sc, opt);
+  const int n = sc.skel.bone_count(), k = static_cast<int>(sc.targets.size());
+  ASSERT_EQ(seq.frames, static_cast<int>(ref.size())) << label;
+  ASSERT_EQ(seq.bones, n);
+  ASSERT_EQ(seq.targets, k);
+  ASSERT_EQ(seq.basis.size(), ref.size() * n);
+  int converged = 0;
+  for (int f = 0; f < seq.frames; ++f) {
+    for (int b = 0; b < n; ++b)
+      EXPECT_TRUE(same_bits(seq.basis[f * n + b], ref[f].basis[b])) << label << " frame " << f << " bone " << b;
+    for (int t = 0; t < k; ++t) {
+      EXPECT_EQ(seq.residuals[f * k + t], ref[f].residuals[t]) << label << " frame " << f;
+      EXPECT_EQ(seq.rotation_residuals[f * k + t], ref[f].rotation_residuals[t]) << label << " frame " << f;
+    }
+    EXPECT_EQ(seq.iterations[f], ref[f].iterations) << label << " frame " << f;
+    EXPECT_EQ(seq.converged[f] != 0, ref[f].converged) << label << " frame " << f;
+    converged += ref[f].converged;
+  }
+  // The scene is meant to mix reached and unreached frames.
+  EXPECT_GT(converged, 0) << label;
+}
+
+constexpr int kFrames = 20;
+
+}  // namespace
+
+class Sequence : public ::testing::TestWithParam<Method> {};
+
+TEST_P(Sequence, EqualsFrameByFrameOnChain) {
+  Rng g(901);
+  const Scene sc = chain_scene(g, kFrames, true);
+  expect_sequence_equals_chained(sc, options_for(GetParam()), std::string(pinvik::method_name(GetParam())) + " chain");
+  const Scene plain = chain_scene(g, kFrames, false);
+  expect_sequence_equals_chained(plain, options_for(GetParam()), std::string(pinvik::method_name(GetParam())) + " chain, no rotations");
+}
+
+TEST_P(Sequence, EqualsFrameByFrameWithRestartsAndRestWeight) {
+  Rng g(902);
+  const Scene sc = chain_scene(g, kFrames, false);
+  Options opt = options_for(GetParam());
+  opt.restarts = 2;
+  opt.seed = 42;
+  opt.rest_weight = 0.2;
+  expect_sequence_equals_chained(sc, opt, std::string(pinvik::method_name(GetParam())) + " restarts");
+}
+
+INSTANTIATE_TEST_SUITE_P(Methods, Sequence, ::testing::Values(Method::Pinv, Method::Dls, Method::Lm),
+                         [](const ::testing::TestParamInfo<Method>& i) { return std::string(pinvik::method_name(i.param)); });
+
+TEST(Sequence, AnalyticEqualsFrameByFrameOnTreeLimbs) {
+  Rng g(903);
+  const Scene sc = tree_limbs_scene(g, kFrames);
+  expect_sequence_equals_chained(sc, options_for(Method::Analytic), "analytic tree limbs");
+}
+
+TEST(Sequence, TreeFullChainsDls) {
+  Rng g(904);
+  Scene sc = tree_limbs_scene(g, kFrames);
+  for (Target& t : sc.targets) t.chain = 0;
+  expect_sequence_equals_chained(sc, options_for(Method::Dls), "dls tree chains to the root");
+}
+
+TEST(Sequence, ZeroFrames) {
+  Rng g(905);
+  const Scene sc = chain_scene(g, 1, false);
+  const SequenceResult s = pinvik::solve_sequence(sc.skel, sc.basis0, sc.targets, {}, {}, pinvik::Options{});
+  EXPECT_EQ(s.frames, 0);
+  EXPECT_TRUE(s.basis.empty());
+}
+
+// Determinism: the same input gives the same bits, also with seeded restarts (which must run).
+TEST(Determinism, IdenticalSolvesAreBitIdentical) {
+  Rng g(906);
+  for (Method m : {Method::Pinv, Method::Dls, Method::Lm, Method::Analytic}) {
+    Scene sc = m == Method::Analytic ? tree_limbs_scene(g, 1) : chain_scene(g, 1, true);
+    // Move the first goal out of reach so that the restarts run.
+    sc.targets[0].position = sc.positions[0] + Vec3(20, 0, 0);
+    for (size_t t = 1; t < sc.targets.size(); ++t) sc.targets[t].position = sc.positions[t];
+    Options opt = options_for(m);
+    const Result plain = pinvik::solve(sc.skel, sc.basis0, sc.targets, opt);
+    opt.restarts = 3;
+    opt.seed = 1234;
+    const Result a = pinvik::solve(sc.skel, sc.basis0, sc.targets, opt);
+    const Result b = pinvik::solve(sc.skel, sc.basis0, sc.targets, opt);
+    EXPECT_FALSE(a.converged);
+    EXPECT_GT(a.iterations, plain.iterations) << pinvik::method_name(m) << ": restarts did not run";
+    ASSERT_EQ(a.basis.size(), b.basis.size());
+    EXPECT_EQ(std::memcmp(a.basis.data(), b.basis.data(), a.basis.size() * sizeof(Mat4)), 0) << pinvik::method_name(m);
+    EXPECT_EQ(a.residuals, b.residuals);
+    EXPECT_EQ(a.rotation_residuals, b.rotation_residuals);
+    EXPECT_EQ(a.iterations, b.iterations);
+    const Result c = pinvik::solve(sc.skel, sc.basis0, sc.targets, options_for(m));
+    EXPECT_EQ(std::memcmp(plain.basis.data(), c.basis.data(), c.basis.size() * sizeof(Mat4)), 0);
+  }
+}
+
+TEST(Determinism, IdenticalSequencesAreBitIdentical) {
+  Rng g(907);
+  const Scene sc = chain_scene(g, kFrames, true);
+  Options opt;
+  opt.restarts = 2;
+  opt.seed = 99;
+  const SequenceResult a = pinvik::solve_sequence(sc.skel, sc.basis0, sc.targets, sc.positions, sc.rotations, opt);
+  const SequenceResult b = pinvik::solve_sequence(sc.skel, sc.basis0, sc.targets, sc.positions, sc.rotations, opt);
+  ASSERT_EQ(a.basis.size(), b.basis.size());
+  EXPECT_EQ(std::memcmp(a.basis.data(), b.basis.data(), a.basis.size() * sizeof(Mat4)), 0);
+  EXPECT_EQ(a.residuals, b.residuals);
+  EXPECT_EQ(a.iterations, b.iterations);
+}

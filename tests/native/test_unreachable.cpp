@@ -1,0 +1,162 @@
+// Unreachable and singular goals: far beyond reach, exactly at reach, at the chain root, and solves
+// that start in a straight (singular) configuration.
+#include "rigs.hpp"
+
+using namespace rigs;
+using pinvik::Options;
+using pinvik::Result;
+
+namespace {
+
+const std::vector<double> kLengths{0.5, 0.7, 0.4, 0.6};
+constexpr double kReach = 2.2;  // sum of kLengths; straight connected chain from the origin
+
+Target tip_target(const Vec3& goal) {
+  Target t;
+  t.bone = 3;
+  t.position = goal;
+  return t;
+}
+
+// A direction at least `min_angle` away from the chain's rest axis (+Y) and from -Y.
+Vec3 off_axis_direction(Rng& g, double min_angle) {
+  Vec3 d;
+  do d = random_unit(g);
+  while (std::abs(d.y()) > std::cos(min_angle));
+  return d;
+}
+
+// A connected chain with bent rest (so its start is not singular), reach = sum of lengths.
+Skeleton bent_chain(Rng& g) {
+  std::vector<int> parents{-1, 0, 1, 2};
+  Mat4List rest;
+  Mat4 M = Mat4::Identity();
+  for (int i = 0; i < 4; ++i) {
+    if (i > 0) M = M * affine(axis_angle(random_unit(g), 0.4), Vec3(0, kLengths[i - 1], 0));
+    rest.push_back(M);
+  }
+  return Skeleton(parents, rest, kLengths);
+}
+
+void expect_aimed_at(const Skeleton& s, const Result& r, const Vec3& goal, const std::string& label) {
+  const Mat4List pose = reference_fk(s, r.basis);
+  const Vec3 root = head_of(pose[0]);
+  const Vec3 eff = tail_of(pose[3], s.length(3));
+  const double D = (goal - root).norm();
+  const double dist = (eff - goal).norm();
+  EXPECT_NEAR(dist, D - kReach, 1e-3 * (D - kReach)) << label;
+  EXPECT_NEAR(r.residuals[0], dist, 1e-9) << label;
+  // The chain points at the goal: every joint close to the root -> goal ray (a chain bent enough to
+  // leave it by 5% of the reach falls short by more than the 1e-3 above).
+  const Vec3 u = (goal - root) / D;
+  for (int b = 0; b < 4; ++b) {
+    const Vec3 p = tail_of(pose[b], s.length(b)) - root;
+    EXPECT_LE((p - u * u.dot(p)).norm(), 0.05 * kReach) << label << " bone " << b << " off the line";
+    EXPECT_GT(u.dot(p), 0) << label;
+  }
+}
+
+}  // namespace
+
+class Unreachable : public ::testing::TestWithParam<Method> {};
+
+// CORE BUG (reported) for pinv: near the straight singular configuration the undamped step is huge,
+// the line search gives up and the chain stops bent, 0.2-3% short of the best reach.
+TEST_P(Unreachable, FarGoalAimsTheStraightChain) {
+  Rng g(601);
+  const Skeleton straight = straight_chain(kLengths);
+  for (int i = 0; i < 6; ++i) {
+    const bool bent = i % 2 == 1;
+    const Skeleton s = bent ? bent_chain(g) : straight;
+    const Vec3 goal = off_axis_direction(g, 0.2) * uniform(g, 2.0, 4.0) * kReach;
+    const Result r = pinvik::solve(s, identity_basis(4), {tip_target(goal)}, options_for(GetParam()));
+    EXPECT_FALSE(r.converged);
+    ASSERT_TRUE(all_finite(r));
+    expect_aimed_at(s, r, goal, std::string(pinvik::method_name(GetParam())) + (bent ? " bent" : " straight") +
+                                    " case " + std::to_string(i));
+  }
+}
+
+// Exactly at reach: the only solution is the straight chain, where J is singular.
+TEST_P(Unreachable, GoalExactlyAtReach) {
+  Rng g(602);
+  const Skeleton s = straight_chain(kLengths);
+  for (int i = 0; i < 5; ++i) {
+    const Vec3 goal = off_axis_direction(g, 0.2) * kReach;
+    const Result r = pinvik::solve(s, identity_basis(4), {tip_target(goal)}, options_for(GetParam()));
+    ASSERT_TRUE(all_finite(r));
+    const Vec3 eff = tail_of(reference_fk(s, r.basis)[3], s.length(3));
+    EXPECT_LE((eff - goal).norm(), 1e-3 * kReach) << pinvik::method_name(GetParam()) << " case " << i;
+  }
+}
+
+// The goal at the chain's root, from the straight rest (the error points along the chain).
+TEST_P(Unreachable, GoalAtChainRoot) {
+  const Skeleton s = straight_chain(kLengths);
+  for (int chain : {0, 2}) {
+    Target t = tip_target(Vec3::Zero());
+    t.chain = chain;
+    if (chain == 2) t.position = Vec3(0, kLengths[0] + kLengths[1], 0);  // head of bone 2
+    const Result r = pinvik::solve(s, identity_basis(4), {t}, options_for(GetParam()));
+    ASSERT_TRUE(all_finite(r));
+    const Vec3 eff = tail_of(reference_fk(s, r.basis)[3], s.length(3));
+    EXPECT_NEAR(r.residuals[0], (eff - t.position).norm(), 1e-9);
+    EXPECT_LE(r.residuals[0], (Vec3(0, kReach, 0) - t.position).norm() + 1e-12);  // never worse than the start
+    for (const Mat4& m : r.basis) EXPECT_NEAR((m.topLeftCorner<3, 3>().determinant()), 1.0, 1e-9);
+  }
+}
+
+// Straight (singular) start, reachable goal off the chain's axis: converges.
+TEST_P(Unreachable, SingularStartReachableGoalConverges) {
+  Rng g(603);
+  const Skeleton s = straight_chain(kLengths);
+  for (int i = 0; i < 10; ++i) {
+    const Vec3 goal = off_axis_direction(g, 0.2) * uniform(g, 0.3, 0.95) * kReach;
+    const Result r = pinvik::solve(s, identity_basis(4), {tip_target(goal)}, options_for(GetParam()));
+    EXPECT_TRUE(r.converged) << pinvik::method_name(GetParam()) << " case " << i << " residual " << r.residuals[0];
+    const Vec3 eff = tail_of(reference_fk(s, r.basis)[3], s.length(3));
+    EXPECT_LE((eff - goal).norm(), 1e-5);
+  }
+}
+
+// Straight start and a goal on the chain's own axis (ahead of the tip, or behind the root): J^T e = 0,
+// so no Jacobian step moves. The solve stays finite and no worse; seeded restarts reach the goal.
+TEST_P(Unreachable, GoalOnTheStraightChainsAxis) {
+  const Skeleton s = straight_chain(kLengths);
+  for (double y : {0.5 * kReach, -0.4 * kReach}) {
+    const Target t = tip_target(Vec3(0, y, 0));
+    Options opt = options_for(GetParam());
+    const Result r = pinvik::solve(s, identity_basis(4), {t}, opt);
+    ASSERT_TRUE(all_finite(r));
+    EXPECT_LE(r.residuals[0], std::abs(kReach - y) + 1e-12);
+    opt.restarts = 4;
+    opt.seed = 11;
+    const Result rr = pinvik::solve(s, identity_basis(4), {t}, opt);
+    EXPECT_TRUE(rr.converged) << pinvik::method_name(GetParam()) << " y " << y << " residual " << rr.residuals[0];
+  }
+}
+
+// Far goals for all four limbs of the tree at once: finite, not converged, no worse than the start.
+TEST_P(Unreachable, TreeAllTargetsFar) {
+  Rng g(604);
+  const Tree tree = humanoid_tree();
+  std::vector<Target> targets;
+  const Mat4List rest_pose = reference_fk(tree.skel, identity_basis(tree.skel.bone_count()));
+  double start = 0;
+  for (int e : tree.effectors) {
+    Target t;
+    t.bone = e;
+    t.position = random_unit(g) * 10.0;
+    start += (tail_of(rest_pose[e], tree.skel.length(e)) - t.position).squaredNorm();
+    targets.push_back(t);
+  }
+  const Result r = pinvik::solve(tree.skel, identity_basis(tree.skel.bone_count()), targets, options_for(GetParam()));
+  EXPECT_FALSE(r.converged);
+  ASSERT_TRUE(all_finite(r));
+  double end = 0;
+  for (double v : r.residuals) end += v * v;
+  EXPECT_LT(end, start);
+}
+
+INSTANTIATE_TEST_SUITE_P(Methods, Unreachable, ::testing::Values(Method::Pinv, Method::Dls, Method::Lm),
+                         [](const ::testing::TestParamInfo<Method>& i) { return std::string(pinvik::method_name(i.param)); });
