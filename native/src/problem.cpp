@@ -114,6 +114,9 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
   stretch_.assign(n_, 1.0);
   location_.assign(n_, Vec3::Zero());
   first_dof_.assign(n_, -1);
+  rotation_.assign(n_, Mat3::Identity());
+  swing_y_.assign(n_, Vec3::UnitY());
+  jl_.assign(n_, Eigen::Vector2d(0.5, 1.0 / 6.0));
   for (int b = 0; b < n_; ++b) {
     if (!moving[b]) continue;
     const JointSettings& ik = skel.ik(b);
@@ -206,6 +209,25 @@ void Problem::project(VecX& theta) const {
   }
 }
 
+// R = S(x, z) T(y) from half-angle sines and cosines, plus what the Jacobian needs of the swing
+// (its Y column and the left-Jacobian coefficients), so no trigonometry is repeated there.
+void Problem::cache_rotation(int b) {
+  const Vec3& a = angles_[b];
+  const double t = std::hypot(a.x(), a.z());
+  const double hs = std::sin(0.5 * t), hc = std::cos(0.5 * t);
+  const double k = t > 1e-300 ? hs / t : 0.5;
+  const Quat swing(hc, k * a.x(), 0.0, k * a.z());
+  const Quat twist(std::cos(0.5 * a.y()), 0.0, std::sin(0.5 * a.y()), 0.0);
+  rotation_[b] = (swing * twist).toRotationMatrix();
+  swing_y_[b] = swing.toRotationMatrix().col(1);
+  if (t < 1e-4) {
+    jl_[b] = Eigen::Vector2d(0.5 - t * t / 24.0, 1.0 / 6.0 - t * t / 120.0);
+  } else {
+    const double sin_t = 2 * hs * hc, cos_t = hc * hc - hs * hs;
+    jl_[b] = Eigen::Vector2d((1.0 - cos_t) / (t * t), (t - sin_t) / (t * t * t));
+  }
+}
+
 void Problem::apply(const VecX& theta) {
   const int d = dof_count();
   for (int j = 0; j < d; ++j) {
@@ -217,7 +239,8 @@ void Problem::apply(const VecX& theta) {
   }
   for (int b = 0; b < n_; ++b) {
     if (first_dof_[b] < 0) continue;
-    work_basis_[b] = replace_rotation(basis_in_[b], parts_[b], swing_twist_quat(angles_[b]), stretch_[b]);
+    cache_rotation(b);
+    work_basis_[b] = replace_rotation(basis_in_[b], parts_[b], rotation_[b], stretch_[b]);
     if (opt_.root_translation && skel_.parent(b) < 0) work_basis_[b].block<3, 1>(0, 3) = location_[b];
   }
 }
@@ -276,21 +299,24 @@ void Problem::jacobian(MatX& J, MatX* coupling) const {
   const int k = static_cast<int>(targets_.size());
   J.setZero(rows_, d);
   if (coupling) coupling->setZero(rows_, d);
-  std::vector<int> row_of(k);
-  std::vector<Vec3> eff(k);
+  std::vector<int>& row_of = jac_rows_;
+  row_of.resize(k);
   // Rotation rows: the residual's rotation is the polar factor R of the effector's linear part
   // M = R P. For dM = K M, R^T dR = [w]x with w = (tr(P) I - P)^-1 vee(R^T dM - dM^T R), and the
   // world angular velocity is R w; exact also when scale or stretch above the effector shears M.
-  std::vector<Mat3> M_eff(k), R_eff(k), G_eff(k);
+  std::vector<Mat3>&M_eff = jac_m_, &R_eff = jac_r_, &G_eff = jac_g_;
+  std::vector<char>& M_uniform = jac_uniform_;
+  M_eff.resize(k), R_eff.resize(k), G_eff.resize(k);
+  M_uniform.assign(k, 0);
   for (int t = 0, r = 0; t < k; ++t) {
     row_of[t] = r;
     r += targets_[t].use_rotation ? 6 : 3;
-    eff[t] = effector(t);
     if (!targets_[t].use_rotation) continue;
     M_eff[t] = pose_[targets_[t].bone].topLeftCorner<3, 3>();
     R_eff[t] = orthonormalize(M_eff[t]);
     Mat3 P = R_eff[t].transpose() * M_eff[t];
     P = 0.5 * (P + P.transpose());
+    M_uniform[t] = (P - (P.trace() / 3.0) * Mat3::Identity()).cwiseAbs().maxCoeff() <= 1e-12 * P.trace();
     const Mat3 T = P.trace() * Mat3::Identity() - P;
     const double det = T.determinant();
     G_eff[t] = std::isfinite(det) && std::abs(det) > 1e-300 ? Mat3(T.inverse()) : Mat3::Zero();
@@ -305,27 +331,33 @@ void Problem::jacobian(MatX& J, MatX* coupling) const {
     const bool invertible = std::isfinite(det) && std::abs(det) > 1e-300;
     const Mat3 A_inv = invertible ? Mat3(A.inverse()) : Mat3::Zero();
     const Vec3 head = pose_[b].block<3, 1>(0, 3);
-    const Vec3 phi(angles_[b].x(), 0.0, angles_[b].z());
-    const Mat3 Jl = so3_left_jacobian(phi);
-    const Mat3 R = swing_twist_quat(angles_[b]).toRotationMatrix();
+    const Mat3 W = skew(Vec3(angles_[b].x(), 0.0, angles_[b].z()));
+    const Mat3 Jl = Mat3::Identity() + jl_[b][0] * W + jl_[b][1] * W * W;  // so3_left_jacobian(swing)
+    const Mat3& R = rotation_[b];
+    // A rotation times a uniform scale turns angular velocities into angular velocities unchanged.
+    const Mat3 AtA = A.transpose() * A;
+    const double c2 = AtA.trace() / 3.0;
+    const bool A_uniform = invertible && (AtA - c2 * Mat3::Identity()).cwiseAbs().maxCoeff() <= 1e-12 * c2;
     for (; j < d && dofs_[j].bone == b; ++j) {
       const DofKind kind = dofs_[j].kind;
       Vec3 v_local = Vec3::Zero();
       if (kind == DofKind::RotX) v_local = Jl.col(0);
       if (kind == DofKind::RotZ) v_local = Jl.col(2);
-      if (kind == DofKind::RotY) v_local = so3_exp(phi).col(1);
+      if (kind == DofKind::RotY) v_local = swing_y_[b];
       const bool rot = static_cast<int>(kind) < 3;
       for (int t = 0; t < k; ++t) {
         MatX* out = in_chain(t, b) ? &J : (coupling && moves_[t * n_ + b]) ? coupling : nullptr;
         if (!out) continue;
         const Target& tg = targets_[t];
-        const Vec3 u = A_inv * (eff[t] - head);
+        const Vec3 u = A_inv * (effector_[t] - head);
         Vec3 dp;
         if (rot) dp = A * v_local.cross(u);
         else if (kind == DofKind::Stretch) dp = A * R.col(1) * (R.col(1).dot(u) / stretch_[b]);
         else dp = A.col(static_cast<int>(kind) - 4);
         out->block<3, 1>(row_of[t], j) = dp * (tg.weight / scale_);
-        if (tg.use_rotation && static_cast<int>(kind) < 4) {
+        if (tg.use_rotation && rot && A_uniform && M_uniform[t]) {
+          out->block<3, 1>(row_of[t] + 3, j) = (A * v_local) * (tg.weight * tg.rotation_weight / std::sqrt(c2));
+        } else if (tg.use_rotation && static_cast<int>(kind) < 4) {
           // dM = K M with K = A [v]x A^-1 (rotation) or A R e_y e_y^T R^T A^-1 / stretch.
           const Mat3 K = rot ? Mat3(A * skew(v_local) * A_inv)
                              : Mat3(A * R.col(1) * R.col(1).transpose() * A_inv / stretch_[b]);

@@ -157,12 +157,12 @@ TEST(Rotation, ReplaceRotationKeepsLocationAndScale) {
     }
     EXPECT_NEAR(p.rotation.toRotationMatrix().determinant(), 1.0, 1e-12);
     // The split recomposes to the input.
-    const Mat4 same = replace_rotation(B, p, p.rotation, 1.0);
+    const Mat4 same = replace_rotation(B, p, p.rotation.toRotationMatrix(), 1.0);
     EXPECT_LE((same - B).cwiseAbs().maxCoeff(), 1e-12);
 
     // A new rotation: location and bottom row bit for bit, scale kept, the rotation is q.
     const Quat q = random_quat(g);
-    const Mat4 out = replace_rotation(B, p, q, 1.0);
+    const Mat4 out = replace_rotation(B, p, q.toRotationMatrix(), 1.0);
     EXPECT_TRUE(out.col(3) == B.col(3));
     EXPECT_TRUE(out.row(3) == B.row(3));
     const pinvik::BasisParts o = split_basis(out);
@@ -173,7 +173,7 @@ TEST(Rotation, ReplaceRotationKeepsLocationAndScale) {
     for (int c = 0; c < 3; ++c) EXPECT_NEAR(out.col(c).head<3>().norm(), std::abs(scale[c]), 1e-12);
 
     // Y stretch multiplies the Y column's length only.
-    const Mat4 st = replace_rotation(B, p, q, 1.5);
+    const Mat4 st = replace_rotation(B, p, q.toRotationMatrix(), 1.5);
     EXPECT_NEAR(st.col(1).head<3>().norm(), 1.5 * std::abs(scale[1]), 1e-12);
     EXPECT_NEAR(st.col(0).head<3>().norm(), std::abs(scale[0]), 1e-12);
     EXPECT_NEAR(st.col(2).head<3>().norm(), std::abs(scale[2]), 1e-12);

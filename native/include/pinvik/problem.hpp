@@ -72,6 +72,7 @@ class Problem {
 
  private:
   void apply(const VecX& theta);
+  void cache_rotation(int bone);
 
   const Skeleton& skel_;
   Mat4List basis_in_;
@@ -91,10 +92,17 @@ class Problem {
   std::vector<Vec3> angles_;       // working swing-twist angles per bone
   std::vector<double> stretch_;
   std::vector<Vec3> location_;
+  std::vector<Mat3> rotation_;            // per bone: S(x, z) T(y) at the last apply
+  std::vector<Vec3> swing_y_;             //   S e_y, the twist axis in the parent frame
+  std::vector<Eigen::Vector2d> jl_;       //   left-Jacobian coefficients of the swing
   Mat4List work_basis_;
   Mat4List pose_;
   std::vector<Vec3> effector_, position_error_, rotation_error_;  // of the last evaluate
   VecX theta0_;
+  // Scratch of jacobian(), kept to spare allocations per iteration.
+  mutable std::vector<int> jac_rows_;
+  mutable std::vector<Mat3> jac_m_, jac_r_, jac_g_;
+  mutable std::vector<char> jac_uniform_;
 };
 
 }  // namespace pinvik
