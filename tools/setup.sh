@@ -6,8 +6,12 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+# blender (3.4) runs the add-on tests headless and, under xvfb, in a real window; Debian's Blender
+# uses the system Python, which needs numpy and pytest of its own. bpy 4.5 wants the X11/GL libraries.
 APT_PACKAGES=(build-essential cmake libeigen3-dev libgtest-dev liborocos-kdl-dev
-              python3-venv python3-dev)
+              python3-venv python3-dev
+              blender python3-numpy python3-pytest xvfb xauth
+              libxrender1 libxxf86vm1 libxfixes3 libxi6 libxkbcommon0 libsm6 libgl1)
 VENV=.venv
 STAMP=$VENV/.requirements.stamp
 

@@ -41,12 +41,15 @@ void Skeleton::set_ik(int bone, const JointSettings& s) {
     require(std::isfinite(s.min[a]) && std::isfinite(s.max[a]), b + "min/max " + ax + " must be finite");
     require(s.min[a] <= s.max[a], b + "min " + ax + " (" + std::to_string(s.min[a]) + ") > max " + ax + " (" +
                                       std::to_string(s.max[a]) + ")");
-    require(s.min[a] >= -M_PI - 1e-9 && s.max[a] <= M_PI + 1e-9, b + "min/max " + ax + " must lie in [-pi, pi]");
+    // 1e-6 of slack: Blender stores pi in float32 (3.1415927 > pi); values are clamped below.
+    require(s.min[a] >= -M_PI - 1e-6 && s.max[a] <= M_PI + 1e-6, b + "min/max " + ax + " must lie in [-pi, pi]");
     require(std::isfinite(s.stiffness[a]) && s.stiffness[a] >= 0.0 && s.stiffness[a] < 1.0,
             b + "stiffness " + ax + " must lie in [0, 1)");
   }
   require(std::isfinite(s.stretch) && s.stretch >= 0.0 && s.stretch <= 1.0, b + "stretch must lie in [0, 1]");
   ik_[bone] = s;
+  ik_[bone].min = s.min.cwiseMax(-M_PI);
+  ik_[bone].max = s.max.cwiseMin(M_PI);
 }
 
 }  // namespace pinvik

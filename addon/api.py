@@ -1,0 +1,105 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The Python API for scripts; the operators call the same functions.
+
+    import pinvik
+    report = pinvik.api.solve(bpy.data.objects["Armature"])   # all enabled targets
+    report.residuals                                          # one per target, armature units
+"""
+from dataclasses import dataclass
+
+import bpy
+import numpy as np
+
+from . import goals, keyframes, native, pose_write
+from .errors import PinvikError
+from .rig_model import build_skeleton, check_inheritance
+from .rig_read import check_armature, read_rig
+
+
+@dataclass
+class SolveReport:
+    targets: list               # the PINVIK_PG_target items solved, in order
+    residuals: np.ndarray       # (k,) effector-to-goal distance, armature units
+    rotation_residuals: np.ndarray  # (k,) radians; 0 for position-only targets
+    iterations: int
+    converged: bool
+    bones: list                 # names of the bones whose pose changed
+
+
+def enabled_targets(obj, selected_only=False):
+    """The armature's enabled targets; with `selected_only`, those whose effector bone is selected
+    (all enabled ones when no bone is selected)."""
+    items = [t for t in obj.pinvik.targets if t.enabled]
+    if selected_only:
+        chosen = [t for t in items if t.bone in obj.data.bones and obj.data.bones[t.bone].select]
+        if any(b.select for b in obj.data.bones):
+            return chosen
+    return items
+
+
+def options_from_settings(settings):
+    pk = native.require()
+    return pk.Options(method=settings.method, max_iterations=settings.iterations, tolerance=settings.tolerance,
+                      rotation_tolerance=settings.tolerance, damping=settings.damping,
+                      rest_weight=settings.rest_weight)
+
+
+def native_targets(depsgraph, obj, rig, targets):
+    """pinvik_core.Target per target item, goals in armature space; PinvikError names what is wrong."""
+    pk = native.require()
+    out = []
+    for i, t in enumerate(targets):
+        what = f"Target {i + 1} ('{t.bone}')"
+        bone = rig.index(t.bone, what=f"{what}: effector bone")
+        m = goals.armature_space(depsgraph, obj, t.goal, t.goal_bone, what)
+        rotation = goals.rotation_of(m) if t.use_rotation else None
+        out.append(pk.Target(bone, m[:3, 3], rotation=rotation, weight=t.weight, rotation_weight=t.rotation_weight,
+                             chain=t.chain_count, use_tail=t.use_tail))
+    return out
+
+
+def solve(armature_object, targets=None, options=None, insert_keyframes=None):
+    """Solves the armature's pose for `targets` (default: every enabled target) at the current frame.
+
+    Everything is checked before anything is written: on PinvikError the pose is as it was.
+    """
+    obj = armature_object
+    check_armature(obj)
+    settings = obj.pinvik
+    targets = enabled_targets(obj) if targets is None else list(targets)
+    if not targets:
+        raise PinvikError(f"Armature '{obj.name}' has no enabled PinvIK targets; add one or read the IK constraints")
+    pk = native.require()
+    rig = read_rig(obj)
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    core_targets = native_targets(depsgraph, obj, rig, targets)
+    check_inheritance(rig, [b for t in core_targets for b in rig.ancestors(t.bone)])
+    opt = options if options is not None else options_from_settings(settings)
+    try:
+        skel = build_skeleton(rig)
+        result = pk.solve(skel, rig.basis, core_targets, opt)
+    except ValueError as exc:
+        raise PinvikError(f"Armature '{obj.name}': {exc}") from None
+
+    changed = np.flatnonzero(np.any(result.basis != rig.basis, axis=(1, 2)))
+    pose_bones = obj.pose.bones
+    for b in changed:
+        pose_write.write_rotation(pose_bones[int(b)], result.basis[b])
+    if insert_keyframes if insert_keyframes is not None else settings.insert_keyframes:
+        _key_current_frame(obj, [pose_bones[int(b)] for b in changed])
+    for t, r, rr in zip(targets, result.residuals, result.rotation_residuals):
+        t.residual, t.rotation_residual = float(r), float(rr)
+    return SolveReport(targets, result.residuals, result.rotation_residuals, result.iterations, result.converged,
+                       [rig.names[b] for b in changed])
+
+
+def _key_current_frame(obj, pose_bones):
+    if not pose_bones:
+        return
+    channels, values = [], []
+    for pb in pose_bones:
+        channels += keyframes.rotation_channels(pb.name, pb.rotation_mode)
+        values += pose_write.rotation_values(pb)
+    frame = float(bpy.context.scene.frame_current)
+    action = keyframes.ensure_action(obj)
+    keyframes.write_keys(obj, action, channels, np.array([frame]), np.array([values]))

@@ -1,0 +1,35 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Goal (and pole) matrices of targets at the current frame, in the armature's space."""
+import numpy as np
+
+from .errors import PinvikError
+
+
+def _world_matrix(depsgraph, obj, bone_name, what):
+    ob = obj.evaluated_get(depsgraph)
+    m = np.array(ob.matrix_world, dtype=np.float64)
+    if bone_name:
+        if obj.type != 'ARMATURE' or bone_name not in ob.pose.bones:
+            raise PinvikError(f"{what}: '{obj.name}' has no bone '{bone_name}'")
+        m = m @ np.array(ob.pose.bones[bone_name].matrix, dtype=np.float64)
+    return m
+
+
+def armature_space(depsgraph, armature, obj, bone_name, what):
+    """The goal's 4x4 in the armature's space (its object transform taken out)."""
+    if obj is None:
+        raise PinvikError(f"{what} has no goal object (was it deleted?)")
+    arm = np.array(armature.evaluated_get(depsgraph).matrix_world, dtype=np.float64)
+    m = np.linalg.solve(arm, _world_matrix(depsgraph, obj, bone_name, what))
+    if not np.isfinite(m).all():
+        raise PinvikError(f"{what}: the goal '{obj.name}' has a non-finite transform")
+    return m
+
+
+def rotation_of(m):
+    """The nearest rotation to a goal's 3x3 (goals may be scaled or sheared by their parents)."""
+    u, _, vt = np.linalg.svd(m[:3, :3])
+    r = u @ vt
+    if np.linalg.det(r) < 0:
+        r = u @ np.diag([1.0, 1.0, -1.0]) @ vt
+    return r

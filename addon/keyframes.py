@@ -1,0 +1,235 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Keyframe writer shared by solving and baking: bulk F-curve writes on legacy and slotted actions.
+
+Blender 3.x-4.3 keep F-curves in ``action.fcurves``; 4.4 added slotted (layered) actions, where an
+object's curves live in ``action.layers[0].strips[0].channelbag(slot)``; 5.0 removed
+``Action.fcurves`` and ``Action.groups``. On 4.4+ this module uses only the channelbag path, so it
+also runs on 5.x.
+
+Public API:
+    ensure_action(obj, name=None) -> Action
+    channel_fcurves(action, obj, api=None) -> LegacyChannels | SlottedChannels
+    write_keys(obj, action, channels, frames, values, interpolation=None, api=None) -> [FCurve]
+    pose_bone_channels(bone_name, prop, count) -> [(data_path, index, group_name)]
+    rotation_channels(bone_name, rotation_mode) -> [(data_path, index, group_name)]
+"""
+import bpy
+import numpy as np
+
+# `hasattr(bpy.types.Action, "slots")` is False even on 4.5 (RNA properties are not class
+# attributes), so ask RNA.
+SLOTTED = "slots" in bpy.types.Action.bl_rna.properties
+
+# Keys whose frame lies within this many frames of [frames.min(), frames.max()] are replaced,
+# and new frames must be further apart than this. 4.x's fcurve.update() merges keys closer than
+# 0.01 frames (measured on 4.5; 3.4 keeps them), which would otherwise fuse a kept user key
+# with a new boundary key.
+FRAME_EPS = 0.01
+
+EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
+
+# Written on new keys as keyframe_insert does (keyframe_points.add leaves them 0); they only
+# matter if the user later switches the keys to BACK or ELASTIC interpolation.
+_NEW_KEY_DEFAULTS = (("back", 1.70158), ("amplitude", 0.8), ("period", 4.1))
+
+
+def ensure_action(obj, name=None):
+    """The object's action, or a new one (named `name`, default "<obj>Action") assigned to it.
+
+    On 4.4+ also makes sure the object uses a slot of it: Blender picks a matching slot on
+    assignment when it can; otherwise a new slot for this ID is created and assigned.
+    `name` is ignored when the object already has an action.
+    """
+    ad = obj.animation_data or obj.animation_data_create()
+    action = ad.action
+    if action is None:
+        action = bpy.data.actions.new(name or obj.name + "Action")
+        ad.action = action
+    if SLOTTED and ad.action_slot is None:
+        id_type = getattr(obj, "id_type", "OBJECT")
+        ad.action_slot = action.slots.new(id_type=id_type, name=obj.name)
+    return action
+
+
+class LegacyChannels:
+    """F-curves in `action.fcurves` (Blender < 4.4; on 4.4/4.5 this sees the first slot only)."""
+
+    def __init__(self, action):
+        self.action = action
+        self.fcurves = action.fcurves
+        self.groups = action.groups
+
+    def find(self, data_path, index):
+        return self.fcurves.find(data_path, index=index)
+
+    def ensure(self, data_path, index, group_name):
+        """Find or create the F-curve; a new one goes into group `group_name` (made if missing)."""
+        fc = self.fcurves.find(data_path, index=index)
+        if fc is None:
+            if group_name:
+                fc = self.fcurves.new(data_path, index=index, action_group=group_name)
+            else:
+                fc = self.fcurves.new(data_path, index=index)
+        return fc
+
+
+class SlottedChannels:
+    """F-curves in the channelbag of one slot (Blender 4.4+), made with its layer/strip if missing."""
+
+    def __init__(self, action, slot):
+        self.action = action
+        self.slot = slot
+        if len(action.layers) == 0:
+            action.layers.new("Layer")
+        layer = action.layers[0]
+        if len(layer.strips) == 0:
+            layer.strips.new(type='KEYFRAME')
+        self.channelbag = layer.strips[0].channelbag(slot, ensure=True)
+        self.fcurves = self.channelbag.fcurves
+        self.groups = self.channelbag.groups
+
+    def find(self, data_path, index):
+        return self.fcurves.find(data_path, index=index)
+
+    def ensure(self, data_path, index, group_name):
+        """Find or create the F-curve; a new one goes into group `group_name` (made if missing)."""
+        fc = self.fcurves.find(data_path, index=index)
+        if fc is None:
+            fc = self.fcurves.new(data_path, index=index)
+            if group_name:
+                fc.group = self.groups.get(group_name) or self.groups.new(group_name)
+        return fc
+
+
+def channel_fcurves(action, obj, api=None):
+    """Find-or-create access to the F-curves `obj` animates with `action`.
+
+    api=None picks the channelbag of the object's slot on 4.4+ and `action.fcurves` before;
+    api="legacy" forces `action.fcurves` (for tests on 4.4/4.5; gone in 5.0), api="slotted" the
+    channelbag. The slotted path needs `action` assigned to `obj` with a slot (see ensure_action).
+    """
+    if api is None:
+        api = "slotted" if SLOTTED else "legacy"
+    if api == "legacy":
+        if "fcurves" not in bpy.types.Action.bl_rna.properties:
+            raise ValueError(f"Action.fcurves is gone in Blender {bpy.app.version_string}")
+        return LegacyChannels(action)
+    if api != "slotted":
+        raise ValueError(f"api must be None, 'legacy' or 'slotted', not {api!r}")
+    if not SLOTTED:
+        raise ValueError(f"slotted actions need Blender 4.4+, this is {bpy.app.version_string}")
+    ad = obj.animation_data
+    if ad is None or ad.action != action or ad.action_slot is None:
+        raise ValueError(f"object {obj.name!r} does not use a slot of action {action.name!r}; "
+                         "call ensure_action first")
+    return SlottedChannels(action, ad.action_slot)
+
+
+def _interpolation_value(name):
+    items = bpy.types.Keyframe.bl_rna.properties["interpolation"].enum_items
+    if name not in items:
+        raise ValueError(f"interpolation {name!r} is not one of {sorted(items.keys())}")
+    return items[name].value
+
+
+def _replace_range(fc, frames, values, interp):
+    """Replace fc's keys in [frames[0], frames[-1]] (frames sorted) by (frames, values).
+
+    Kept keys stay in their slots: only the replaced ones are removed and the new ones appended,
+    then fcurve.update() sorts (by swapping whole keys) and recomputes auto handles. Handle types
+    are never written, because foreach_get("handle_left_type") returns garbage on 3.4 (measured);
+    new keys keep the AUTO_CLAMPED handles keyframe_points.add gives them. The other fields are
+    round-tripped with foreach_get/foreach_set, which leaves the kept keys' values identical.
+    """
+    if len(fc.sampled_points):
+        raise ValueError(f"F-curve {fc.data_path}[{fc.array_index}] holds baked samples, "
+                         "not keyframes; convert it to keyframes first")
+    kp = fc.keyframe_points
+    n_old = len(kp)
+    if n_old:
+        co = np.empty(2 * n_old, np.float32)
+        kp.foreach_get("co", co)
+        x = co[0::2]
+        gone = np.flatnonzero((x >= frames[0] - FRAME_EPS) & (x <= frames[-1] + FRAME_EPS))
+        if len(gone) == n_old:
+            kp.clear()
+        else:
+            # No bulk removal of a subset exists; fast=True defers handle work to update().
+            for i in gone[::-1].tolist():
+                kp.remove(kp[i], fast=True)
+    n_keep = len(kp)
+    n_new = len(frames)
+    kp.add(n_new)
+    total = n_keep + n_new
+
+    new_co = np.empty((n_new, 2), np.float32)
+    new_co[:, 0] = frames
+    new_co[:, 1] = values
+    for prop in ("co", "handle_left", "handle_right"):
+        buf = np.empty((total, 2), np.float32)
+        kp.foreach_get(prop, buf.ravel())
+        buf[n_keep:] = new_co
+        kp.foreach_set(prop, buf.ravel())
+    for prop, default in _NEW_KEY_DEFAULTS:
+        buf = np.empty(total, np.float32)
+        kp.foreach_get(prop, buf)
+        buf[n_keep:] = default
+        kp.foreach_set(prop, buf)
+    if interp is not None:
+        buf = np.empty(total, np.int32)
+        kp.foreach_get("interpolation", buf)
+        buf[n_keep:] = interp
+        kp.foreach_set("interpolation", buf)
+    fc.update()
+
+
+def write_keys(obj, action, channels, frames, values, interpolation=None, api=None):
+    """Key `values` (F, C) at `frames` (F,) on the C `channels` (data_path, index, group_name).
+
+    Per channel: find or create the F-curve (grouped under group_name), drop its keys whose frame
+    lies in [min(frames), max(frames)] (within FRAME_EPS), keep every other key exactly, and add
+    the new keys in bulk. `interpolation` (e.g. 'LINEAR') sets the new keys' interpolation; None
+    leaves keyframe_points.add's default, BEZIER. Returns the F-curves, in channel order.
+    """
+    frames = np.asarray(frames, np.float64)
+    values = np.asarray(values, np.float64)
+    channels = list(channels)
+    if frames.ndim != 1:
+        raise ValueError(f"frames must be 1-D, got shape {frames.shape}")
+    if values.shape != (len(frames), len(channels)):
+        raise ValueError(f"values must have shape (frames, channels) = "
+                         f"{(len(frames), len(channels))}, got {values.shape}")
+    if not (np.isfinite(frames).all() and np.isfinite(values).all()):
+        raise ValueError("frames and values must be finite")
+    if len(frames) == 0 or not channels:
+        return []
+    order = np.argsort(frames, kind="stable")
+    frames, values = frames[order], values[order]
+    if np.any(np.diff(frames) <= FRAME_EPS):
+        raise ValueError(f"frames must be distinct, more than {FRAME_EPS} apart")
+    interp = None if interpolation is None else _interpolation_value(interpolation)
+
+    bag = channel_fcurves(action, obj, api)
+    out = []
+    for c, (data_path, index, group_name) in enumerate(channels):
+        fc = bag.ensure(data_path, index, group_name)
+        _replace_range(fc, frames, values[:, c], interp)
+        out.append(fc)
+    return out
+
+
+def pose_bone_channels(bone_name, prop, count):
+    """Channels of pose.bones["bone_name"].prop, indices 0..count-1, grouped under the bone."""
+    path = f'pose.bones["{bpy.utils.escape_identifier(bone_name)}"].{prop}'
+    return [(path, i, bone_name) for i in range(count)]
+
+
+def rotation_channels(bone_name, rotation_mode):
+    """The rotation channels a pose bone in `rotation_mode` is keyed on."""
+    if rotation_mode == "QUATERNION":
+        return pose_bone_channels(bone_name, "rotation_quaternion", 4)
+    if rotation_mode in EULER_ORDERS:
+        return pose_bone_channels(bone_name, "rotation_euler", 3)
+    if rotation_mode == "AXIS_ANGLE":
+        return pose_bone_channels(bone_name, "rotation_axis_angle", 4)
+    raise ValueError(f"unknown rotation_mode {rotation_mode!r}")

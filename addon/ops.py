@@ -1,0 +1,85 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Operators: thin wrappers over api and targets that turn PinvikError into a report."""
+import bpy
+
+from . import api, targets
+from .errors import PinvikError
+
+
+def _armature(context):
+    obj = context.object
+    return obj if obj is not None and obj.type == 'ARMATURE' else None
+
+
+class _ArmatureOperator(bpy.types.Operator):
+    @classmethod
+    def poll(cls, context):
+        return _armature(context) is not None
+
+    def execute(self, context):
+        try:
+            return self.run(context, _armature(context))
+        except PinvikError as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+
+
+class PINVIK_OT_solve(_ArmatureOperator):
+    """Solve the pose for the enabled targets of the selected bones (all enabled targets when no bone is
+    selected) at the current frame"""
+    bl_idname = "pinvik.solve"
+    bl_label = "Solve"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def run(self, context, obj):
+        report = api.solve(obj, api.enabled_targets(obj, selected_only=True))
+        worst = max(report.residuals) if len(report.residuals) else 0.0
+        level = {'INFO'} if report.converged else {'WARNING'}
+        self.report(level, f"PinvIK: {len(report.targets)} target(s), {report.iterations} iterations, "
+                           f"largest residual {worst:.3g}{'' if report.converged else ' (not reached)'}")
+        return {'FINISHED'}
+
+
+class PINVIK_OT_target_add(_ArmatureOperator):
+    """Add a target: the active pose bone is the effector, the other selected object or bone the goal"""
+    bl_idname = "pinvik.target_add"
+    bl_label = "Add from Selection"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def run(self, context, obj):
+        targets.add_from_selection(context, obj)
+        return {'FINISHED'}
+
+
+class PINVIK_OT_targets_from_constraints(_ArmatureOperator):
+    """Fill the target list from the armature's IK constraints (target, chain length, tail, weights,
+    rotation, pole)"""
+    bl_idname = "pinvik.targets_from_constraints"
+    bl_label = "From IK Constraints"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def run(self, context, obj):
+        n = targets.from_constraints(obj)
+        self.report({'INFO'}, f"PinvIK: {n} target(s) read from IK constraints")
+        return {'FINISHED'}
+
+
+class PINVIK_OT_target_remove(_ArmatureOperator):
+    """Remove the active target from the list"""
+    bl_idname = "pinvik.target_remove"
+    bl_label = "Remove Target"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        obj = _armature(context)
+        return obj is not None and 0 <= obj.pinvik.active_index < len(obj.pinvik.targets)
+
+    def run(self, context, obj):
+        settings = obj.pinvik
+        settings.targets.remove(settings.active_index)
+        settings.active_index = min(settings.active_index, len(settings.targets) - 1)
+        return {'FINISHED'}
+
+
+CLASSES = (PINVIK_OT_solve, PINVIK_OT_target_add, PINVIK_OT_targets_from_constraints, PINVIK_OT_target_remove)

@@ -1,0 +1,198 @@
+"""pinvik.solve and pinvik.api.solve inside Blender: goals reached as Blender evaluates them, the user's
+other data untouched, bad input refused with a named reason and nothing changed."""
+import math
+
+import bpy
+import numpy as np
+import pytest
+from mathutils import Euler, Matrix, Quaternion, Vector
+
+import pinvik
+import rigs
+from pinvik.errors import PinvikError
+
+
+def tail_world(obj, bone):
+    bpy.context.view_layer.update()
+    return np.array(obj.matrix_world @ obj.pose.bones[bone].tail)
+
+
+def add_target(obj, bone, goal, chain=0, **kw):
+    t = obj.pinvik.targets.add()
+    t.bone, t.goal, t.chain_count = bone, goal, chain
+    for k, v in kw.items():
+        setattr(t, k, v)
+    return t
+
+
+def snapshot(obj):
+    return [(tuple(pb.rotation_quaternion), tuple(pb.rotation_euler), tuple(pb.rotation_axis_angle),
+             tuple(pb.location), tuple(pb.scale)) for pb in obj.pose.bones]
+
+
+def test_solve_reaches_goal_in_world_space_with_armature_transform():
+    obj = rigs.chain(n=3)
+    obj.location, obj.rotation_euler, obj.scale = (1.0, -2.0, 0.5), (0.3, 0.2, 1.0), (2.0, 2.0, 2.0)
+    goal = rigs.empty("Goal", (2.5, -1.0, 4.0))
+    add_target(obj, "B2", goal)
+    report = pinvik.api.solve(obj)
+    assert report.converged
+    world_err = np.linalg.norm(tail_world(obj, "B2") - np.array(goal.location))
+    assert world_err <= 2e-5 * 2  # residual is in armature units; the armature is scaled by 2
+    assert report.residuals[0] <= 1e-5 and obj.pinvik.targets[0].residual == pytest.approx(report.residuals[0])
+    assert set(report.bones) == {"B0", "B1", "B2"}
+
+
+@pytest.mark.parametrize("mode", ['QUATERNION', 'XYZ', 'YXZ', 'ZYX', 'AXIS_ANGLE'])
+def test_every_rotation_mode_is_written(mode):
+    obj = rigs.chain(n=3)
+    for pb in obj.pose.bones:
+        pb.rotation_mode = mode
+    goal = rigs.empty("Goal", (0.8, 0.5, 2.2))
+    add_target(obj, "B2", goal)
+    pinvik.api.solve(obj)
+    assert np.linalg.norm(tail_world(obj, "B2") - np.array(goal.location)) <= 1e-5
+    for pb in obj.pose.bones:
+        assert pb.location.length == 0 and (pb.scale - Vector((1, 1, 1))).length < 1e-6
+
+
+def test_quaternion_sign_and_euler_continuity():
+    obj = rigs.chain(n=2)
+    q_bone, e_bone = obj.pose.bones["B0"], obj.pose.bones["B1"]
+    q_bone.rotation_quaternion = -Quaternion((1, 0, 0), 0.2)      # the negative hemisphere
+    e_bone.rotation_mode = 'XYZ'
+    e_bone.rotation_euler = (2 * math.pi + 0.1, 0.0, 0.0)        # past a full turn
+    goal = rigs.empty("Goal", (0.3, 0.4, 1.8))
+    add_target(obj, "B1", goal)
+    before_q = q_bone.rotation_quaternion.copy()
+    pinvik.api.solve(obj)
+    assert q_bone.rotation_quaternion.dot(before_q) > 0
+    assert e_bone.rotation_euler.x > math.pi  # stayed near 2 pi, no jump back
+
+
+def test_operator_solves_and_reports():
+    obj = rigs.chain(n=3)
+    goal = rigs.empty("Goal", (0.5, 0.5, 2.0))
+    add_target(obj, "B2", goal)
+    before = snapshot(obj)
+    assert bpy.ops.pinvik.solve() == {'FINISHED'}  # undo needs a window: tests/gui checks it
+    assert snapshot(obj) != before
+    assert np.linalg.norm(tail_world(obj, "B2") - np.array(goal.location)) <= 1e-5
+
+
+def test_selected_bones_choose_targets():
+    obj = rigs.chain(n=3)
+    a, b = rigs.empty("A", (0.5, 0.5, 2.0)), rigs.empty("B", (0.3, 0.0, 1.5))
+    add_target(obj, "B2", a)
+    add_target(obj, "B1", b, chain=1)
+    for bone in obj.data.bones:
+        bone.select = bone.name == "B1"
+    chosen = pinvik.api.enabled_targets(obj, selected_only=True)
+    assert [t.bone for t in chosen] == ["B1"]
+    for bone in obj.data.bones:
+        bone.select = False
+    assert len(pinvik.api.enabled_targets(obj, selected_only=True)) == 2
+
+
+def ik_limb_scene():
+    """The metarig with IK constraints on both arms and legs (chain 2) towards empties."""
+    obj = rigs.metarig()
+    goals = {}
+    for bone, offset in (("forearm.L", (-0.15, -0.2, -0.1)), ("forearm.R", (0.15, -0.25, -0.05)),
+                         ("shin.L", (0.05, -0.1, 0.15)), ("shin.R", (-0.05, 0.1, 0.2))):
+        tail = obj.matrix_world @ obj.pose.bones[bone].tail
+        goals[bone] = rigs.empty(f"goal.{bone}", tail + Vector(offset))
+        con = obj.pose.bones[bone].constraints.new('IK')
+        con.target, con.chain_count = goals[bone], 2
+    bpy.context.view_layer.update()
+    return obj, goals
+
+
+def test_targets_from_constraints_match_or_beat_blender_standard_solver():
+    obj, goals = ik_limb_scene()
+    blender_err = {b: np.linalg.norm(tail_world(obj, b) - np.array(g.location)) for b, g in goals.items()}
+    assert bpy.ops.pinvik.targets_from_constraints() == {'FINISHED'}
+    assert sorted(t.bone for t in obj.pinvik.targets) == sorted(goals)
+    assert all(t.chain_count == 2 and t.goal == goals[t.bone] for t in obj.pinvik.targets)
+    for pb in obj.pose.bones:
+        for con in pb.constraints:
+            con.mute = True
+    report = pinvik.api.solve(obj)
+    assert report.converged
+    for bone, goal in goals.items():
+        ours = np.linalg.norm(tail_world(obj, bone) - np.array(goal.location))
+        assert ours <= max(blender_err[bone], 1e-5), (bone, ours, blender_err[bone])
+
+
+def test_keyframes_inserted_at_current_frame():
+    obj = rigs.chain(n=2)
+    goal = rigs.empty("Goal", (0.4, 0.2, 1.7))
+    add_target(obj, "B1", goal)
+    bpy.context.scene.frame_set(7)
+    pinvik.api.solve(obj, insert_keyframes=True)
+    keyed = bpy.context.view_layer.update() or tail_world(obj, "B1")
+    obj.pose.bones["B0"].rotation_quaternion = (1, 0, 0, 0)
+    obj.pose.bones["B1"].rotation_quaternion = (1, 0, 0, 0)
+    bpy.context.scene.frame_set(7)  # the keys drive the pose back
+    np.testing.assert_allclose(tail_world(obj, "B1"), keyed, atol=1e-6)
+
+
+# --- bad input: a clear error, and nothing changed -------------------------------------------------------
+
+def check_refused(obj, match):
+    before = snapshot(obj)
+    with pytest.raises(PinvikError, match=match):
+        pinvik.api.solve(obj)
+    assert snapshot(obj) == before
+    with pytest.raises(RuntimeError, match=match):
+        bpy.ops.pinvik.solve()
+    assert snapshot(obj) == before
+
+
+def test_deleted_goal_is_refused():
+    obj = rigs.chain(n=3)
+    goal = rigs.empty("Goal", (0.5, 0.5, 2.0))
+    add_target(obj, "B2", goal)
+    bpy.data.objects.remove(goal)
+    check_refused(obj, r"Target 1 \('B2'\) has no goal object")
+
+
+def test_missing_or_renamed_effector_is_refused():
+    obj = rigs.chain(n=3)
+    add_target(obj, "B2", rigs.empty("Goal", (0.5, 0.5, 2.0)))
+    obj.data.bones["B2"].name = "Hand"
+    check_refused(obj, r"effector bone 'B2' is not a bone")
+
+
+def test_no_targets_is_refused():
+    obj = rigs.chain(n=3)
+    check_refused(obj, "no enabled PinvIK targets")
+
+
+def test_non_finite_goal_is_refused():
+    obj = rigs.chain(n=3)
+    goal = rigs.empty("Goal", (0.5, 0.5, 2.0))
+    goal.location = (float("nan"), 0.0, 0.0)
+    add_target(obj, "B2", goal)
+    check_refused(obj, "non-finite")
+
+
+def test_edit_mode_is_refused():
+    obj = rigs.chain(n=3)
+    add_target(obj, "B2", rigs.empty("Goal", (0.5, 0.5, 2.0)))
+    bpy.ops.object.mode_set(mode='EDIT')
+    with pytest.raises(PinvikError, match="Edit Mode"):
+        pinvik.api.solve(obj)
+
+
+def test_linked_armature_is_refused(tmp_path):
+    obj = rigs.chain(n=3)
+    path = str(tmp_path / "lib.blend")
+    bpy.data.libraries.write(path, {obj}, fake_user=True)
+    bpy.ops.wm.read_homefile(use_factory_startup=True)
+    with bpy.data.libraries.load(path, link=True) as (src, dst):
+        dst.objects = ["Arm"]
+    linked = dst.objects[0]
+    bpy.context.scene.collection.objects.link(linked)
+    with pytest.raises(PinvikError, match="linked from a library"):
+        pinvik.api.solve(linked)
