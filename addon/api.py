@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import bpy
 import numpy as np
 
-from . import goals, keyframes, native, pose_write
+from . import goals, keyframes, native, pole, pose_write
 from .errors import PinvikError
 from .rig_model import build_skeleton, check_inheritance
 from .rig_read import check_armature, read_rig
@@ -45,9 +45,10 @@ def options_from_settings(settings):
 
 
 def native_targets(depsgraph, obj, rig, targets):
-    """pinvik_core.Target per target item, goals in armature space; PinvikError names what is wrong."""
+    """pinvik_core.Target per target item, goals in armature space, and the pole position per target
+    (None without a pole); PinvikError names what is wrong."""
     pk = native.require()
-    out = []
+    out, poles = [], []
     for i, t in enumerate(targets):
         what = f"Target {i + 1} ('{t.bone}')"
         bone = rig.index(t.bone, what=f"{what}: effector bone")
@@ -55,7 +56,15 @@ def native_targets(depsgraph, obj, rig, targets):
         rotation = goals.rotation_of(m) if t.use_rotation else None
         out.append(pk.Target(bone, m[:3, 3], rotation=rotation, weight=t.weight, rotation_weight=t.rotation_weight,
                              chain=t.chain_count, use_tail=t.use_tail))
-    return out
+        poles.append(goals.armature_space(depsgraph, obj, t.pole, t.pole_bone, f"{what} pole")[:3, 3]
+                     if t.pole is not None else None)
+    return out, poles
+
+
+def chain_root(rig, target):
+    """The topmost bone a target moves (what its chain count reaches)."""
+    path = rig.ancestors(target.bone)
+    return path[min(len(path), target.chain or len(path)) - 1]
 
 
 def solve(armature_object, targets=None, options=None, insert_keyframes=None):
@@ -72,7 +81,7 @@ def solve(armature_object, targets=None, options=None, insert_keyframes=None):
     pk = native.require()
     rig = read_rig(obj)
     depsgraph = bpy.context.evaluated_depsgraph_get()
-    core_targets = native_targets(depsgraph, obj, rig, targets)
+    core_targets, poles = native_targets(depsgraph, obj, rig, targets)
     check_inheritance(rig, [b for t in core_targets for b in rig.ancestors(t.bone)])
     opt = options if options is not None else options_from_settings(settings)
     try:
@@ -80,11 +89,15 @@ def solve(armature_object, targets=None, options=None, insert_keyframes=None):
         result = pk.solve(skel, rig.basis, core_targets, opt)
     except ValueError as exc:
         raise PinvikError(f"Armature '{obj.name}': {exc}") from None
+    basis = result.basis
+    for t, p, item in zip(core_targets, poles, targets):
+        if p is not None:
+            basis = pole.apply_pole(skel, rig.rest, basis, chain_root(rig, t), t.position, p, item.pole_angle)
 
-    changed = np.flatnonzero(np.any(result.basis != rig.basis, axis=(1, 2)))
+    changed = np.flatnonzero(np.any(basis != rig.basis, axis=(1, 2)))
     pose_bones = obj.pose.bones
     for b in changed:
-        pose_write.write_rotation(pose_bones[int(b)], result.basis[b])
+        pose_write.write_rotation(pose_bones[int(b)], basis[b])
     if insert_keyframes if insert_keyframes is not None else settings.insert_keyframes:
         _key_current_frame(obj, [pose_bones[int(b)] for b in changed])
     for t, r, rr in zip(targets, result.residuals, result.rotation_residuals):

@@ -196,3 +196,30 @@ def test_linked_armature_is_refused(tmp_path):
     bpy.context.scene.collection.objects.link(linked)
     with pytest.raises(PinvikError, match="linked from a library"):
         pinvik.api.solve(linked)
+
+
+@pytest.mark.parametrize("pole_angle", [0.0, -math.pi / 2, 1.0])
+def test_pole_target_bends_like_blender(pole_angle):
+    obj = rigs.chain(n=2)
+    goal = rigs.empty("Goal", (0.3, 0.2, 1.6))
+    pole = rigs.empty("Pole", (1.5, -1.0, 1.0))
+    con = obj.pose.bones["B1"].constraints.new('IK')
+    con.target, con.pole_target, con.pole_angle, con.chain_count = goal, pole, pole_angle, 2
+    bpy.context.view_layer.update()
+    blender_elbow = tail_world(obj, "B0")
+    blender_err = np.linalg.norm(tail_world(obj, "B1") - np.array(goal.location))
+    bpy.ops.pinvik.targets_from_constraints()
+    t = obj.pinvik.targets[0]
+    assert t.pole == pole and t.pole_angle == pytest.approx(pole_angle)
+    con.mute = True
+    pinvik.api.solve(obj)
+    assert np.linalg.norm(tail_world(obj, "B1") - np.array(goal.location)) <= max(blender_err, 1e-5)
+    # Blender's rule, exactly: the root's X cos(a) + Z sin(a), seen along root->goal, points at the pole.
+    root = obj.pose.bones["B0"].matrix
+    head, axis = np.array(root.translation), np.array(goal.location) - np.array(root.translation)
+    axis /= np.linalg.norm(axis)
+    flat = lambda v: (v - axis * axis.dot(v)) / np.linalg.norm(v - axis * axis.dot(v))  # noqa: E731
+    up = np.array(root.col[0][:3]) * math.cos(pole_angle) + np.array(root.col[2][:3]) * math.sin(pole_angle)
+    assert flat(up).dot(flat(np.array(pole.location) - head)) > 1 - 1e-9
+    # Ball joints leave the twist free, so the elbow may sit elsewhere than Blender's, but on its side.
+    assert flat(tail_world(obj, "B0") - head).dot(flat(blender_elbow - head)) > 0.9
