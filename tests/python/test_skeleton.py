@@ -77,3 +77,13 @@ def test_swing_twist_reads_back_limits_angles():
     basis[0, :3, :3] = [[1, 0, 0], [0, c, -s], [0, s, c]]  # 0.3 rad about X: pure swing
     basis[1, :3, :3] = [[c, 0, s], [0, 1, 0], [-s, 0, c]]  # 0.3 rad about Y: pure twist
     np.testing.assert_allclose(pk.swing_twist(basis), [[0.3, 0, 0], [0, 0.3, 0]], atol=1e-12)
+
+
+def test_blender_float32_pi_limits_are_accepted_and_clamped():
+    skel = pk.Skeleton(*chain_rig(2))
+    pi32 = float(np.float32(np.pi))  # Blender's default ik_max, slightly above pi
+    skel.set_ik(0, use_limit=(True, True, True), min=(-pi32,) * 3, max=(pi32,) * 3)
+    ik = skel.get_ik(0)
+    assert ik["min"] == (-np.pi,) * 3 and ik["max"] == (np.pi,) * 3
+    with pytest.raises(ValueError, match="min/max x must lie in"):
+        skel.set_ik(0, use_limit=(True, False, False), min=(-3.2, 0, 0), max=(0, 0, 0))
