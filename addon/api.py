@@ -116,3 +116,9 @@ def _key_current_frame(obj, pose_bones):
     frame = float(bpy.context.scene.frame_current)
     action = keyframes.ensure_action(obj)
     keyframes.write_keys(obj, action, channels, np.array([frame]), np.array([values]))
+
+
+def bake(armature_object, frame_start, frame_end, step=1, **kwargs):
+    """Bakes targets over a frame range into keys; see pinvik.bake.bake for the options."""
+    from . import bake as _bake
+    return _bake.bake(armature_object, frame_start, frame_end, step, **kwargs)

@@ -1,0 +1,116 @@
+"""pinvik.api.bake: keys that reach the goals, equal to solving frame by frame, the user's keys kept."""
+import bpy
+import numpy as np
+import pytest
+
+import pinvik
+import rigs
+from pinvik.errors import PinvikError
+from test_solve import add_target, tail_world
+
+
+def animated_goal(name="Goal", frames=(1, 11, 21)):
+    goal = rigs.empty(name, (0.5, 0.3, 2.0))
+    for f, loc in zip(frames, [(0.5, 0.3, 2.0), (-0.4, 0.6, 1.8), (0.2, -0.5, 2.3)]):
+        goal.location = loc
+        goal.keyframe_insert("location", frame=f)
+    return goal
+
+
+def pose_at(obj, frame):
+    bpy.context.scene.frame_set(frame)
+    return rigs.pose_matrices(obj)
+
+
+@pytest.mark.parametrize("mode", ['QUATERNION', 'XYZ', 'AXIS_ANGLE'])
+def test_bake_reaches_goals_and_equals_frame_by_frame(mode):
+    obj = rigs.chain("Arm", n=3)
+    twin = rigs.chain("Twin", n=3)
+    for o in (obj, twin):
+        for pb in o.pose.bones:
+            pb.rotation_mode = mode
+    goal = animated_goal()
+    add_target(obj, "B2", goal)
+    add_target(twin, "B2", goal)
+    report = pinvik.api.bake(obj, 1, 21)
+    assert report.residuals.shape == (21, 1) and report.converged.all()
+    assert sorted(report.bones) == ["B0", "B1", "B2"]
+    for f in range(1, 22):
+        bpy.context.scene.frame_set(f)
+        pinvik.api.solve(twin)  # no animation: each frame starts from the previous solution
+        baked = pose_at(obj, f)
+        assert np.linalg.norm(tail_world(obj, "B2") - np.array(goal.matrix_world.translation)) <= 1e-5
+        np.testing.assert_allclose(baked, rigs.pose_matrices(twin), atol=1e-5)
+
+
+def test_keys_are_continuous():
+    obj = rigs.chain("Arm", n=3)
+    obj.pose.bones["B1"].rotation_mode = 'XYZ'
+    goal = animated_goal()
+    add_target(obj, "B2", goal)
+    pinvik.api.bake(obj, 1, 21)
+    fcurves = {(fc.data_path, fc.array_index): fc for fc in _fcurves(obj)}
+    quat = np.array([[fcurves[('pose.bones["B0"].rotation_quaternion', i)].evaluate(f) for i in range(4)]
+                     for f in range(1, 22)])
+    assert (np.einsum("ij,ij->i", quat[1:], quat[:-1]) > 0).all()  # no sign flips
+    euler = np.array([[fcurves[('pose.bones["B1"].rotation_euler', i)].evaluate(f) for i in range(3)]
+                      for f in range(1, 22)])
+    assert np.abs(np.diff(euler, axis=0)).max() < 1.0  # no 2 pi jumps
+
+
+def _fcurves(obj):
+    return pinvik.keyframes.channel_fcurves(obj.animation_data.action, obj).fcurves
+
+
+def test_new_action_keeps_the_original_and_current_action_keeps_other_keys():
+    obj = rigs.chain("Arm", n=3)
+    goal = animated_goal()
+    add_target(obj, "B2", goal, chain=2)
+    root = obj.pose.bones["B0"]
+    for f, angle in ((1, 0.0), (30, 0.4)):  # user keys: B0 (outside the chain) and B2 outside the range
+        root.rotation_quaternion = (np.cos(angle), np.sin(angle), 0, 0)
+        root.keyframe_insert("rotation_quaternion", frame=f)
+    obj.pose.bones["B2"].keyframe_insert("rotation_quaternion", frame=40)
+    original = obj.animation_data.action
+    before = {(fc.data_path, fc.array_index): [tuple(k.co) for k in fc.keyframe_points] for fc in _fcurves(obj)}
+
+    report = pinvik.api.bake(obj, 1, 21)
+    assert obj.animation_data.action != original and obj.animation_data.action.name == report.action
+    assert original.use_fake_user
+    obj.animation_data.action = original  # the original is unchanged
+    if pinvik.keyframes.SLOTTED:
+        obj.animation_data.action_slot = original.slots[0]
+    after = {(fc.data_path, fc.array_index): [tuple(k.co) for k in fc.keyframe_points] for fc in _fcurves(obj)}
+    assert after == before
+
+    pinvik.api.bake(obj, 5, 15, new_action=False)
+    keys = {(fc.data_path, fc.array_index): [k.co[0] for k in fc.keyframe_points] for fc in _fcurves(obj)}
+    assert keys[('pose.bones["B0"].rotation_quaternion', 0)] == [1.0, 30.0]  # outside the chain
+    assert keys[('pose.bones["B2"].rotation_quaternion', 0)] == [float(f) for f in range(5, 16)] + [40.0]
+
+
+def test_bake_from_constraints_mutes_them_after():
+    obj = rigs.chain("Arm", n=3)
+    goal = animated_goal()
+    con = obj.pose.bones["B2"].constraints.new('IK')
+    con.target = goal
+    report = pinvik.api.bake(obj, 1, 21, source="constraints", after="mute")
+    assert con.mute and report.converged.all()
+    for f in (1, 7, 21):
+        bpy.context.scene.frame_set(f)
+        assert np.linalg.norm(tail_world(obj, "B2") - np.array(goal.matrix_world.translation)) <= 1e-5
+
+
+def test_cancel_writes_nothing():
+    obj = rigs.chain("Arm", n=3)
+    add_target(obj, "B2", animated_goal())
+    with pytest.raises(PinvikError, match="cancelled"):
+        pinvik.api.bake(obj, 1, 21, should_cancel=lambda: True)
+    assert obj.animation_data is None or obj.animation_data.action is None
+
+
+def test_bad_range_is_refused():
+    obj = rigs.chain("Arm", n=3)
+    add_target(obj, "B2", animated_goal())
+    with pytest.raises(PinvikError, match="is empty"):
+        pinvik.api.bake(obj, 10, 5)
