@@ -16,7 +16,7 @@ MODULE_DEPS  := CMakeLists.txt pyproject.toml $(VENV)/.requirements.stamp \
                 $(wildcard native/src native/python native/include/pinvik \
                            native/src/* native/python/* native/include/pinvik/*)
 
-.PHONY: setup build test test-native test-sanitize test-python test-blender bench demo clean distclean
+.PHONY: setup build test test-native test-sanitize test-python test-blender test-gui bench demo clean distclean
 .NOTPARALLEL:
 
 setup:
@@ -32,7 +32,7 @@ $(MODULE_STAMP): $(MODULE_DEPS)
 	@$(PY) -m pip install -q --no-build-isolation --no-deps --config-settings=build-dir=build/py .
 	@touch $@
 
-test: test-native test-sanitize test-blender test-python
+test: test-native test-sanitize test-blender test-gui test-python
 
 test-native: setup
 	@$(CONFIG) -B build/native -DCMAKE_BUILD_TYPE=Release \
@@ -51,6 +51,11 @@ test-sanitize: setup
 
 test-python: build
 	$(PY) -m pytest tests/python
+
+# A real Blender 3.4 window under Xvfb with the PinvIK tab open; screenshots in build/artefacts/gui/.
+test-gui: build
+	@tools/blender_path.sh >/dev/null
+	$(PY) -m pytest tests/gui
 
 # The add-on's Blender-side tests, the same files under bpy 4.5 (slotted actions) and under
 # Debian's Blender 3.4 (legacy actions, pytest from python3-pytest).

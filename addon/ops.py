@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Operators: thin wrappers over api and targets that turn PinvikError into a report."""
 import bpy
+from bpy.props import BoolProperty, EnumProperty, IntProperty
 
 from . import api, targets
 from .errors import PinvikError
@@ -82,4 +83,49 @@ class PINVIK_OT_target_remove(_ArmatureOperator):
         return {'FINISHED'}
 
 
-CLASSES = (PINVIK_OT_solve, PINVIK_OT_target_add, PINVIK_OT_targets_from_constraints, PINVIK_OT_target_remove)
+class PINVIK_OT_bake(_ArmatureOperator):
+    """Bake the targets of every selected armature over a frame range into keys (one native solve per
+    armature)"""
+    bl_idname = "pinvik.bake"
+    bl_label = "Bake"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    frame_start: IntProperty(name="Start", default=1, description="First frame to bake")
+    frame_end: IntProperty(name="End", default=250, description="Last frame to bake")
+    step: IntProperty(name="Step", default=1, min=1, description="Bake every this many frames")
+    source: EnumProperty(name="Source", default='targets', description="What to bake",
+                         items=[('targets', "PinvIK Targets", "The enabled targets of the PinvIK list"),
+                                ('constraints', "IK Constraints", "The armature's enabled IK constraints")])
+    new_action: BoolProperty(name="New Action", default=True,
+                             description="Key a copy of the current action; the original stays as it was")
+    after: EnumProperty(name="Constraints After", default='keep',
+                        description="What to do with the baked IK constraints afterwards",
+                        items=[('keep', "Keep", "Leave them as they were"), ('mute', "Mute", "Mute them"),
+                               ('remove', "Remove", "Delete them")])
+
+    def invoke(self, context, event):
+        self.frame_start, self.frame_end = context.scene.frame_start, context.scene.frame_end
+        return context.window_manager.invoke_props_dialog(self)
+
+    def run(self, context, obj):
+        armatures = [o for o in context.selected_objects if o.type == 'ARMATURE'] or [obj]
+        status = context.workspace.status_text_set if context.workspace is not None else None
+        reports = []
+        try:
+            for i, arm in enumerate(armatures):
+                def progress(fraction, i=i, name=arm.name):
+                    if status is not None:
+                        status(f"PinvIK: baking {name} {100 * (i + fraction) / len(armatures):.0f}%")
+                reports.append(api.bake(arm, self.frame_start, self.frame_end, self.step, source=self.source,
+                                        new_action=self.new_action, after=self.after, progress=progress))
+        finally:
+            if status is not None:
+                status(None)
+        frames = sum(len(r.frames) for r in reports)
+        worst = max(float(r.residuals.max()) for r in reports)
+        self.report({'INFO'}, f"PinvIK: baked {len(reports)} armature(s), {frames} frames, "
+                              f"largest residual {worst:.3g}")
+        return {'FINISHED'}
+
+
+CLASSES = (PINVIK_OT_solve, PINVIK_OT_bake, PINVIK_OT_target_add, PINVIK_OT_targets_from_constraints, PINVIK_OT_target_remove)

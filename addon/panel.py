@@ -12,11 +12,9 @@ class PINVIK_UL_targets(bpy.types.UIList):
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
         row = layout.row(align=True)
         row.prop(item, "enabled", text="")
-        row.label(text=item.bone or "(no bone)", icon='BONE_DATA')
         goal = item.goal.name if item.goal else "(no goal)"
-        row.label(text=f"{goal}:{item.goal_bone}" if item.goal_bone else goal, icon='EMPTY_AXIS')
-        if item.residual >= 0:
-            row.label(text=f"{item.residual:.2e}")
+        goal = f"{goal}:{item.goal_bone}" if item.goal_bone else goal
+        row.label(text=f"{item.bone or '(no bone)'} \u2192 {goal}", icon='BONE_DATA')
 
 
 class PINVIK_PT_main(bpy.types.Panel):
@@ -36,7 +34,8 @@ class PINVIK_PT_main(bpy.types.Panel):
             box = layout.box()
             box.alert = True
             box.label(text="Native solver missing", icon='ERROR')
-            for line in _wrap(native.ERROR, 40):
+            ui = context.preferences.system.ui_scale
+            for line in _wrap(native.ERROR, max(16, int((context.region.width - 60 * ui) / (7 * ui)))):
                 box.label(text=line)
             return
         obj = context.object
@@ -46,31 +45,43 @@ class PINVIK_PT_main(bpy.types.Panel):
         col = row.column(align=True)
         col.operator("pinvik.target_add", icon='ADD', text="")
         col.operator("pinvik.target_remove", icon='REMOVE', text="")
-        row = layout.row(align=True)
-        row.operator("pinvik.target_add", icon='RESTRICT_SELECT_OFF')
-        row.operator("pinvik.targets_from_constraints", icon='CONSTRAINT_BONE')
+        col = layout.column(align=True)
+        col.operator("pinvik.target_add", icon='RESTRICT_SELECT_OFF')
+        col.operator("pinvik.targets_from_constraints", icon='CONSTRAINT_BONE')
         if 0 <= settings.active_index < len(settings.targets):
             _draw_target(layout.box(), obj, settings.targets[settings.active_index])
         layout.operator("pinvik.solve", icon='CON_KINEMATIC')
+        layout.operator("pinvik.bake", icon='ACTION')
+        solved = [t for t in settings.targets if t.residual >= 0]
+        if solved:
+            box = layout.box()
+            box.label(text="Last residuals")
+            col = box.column(align=True)
+            for t in solved:
+                col.label(text=f"{t.bone}: {t.residual:.2e}")
         box = layout.box()
         box.label(text="Solver")
-        for prop in ("method", "iterations", "tolerance", "damping", "rest_weight", "insert_keyframes"):
+        box.prop(settings, "method", text="")
+        for prop in ("iterations", "tolerance", "damping", "rest_weight", "insert_keyframes"):
             box.prop(settings, prop)
         layout.label(text=native.STATUS, icon='CHECKMARK')
 
 
 def _draw_target(box, obj, t):
-    box.prop_search(t, "bone", obj.pose, "bones", text="Effector")
-    box.prop(t, "goal")
+    split = box.split(factor=0.3)
+    split.label(text="Effector")
+    split.prop_search(t, "bone", obj.pose, "bones", text="")
+    split = box.split(factor=0.3)
+    split.label(text="Goal")
+    split.prop(t, "goal", text="")
     if t.goal is not None and t.goal.type == 'ARMATURE':
         box.prop_search(t, "goal_bone", t.goal.pose, "bones", text="Goal Bone")
     row = box.row()
     row.prop(t, "use_tail")
     row.prop(t, "use_rotation")
     box.prop(t, "chain_count")
-    row = box.row()
-    row.prop(t, "weight")
-    sub = row.row()
+    box.prop(t, "weight")
+    sub = box.row()
     sub.active = t.use_rotation
     sub.prop(t, "rotation_weight")
     box.prop(t, "pole")

@@ -114,3 +114,16 @@ def test_bad_range_is_refused():
     add_target(obj, "B2", animated_goal())
     with pytest.raises(PinvikError, match="is empty"):
         pinvik.api.bake(obj, 10, 5)
+
+
+def test_bake_operator_bakes_every_selected_armature():
+    arms = [rigs.chain(name, n=3) for name in ("ArmA", "ArmB")]
+    goal = animated_goal()
+    for a in arms:
+        add_target(a, "B2", goal)
+        a.select_set(True)
+    assert bpy.ops.pinvik.bake(frame_start=1, frame_end=11) == {'FINISHED'}
+    for a in arms:
+        assert a.animation_data.action is not None
+        bpy.context.scene.frame_set(6)
+        assert np.linalg.norm(tail_world(a, "B2") - np.array(goal.matrix_world.translation)) <= 1e-5

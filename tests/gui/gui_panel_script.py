@@ -1,0 +1,353 @@
+"""Runs inside a real Blender window (under Xvfb) and photographs the PinvIK sidebar tab.
+
+    xvfb-run -a -s "-screen 0 1600x900x24" tools/blender.sh --factory-startup --enable-event-simulate \\
+        --python-exit-code 1 --python tests/gui/gui_panel_script.py -- [--mode native|nocore] [--out DIR]
+
+(DIR defaults to build/artefacts/gui; tests/gui/test_panel_gui.py runs this, once per mode.)
+
+Builds a three-bone armature in Pose Mode with one PinvIK target (effector "Lower", goal the empty "Goal"),
+solves it with bpy.ops.pinvik.solve() so the residual shows, opens the 3D viewport's sidebar on the "PinvIK"
+tab and writes three screenshots of the window to --out:
+
+    {mode}_panel.png        the PinvIK tab
+    {mode}_panel_again.png  the same state again (the noise floor of the comparison: should be 0)
+    {mode}_other_tab.png    the same window with the sidebar on another tab
+
+plus {mode}_result.json: the checks below, the sidebar region's bounds and pixel statistics of the three shots
+cropped to it. --mode nocore expects pinvik_core not to be importable (the panel's "Native solver missing" box).
+
+Choosing the tab: Blender 3.4 has no Python API for a region's active panel category (`Region.active_panel_category`
+arrived in 4.1; here Region has only type/x/y/width/height/view2d/alignment/data), and the factory sidebar opens on
+"Item". So on 3.4 the script does what a user does: Ctrl+wheel over the sidebar's tab strip, sent with
+Window.event_simulate (needs --enable-event-simulate), one step at a time until PinvIK_PT_main.draw runs. On 4.1+
+it sets region.active_panel_category instead.
+
+Blender keeps running after this file returns, and an exception inside a bpy.app.timers callback does not make
+--python-exit-code fail, so every step runs in a timer that catches everything, writes the JSON and leaves with
+os._exit(0 if all checks passed else 1); the pytest side asserts the JSON, not just the exit code.
+(--python-exit-code 1 still matters: it makes Blender quit at once if this file fails before the timer starts.)
+"""
+import json
+import os
+import sys
+import time
+import traceback
+
+import bpy
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+TIMEOUT = 90.0          # seconds of wall time for the whole script (the pytest side allows 120)
+WHITE = 0.75            # luma above which a pixel counts as text (default theme text ~0.9, widgets <= 0.45)
+TAB_STRIP = 24          # px at UI scale 1: the sidebar's tab strip (its right edge), left out of the text count
+CHANGED = 0.1           # a pixel differs between shots when some channel differs by more than this (~26/255)
+
+
+def _args():
+    argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+    opts = {"mode": "native", "out": os.path.join(ROOT, "build", "artefacts", "gui")}
+    for key, value in zip(argv[::2], argv[1::2]):
+        opts[key.lstrip("-")] = value
+    return opts
+
+
+OPTS = _args()
+MODE, OUT = OPTS["mode"], os.path.abspath(OPTS["out"])
+RESULT = {"mode": MODE, "blender": bpy.app.version_string, "checks": {}, "errors": []}
+STATE = {"panel_draws": 0, "panel_draw_errors": [], "ui_redraws": 0}
+T0 = time.monotonic()
+
+# Without this the factory startup opens the splash ("Quick Setup") over the viewport. It is read after the
+# --python scripts have run; os._exit below means the preference is never saved.
+bpy.context.preferences.view.show_splash = False
+
+
+def check(name, ok, detail=None):
+    RESULT["checks"][name] = {"ok": bool(ok), "detail": detail}
+    return ok
+
+
+def finish():
+    code = 2  # the result file could not be written
+    try:
+        RESULT["elapsed_s"] = round(time.monotonic() - T0, 2)
+        RESULT["ok"] = not RESULT["errors"] and all(c["ok"] for c in RESULT["checks"].values())
+        os.makedirs(OUT, exist_ok=True)
+        with open(os.path.join(OUT, f"{MODE}_result.json"), "w") as f:
+            json.dump(RESULT, f, indent=2)
+        code = 0 if RESULT["ok"] else 1
+        print(f"gui_panel_script: {'OK' if RESULT['ok'] else 'FAILED'} ({MODE}), "
+              f"result in {os.path.join(OUT, MODE + '_result.json')}", flush=True)
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)  # no exit handlers: no quit.blend, no saved preferences
+
+
+# --- instrumentation: is the panel drawn, did its draw raise, has the sidebar been redrawn -----------------
+
+def _instrument():
+    import pinvik.panel
+    cls = pinvik.panel.PINVIK_PT_main
+    original = cls.draw
+
+    def draw(self, context):
+        STATE["panel_draws"] += 1
+        try:
+            return original(self, context)
+        except Exception:
+            STATE["panel_draw_errors"].append(traceback.format_exc())
+            raise
+
+    cls.draw = draw  # Blender looks the method up on the class at every draw
+
+    def count_ui_redraw():
+        STATE["ui_redraws"] += 1
+
+    STATE["handle"] = bpy.types.SpaceView3D.draw_handler_add(count_ui_redraw, (), 'UI', 'POST_PIXEL')
+
+
+# --- the scene ---------------------------------------------------------------------------------------------
+
+def _view3d(win):
+    area = next(a for a in win.screen.areas if a.type == 'VIEW_3D')
+    return (area, next(r for r in area.regions if r.type == 'WINDOW'),
+            next(r for r in area.regions if r.type == 'UI'))
+
+
+def build_scene(win, area, region):
+    scene = bpy.context.scene
+    for name in ("Cube",):
+        if name in bpy.data.objects:
+            bpy.data.objects.remove(bpy.data.objects[name])
+    data = bpy.data.armatures.new("Rig")
+    obj = bpy.data.objects.new("Rig", data)
+    scene.collection.objects.link(obj)
+    goal = bpy.data.objects.new("Goal", None)
+    goal.empty_display_type = 'SPHERE'
+    goal.empty_display_size = 0.15
+    goal.location = (1.0, 0.0, 2.2)
+    scene.collection.objects.link(goal)
+    for o in scene.objects:  # (after the removal above, view_layer.objects may still yield None)
+        o.select_set(False)
+    bpy.context.view_layer.objects.active = obj
+    obj.select_set(True)
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        bpy.ops.object.mode_set(mode='EDIT')
+        parent = None
+        for i, name in enumerate(("Root", "Upper", "Lower")):
+            eb = data.edit_bones.new(name)
+            eb.head, eb.tail = (0, 0, i), (0, 0, i + 1)
+            eb.parent, eb.use_connect = parent, parent is not None
+            parent = eb
+        bpy.ops.object.mode_set(mode='POSE')
+    for b in data.bones:
+        b.select = b.select_head = b.select_tail = b.name == "Lower"
+    data.bones.active = data.bones["Lower"]
+    t = obj.pinvik.targets.add()
+    t.bone, t.goal, t.chain_count = "Lower", goal, 2
+    obj.pinvik.active_index = 0
+    return obj, t
+
+
+# --- pixels ------------------------------------------------------------------------------------------------
+
+def load_rgb(path):
+    """(h, w, 3) float32, row 0 at the bottom (Blender's image and window convention)."""
+    img = bpy.data.images.load(path, check_existing=False)
+    try:
+        w, h = img.size
+        px = np.empty(w * h * 4, np.float32)
+        img.pixels.foreach_get(px)
+        return px.reshape(h, w, 4)[:, :, :3].copy()
+    finally:
+        bpy.data.images.remove(img)
+
+
+def text_lines(crop):
+    """Text-like pixels of a sidebar crop (row 0 at the top) left of the tab strip, and the lines they make:
+    runs of rows with text pixels, merged across gaps of up to 4 rows (a line of glyphs is ~10 px tall and lines
+    of widgets are ~29 px apart at UI scale 1)."""
+    strip = round(TAB_STRIP * bpy.context.preferences.system.ui_scale)
+    luma = crop[:, :-strip] @ np.array([0.2126, 0.7152, 0.0722], np.float32)
+    rows = np.flatnonzero((luma > WHITE).sum(axis=1) >= 2)
+    starts = rows[np.r_[True, np.diff(rows) > 4]] if len(rows) else rows
+    return {"text_pixels": int((luma > WHITE).sum()), "text_lines": int(len(starts)),
+            "text_line_tops": [int(v) for v in starts]}
+
+
+def red_pixels(crop):
+    r, g, b = crop[..., 0], crop[..., 1], crop[..., 2]
+    return int(np.count_nonzero((r > 0.55) & (r > 1.6 * g) & (r > 1.6 * b)))
+
+
+def compare(shots, bounds):
+    x, y, w, h = bounds["x"], bounds["y"], bounds["width"], bounds["height"]
+    crops = {}
+    for key, path in shots.items():
+        rgb = load_rgb(path)
+        RESULT.setdefault("image_size", [rgb.shape[1], rgb.shape[0]])
+        crops[key] = rgb[y:y + h, x:x + w][::-1]  # flipped to PNG order: row 0 at the top
+    stats = {}
+    for key, crop in crops.items():
+        stats[key] = {"mean_rgb": [round(float(v), 4) for v in crop.reshape(-1, 3).mean(axis=0)],
+                      "red_pixels": red_pixels(crop), **text_lines(crop)}
+
+    def diff(a, b):
+        d = np.abs(crops[a] - crops[b]).max(axis=2)
+        return {"changed_fraction": round(float((d > CHANGED).mean()), 5),
+                "mean_abs_diff": round(float(d.mean()), 5)}
+
+    stats["panel_vs_other_tab"] = diff("panel", "other_tab")
+    stats["panel_vs_panel_again"] = diff("panel", "panel_again")
+    return stats
+
+
+# --- the steps (a generator the timer advances; each yield is the seconds to wait) ---------------------------
+
+def redraws(region, count=1, limit=10.0):
+    """Until the sidebar has been drawn `count` more times."""
+    start, t = STATE["ui_redraws"], time.monotonic()
+    while STATE["ui_redraws"] < start + count:
+        if time.monotonic() - t > limit:
+            raise RuntimeError(f"the sidebar was not redrawn within {limit} s")
+        region.tag_redraw()  # one tag gives one redraw
+        yield 0.05
+
+
+def settle(region, drawn, streak=2, most=12):
+    """Until `streak` sidebar redraws in a row did (drawn=True) or did not call PINVIK_PT_main.draw; False when
+    that takes more than `most` redraws. (A tab switch shows up one or two redraws after its event.)"""
+    run = 0
+    for _ in range(most):
+        before = STATE["panel_draws"]
+        yield from redraws(region)
+        run = run + 1 if (STATE["panel_draws"] > before) == drawn else 0
+        if run >= streak:
+            return True
+    return False
+
+
+def screenshot(win, area, region, name):
+    path = os.path.join(OUT, name)
+    if os.path.exists(path):
+        os.remove(path)
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        ret = bpy.ops.screen.screenshot(filepath=path, check_existing=False)
+    if ret != {'FINISHED'} or not os.path.exists(path):
+        raise RuntimeError(f"screen.screenshot returned {ret}, {path} exists: {os.path.exists(path)}")
+    return path
+
+
+def select_tab(win, ui, step):
+    """One step through the sidebar's tabs (+1 next, -1 previous)."""
+    if hasattr(ui, "active_panel_category"):  # Blender 4.1+: forward means PinvIK, back means Item
+        ui.active_panel_category = "PinvIK" if step > 0 else "Item"
+        return
+    # The tab strip is the rightmost ~20 px of a right-aligned sidebar: the wheel turns tabs there.
+    x, y = ui.x + ui.width - 8, ui.y + ui.height - 40
+    win.event_simulate('MOUSEMOVE', 'NOTHING', x=x, y=y)
+    win.event_simulate('WHEELDOWNMOUSE' if step > 0 else 'WHEELUPMOUSE', 'PRESS', ctrl=True, x=x, y=y)
+
+
+def steps():
+    win = bpy.context.window_manager.windows[0]
+    area, region, ui = _view3d(win)
+    RESULT["window"] = [win.width, win.height]
+    _instrument()
+    from pinvik import native
+    RESULT["native_status"] = native.STATUS
+    check("addon_registered", hasattr(bpy.types, "PINVIK_PT_main") and hasattr(bpy.types.Object, "pinvik"),
+          "bpy.types.PINVIK_PT_main and Object.pinvik exist")
+    panel = getattr(bpy.types, "PINVIK_PT_main", None)
+    check("panel_in_pinvik_tab", (getattr(panel, "bl_space_type", None), getattr(panel, "bl_region_type", None),
+                                  getattr(panel, "bl_category", None)) == ('VIEW_3D', 'UI', "PinvIK"),
+          "the panel is in the 3D viewport's sidebar, tab PinvIK")
+    if MODE == "nocore":
+        check("native_missing", native.core is None, native.ERROR)
+    else:
+        check("native_loaded", native.core is not None, native.STATUS if native.core else native.ERROR)
+
+    obj, target = build_scene(win, area, region)
+    rig_name = obj.name
+    if native.core is not None:
+        with bpy.context.temp_override(window=win, area=area, region=region):
+            bpy.ops.ed.undo_push(message="before PinvIK solve")
+        pose_before = pose_state(bpy.data.objects[rig_name])
+        with bpy.context.temp_override(window=win, area=area, region=region):
+            ret = bpy.ops.pinvik.solve('EXEC_DEFAULT', True)  # True: push an undo step, as the UI does
+        check("solve_changed_pose", pose_state(bpy.data.objects[rig_name]) != pose_before, "the solve moved bones")
+        check("solve_finished", ret == {'FINISHED'}, str(ret))
+        check("residual_small", 0 <= target.residual < 1e-4, target.residual)
+        RESULT["residual"] = target.residual
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        bpy.ops.view3d.view_all(center=False)
+    space = area.spaces.active
+    space.show_region_ui = True
+    yield from redraws(ui, 2)
+    bounds = {"x": ui.x, "y": ui.y, "width": ui.width, "height": ui.height}  # window pixels, origin bottom-left
+    RESULT["sidebar_region"] = bounds
+    RESULT["sidebar_region_png"] = {"left": ui.x, "top": win.height - (ui.y + ui.height),
+                                    "right": ui.x + ui.width, "bottom": win.height - ui.y}
+    check("sidebar_open", ui.width > 100 and ui.height > 300, bounds)
+
+    # Step through the tabs until the PinvIK panel draws: forward (the wheel stops at the last tab), then back.
+    tabs = 0
+    found = yield from settle(ui, True, most=3)  # (the factory file opens on "Item")
+    for direction in () if found else (+1, -1):
+        for _ in range(12):
+            select_tab(win, ui, direction)
+            tabs += direction
+            found = yield from settle(ui, True, most=4)
+            if found:
+                break
+        if found:
+            break
+    RESULT["tab_steps"] = tabs
+    if not check("panel_drawn", found, f"PINVIK_PT_main.draw ran {STATE['panel_draws']} times, {tabs} tab steps"):
+        return
+    shots = {"panel": screenshot(win, area, region, f"{MODE}_panel.png")}
+    check("panel_still_drawn", (yield from settle(ui, True)), "the PinvIK tab stays active")
+    shots["panel_again"] = screenshot(win, area, region, f"{MODE}_panel_again.png")
+
+    # Another tab: one step back towards "Item" (PinvIK registers last, so it is the last tab).
+    select_tab(win, ui, -1 if tabs > 0 else +1)
+    check("other_tab_hides_panel", (yield from settle(ui, False)),
+          "PINVIK_PT_main.draw stops running once the sidebar shows another tab")
+    shots["other_tab"] = screenshot(win, area, region, f"{MODE}_other_tab.png")
+    RESULT["screenshots"] = shots
+    check("panel_draw_no_exception", not STATE["panel_draw_errors"], STATE["panel_draw_errors"][:1])
+    RESULT["pixels"] = compare(shots, bounds)
+
+    if native.core is not None:  # Ctrl+Z after Solve gives the pose back (undo needs this real window)
+        with bpy.context.temp_override(window=win, area=area, region=region):
+            bpy.ops.ed.undo()
+        yield from redraws(ui, 1)
+        check("undo_restores_pose", pose_state(bpy.data.objects[rig_name]) == pose_before,
+              "the pose after ed.undo equals the pose before pinvik.solve")
+
+
+def pose_state(obj):
+    return [tuple(round(v, 7) for v in (*pb.rotation_quaternion, *pb.rotation_euler, *pb.location, *pb.scale))
+            for pb in obj.pose.bones]
+
+
+def run():
+    gen = steps()
+
+    def tick():
+        try:
+            if time.monotonic() - T0 > TIMEOUT:
+                raise RuntimeError(f"gui_panel_script took longer than {TIMEOUT} s")
+            return next(gen)
+        except StopIteration:
+            pass
+        except Exception:
+            RESULT["errors"].append(traceback.format_exc())
+            print(RESULT["errors"][-1], file=sys.stderr)
+        finish()
+
+    bpy.app.timers.register(tick, first_interval=0.5)
+
+
+run()
