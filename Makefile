@@ -16,7 +16,7 @@ MODULE_DEPS  := CMakeLists.txt pyproject.toml $(VENV)/.requirements.stamp \
                 $(wildcard native/src native/python native/include/pinvik \
                            native/src/* native/python/* native/include/pinvik/*)
 
-.PHONY: setup build test test-native test-sanitize test-python test-blender test-gui bench demo clean distclean
+.PHONY: setup build test test-native test-sanitize test-python test-blender test-gui test-cli bench demo demo-native clean distclean
 .NOTPARALLEL:
 
 setup:
@@ -32,7 +32,7 @@ $(MODULE_STAMP): $(MODULE_DEPS)
 	@$(PY) -m pip install -q --no-build-isolation --no-deps --config-settings=build-dir=build/py .
 	@touch $@
 
-test: test-native test-sanitize test-blender test-gui test-python
+test: test-native test-sanitize test-blender test-gui test-cli test-python
 
 test-native: setup
 	@$(CONFIG) -B build/native -DCMAKE_BUILD_TYPE=Release \
@@ -57,6 +57,11 @@ test-gui: build
 	@tools/blender_path.sh >/dev/null
 	$(PY) -m pytest tests/gui
 
+# The headless command line under Debian's Blender 3.4: exit codes, messages, report against the keys.
+test-cli: build
+	@tools/blender_path.sh >/dev/null
+	$(PY) -m pytest tests/cli
+
 # The add-on's Blender-side tests, the same files under bpy 4.5 (slotted actions) and under
 # Debian's Blender 3.4 (legacy actions, pytest from python3-pytest).
 test-blender: build
@@ -72,7 +77,18 @@ bench: setup
 	@set -e; n=0; for b in build/bench/bin/*; do [ -x "$$b" ] || continue; \
 	    echo "== $$b"; "$$b"; n=$$((n+1)); done; echo "bench: ran $$n benchmark(s)"
 
+# The main job: build the bundled scene (a body whose feet walk and hands reach), bake it headless
+# through the command line, leave out/demo_baked.blend, out/report.json, out/report.png.
 demo: build
+	@tools/blender_path.sh >/dev/null
+	@tools/blender.sh -b --factory-startup --python-exit-code 1 --python tools/demo_scene.py \
+	    -- out/demo_scene.blend 1000 2>&1 | grep '^demo_scene:'
+	@tools/blender.sh -b out/demo_scene.blend --python-exit-code 1 --python addon/cli.py -- --armature Body \
+	    --output out/demo_baked.blend --report out/report.json --plot out/report.png
+	@echo "demo: wrote out/demo_baked.blend, out/report.json, out/report.png"
+
+# The same body solved by the native module alone, without Blender.
+demo-native: build
 	$(PY) tools/demo_sequence.py
 
 clean:

@@ -15,7 +15,7 @@ bl_info = {
 import bpy  # noqa: E402
 
 from . import native  # noqa: E402,F401  (bpy-free; reports a missing solver instead of failing)
-from . import api, ops, panel, props  # noqa: E402,F401
+from . import api, ops, panel, props, report_plot  # noqa: E402,F401
 
 _CLASSES = (*props.CLASSES, *ops.CLASSES, *panel.CLASSES)
 

@@ -1,0 +1,176 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Headless batch baking:
+
+    blender -b scene.blend --python-exit-code 1 --python addon/cli.py -- --armature Armature \\
+        [--frames 1-250] [--step 1] [--source targets|constraints] [--output baked.blend] \\
+        [--report report.json] [--plot report.png]
+    blender -b --python-exit-code 1 --python addon/cli.py -- --armature Armature --files a.blend b.blend \\
+        --output-dir out/
+
+Exit codes: 0 done, 2 bad arguments (named), 1 any other error (one line on stderr).
+"""
+import argparse
+import json
+import os
+import sys
+import time
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        sys.stderr.write(f"pinvik: error: {message}\n")
+        raise SystemExit(2)
+
+
+def _frames(text):
+    try:
+        a, b = (int(v) for v in text.split("-", 1)) if "-" in text.strip("-") else (int(text), int(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a frame range like 1-250") from None
+    if b < a:
+        raise argparse.ArgumentTypeError(f"'{text}': the end frame comes before the start")
+    return a, b
+
+
+def parser():
+    p = _Parser(prog="pinvik", description="Bake an armature's PinvIK targets or IK constraints into keys.")
+    p.add_argument("--armature", required=True, help="name of the armature object to bake")
+    p.add_argument("--frames", type=_frames, help="frame range A-B (default: the scene's range)")
+    p.add_argument("--step", type=int, default=1, help="bake every STEP frames (default 1)")
+    p.add_argument("--source", choices=("targets", "constraints"), default="targets",
+                   help="bake the PinvIK target list (default) or the armature's IK constraints")
+    p.add_argument("--current-action", action="store_true",
+                   help="replace the baked channels in the current action instead of keying a new one")
+    p.add_argument("--after", choices=("keep", "mute", "remove"), default="mute",
+                   help="what to do with baked IK constraints afterwards (default: mute)")
+    p.add_argument("--output", help="save the baked file here (.blend)")
+    p.add_argument("--report", help="write the JSON report here")
+    p.add_argument("--plot", help="write a PNG of the residual over frames here")
+    p.add_argument("--files", nargs="+", help="batch: bake each of these .blend files")
+    p.add_argument("--output-dir", help="batch: where each file's baked .blend, report and plot go")
+    return p
+
+
+def _import_pinvik():
+    """The add-on package: enabled already (tools/blender.sh), else loaded from this file's folder."""
+    try:
+        import pinvik
+        return pinvik
+    except ImportError:
+        import importlib.util
+        here = os.path.dirname(os.path.abspath(__file__))
+        spec = importlib.util.spec_from_file_location("pinvik", os.path.join(here, "__init__.py"),
+                                                      submodule_search_locations=[here])
+        module = importlib.util.module_from_spec(spec)
+        sys.modules["pinvik"] = module
+        spec.loader.exec_module(module)
+        return module
+
+
+def _argv():
+    return sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+
+
+def progress_line(name):
+    """Prints each new tenth of the sampling to stderr."""
+    shown = [-1]
+
+    def show(fraction):
+        tenth = int(fraction * 10 + 1e-9)
+        if tenth != shown[0]:
+            shown[0] = tenth
+            end = "\n" if fraction >= 1.0 else ""
+            sys.stderr.write(f"\rpinvik: {name}: sampling goals {10 * tenth:3d}%{end}")
+            sys.stderr.flush()
+    return show
+
+
+def bake_open_file(args, output, report_path, plot_path):
+    import bpy
+    import pinvik
+    from pinvik.errors import PinvikError
+
+    obj = bpy.data.objects.get(args.armature)
+    if obj is None:
+        raise PinvikError(f"No object named '{args.armature}' in {bpy.data.filepath or 'the file'}")
+    scene = bpy.context.scene
+    start, end = args.frames or (scene.frame_start, scene.frame_end)
+    if bpy.context.view_layer.objects.get(obj.name) is not None:
+        bpy.context.view_layer.objects.active = obj
+    report = pinvik.api.bake(obj, start, end, args.step, source=args.source, new_action=not args.current_action,
+                             after=args.after, progress=progress_line(obj.name))
+    summary = report.summary()
+    for key, value in summary.items():
+        print(f"{key:>22}: {value:.6g}" if isinstance(value, float) else f"{key:>22}: {value}")
+    if report_path:
+        with open(report_path, "w") as fh:
+            json.dump({"summary": summary, "frames": report.frames.tolist(), "targets": report.targets,
+                       "residuals": report.residuals.tolist(),
+                       "rotation_residuals": report.rotation_residuals.tolist(),
+                       "iterations": report.iterations.tolist(), "converged": report.converged.tolist()},
+                      fh, indent=1)
+    if plot_path:
+        write_png(pinvik.report_plot.plot(report.residuals), plot_path)
+    if output:
+        bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(output), copy=True)
+    return report
+
+
+def write_png(rgba, path):
+    import bpy
+    h, w, _ = rgba.shape
+    img = bpy.data.images.new("pinvik_report", w, h, alpha=True)
+    img.pixels.foreach_set(rgba.astype("float32").ravel())
+    img.filepath_raw = os.path.abspath(path)
+    img.file_format = 'PNG'
+    img.save()
+    bpy.data.images.remove(img)
+
+
+def main(argv):
+    args = parser().parse_args(argv)
+    if args.step < 1:
+        parser().error(f"argument --step: must be >= 1, got {args.step}")
+    if args.files and not args.output_dir:
+        parser().error("argument --files needs --output-dir")
+    import bpy
+    pinvik = _import_pinvik()
+    from pinvik.errors import PinvikError
+    if not hasattr(bpy.types.Object, "pinvik"):
+        pinvik.register()
+    try:
+        if not args.files:
+            bake_open_file(args, args.output, args.report, args.plot)
+            return 0
+        os.makedirs(args.output_dir, exist_ok=True)
+        for path in args.files:
+            if not os.path.isfile(path):
+                parser().error(f"argument --files: no such file '{path}'")
+        started = time.perf_counter()
+        for path in args.files:
+            bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path))
+            stem = os.path.join(args.output_dir, os.path.splitext(os.path.basename(path))[0])
+            print(f"pinvik: {path}")
+            bake_open_file(args, f"{stem}.baked.blend", f"{stem}.report.json", f"{stem}.report.png")
+        print(f"pinvik: baked {len(args.files)} file(s) in {time.perf_counter() - started:.2f} s")
+        return 0
+    except PinvikError as exc:
+        sys.stderr.write(f"pinvik: error: {exc}\n")
+        return 1
+
+
+def _run():
+    try:
+        code = main(_argv())
+    except SystemExit as exc:  # argparse: --help (0) and bad arguments (2)
+        code = exc.code if isinstance(exc.code, int) else 2
+    except Exception as exc:  # noqa: BLE001 - one line, not a traceback, for anything unexpected
+        sys.stderr.write(f"pinvik: error: {type(exc).__name__}: {exc}\n")
+        code = 1
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)  # Blender would turn SystemExit into its own exit code; this is exact
+
+
+if __name__ == "__main__":
+    _run()
