@@ -88,6 +88,23 @@ def bake(armature_object, frame_start, frame_end, step=1, targets=None, source="
     after: "keep", "mute" or "remove" the IK constraints that were baked.
     progress(fraction) is called while sampling; should_cancel() returning True stops with nothing written.
     """
+    steps = bake_steps(armature_object, frame_start, frame_end, step, targets, source, new_action, after, options)
+    try:
+        while True:
+            fraction = next(steps)
+            if should_cancel is not None and should_cancel():
+                steps.close()  # restores the constraints and the frame; nothing was written
+                raise PinvikError("Bake cancelled; nothing was written")
+            if progress is not None:
+                progress(fraction)
+    except StopIteration as done:
+        return done.value
+
+
+def bake_steps(armature_object, frame_start, frame_end, step=1, targets=None, source="targets", new_action=True,
+               after="keep", options=None):
+    """bake() one frame at a time: yields the fraction sampled after each frame (a modal operator
+    runs it between events); returns the BakeReport. Closing it early writes nothing."""
     obj = armature_object
     check_armature(obj)
     pk = native.require()
@@ -122,8 +139,6 @@ def bake(armature_object, frame_start, frame_end, step=1, targets=None, source="
         rotations = np.tile(np.eye(3), (len(frames), k, 1, 1))
         pole_positions = np.full((len(frames), k, 3), np.nan)
         for f, frame in enumerate(frames):
-            if should_cancel is not None and should_cancel():
-                raise PinvikError("Bake cancelled; nothing was written")
             scene.frame_set(int(frame), subframe=float(frame - int(frame)))
             depsgraph = bpy.context.evaluated_depsgraph_get()
             frame_targets, frame_poles = api.native_targets(depsgraph, obj, rig, targets)
@@ -133,8 +148,7 @@ def bake(armature_object, frame_start, frame_end, step=1, targets=None, source="
                     rotations[f, i] = t.rotation
                 if p is not None:
                     pole_positions[f, i] = p
-            if progress is not None:
-                progress((f + 1) / len(frames))
+            yield (f + 1) / len(frames)
     finally:
         for c, m in zip(replaced, muted_before):
             c.mute = m

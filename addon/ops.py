@@ -1,9 +1,12 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Operators: thin wrappers over api and targets that turn PinvikError into a report."""
+import sys
+import time
+
 import bpy
 from bpy.props import BoolProperty, EnumProperty, IntProperty
 
-from . import api, targets
+from . import api, bake, targets
 from .errors import PinvikError
 
 
@@ -107,25 +110,73 @@ class PINVIK_OT_bake(_ArmatureOperator):
         self.frame_start, self.frame_end = context.scene.frame_start, context.scene.frame_end
         return context.window_manager.invoke_props_dialog(self)
 
+    def execute(self, context):
+        """In a window: runs modal (status-bar percentage, Esc cancels); headless: all at once."""
+        if bpy.app.background or context.window is None:
+            return super().execute(context)
+        self._armatures = [o for o in context.selected_objects if o.type == 'ARMATURE'] or [_armature(context)]
+        self._reports, self._steps = [], None
+        self._timer = context.window_manager.event_timer_add(0.01, window=context.window)
+        context.window_manager.modal_handler_add(self)
+        return {'RUNNING_MODAL'}
+
+    def modal(self, context, event):
+        if event.type == 'ESC':
+            return self._finish(context, cancelled=True)
+        if event.type != 'TIMER':
+            return {'RUNNING_MODAL'}
+        try:
+            started = time.perf_counter()
+            while time.perf_counter() - started < 0.05:  # about 20 updates a second
+                if self._steps is None:
+                    if len(self._reports) == len(self._armatures):
+                        return self._finish(context)
+                    self._steps = self._start(self._armatures[len(self._reports)])
+                try:
+                    fraction = next(self._steps)
+                except StopIteration as done:
+                    self._reports.append(done.value)
+                    self._steps = None
+                    continue
+                done_share = (len(self._reports) + fraction) / len(self._armatures)
+                context.workspace.status_text_set(f"PinvIK: baking {100 * done_share:.0f}%  (Esc cancels)")
+        except PinvikError as exc:
+            self.report({'ERROR'}, str(exc))
+            return self._finish(context, cancelled=True)
+        return {'RUNNING_MODAL'}
+
+    def _start(self, arm):
+        return bake.bake_steps(arm, self.frame_start, self.frame_end, self.step, source=self.source,
+                               new_action=self.new_action, after=self.after)
+
+    def _finish(self, context, cancelled=False):
+        if self._steps is not None:
+            self._steps.close()  # restores constraints and frame; nothing of this armature is written
+        context.window_manager.event_timer_remove(self._timer)
+        context.workspace.status_text_set(None)
+        if cancelled:
+            self.report({'WARNING'}, f"PinvIK: bake cancelled; {len(self._reports)} armature(s) were baked "
+                                     "before, the rest is unchanged")
+            return {'CANCELLED'} if not self._reports else {'FINISHED'}
+        self._summary(self._reports)
+        return {'FINISHED'}
+
     def run(self, context, obj):
         armatures = [o for o in context.selected_objects if o.type == 'ARMATURE'] or [obj]
-        status = context.workspace.status_text_set if context.workspace is not None else None
-        reports = []
-        try:
-            for i, arm in enumerate(armatures):
-                def progress(fraction, i=i, name=arm.name):
-                    if status is not None:
-                        status(f"PinvIK: baking {name} {100 * (i + fraction) / len(armatures):.0f}%")
-                reports.append(api.bake(arm, self.frame_start, self.frame_end, self.step, source=self.source,
-                                        new_action=self.new_action, after=self.after, progress=progress))
-        finally:
-            if status is not None:
-                status(None)
+        reports = [api.bake(arm, self.frame_start, self.frame_end, self.step, source=self.source,
+                            new_action=self.new_action, after=self.after,
+                            progress=lambda f, name=arm.name: print(f"\rpinvik: {name} {100 * f:.0f}%", end="",
+                                                                     file=sys.stderr))
+                   for arm in armatures]
+        print(file=sys.stderr)
+        self._summary(reports)
+        return {'FINISHED'}
+
+    def _summary(self, reports):
         frames = sum(len(r.frames) for r in reports)
         worst = max(float(r.residuals.max()) for r in reports)
         self.report({'INFO'}, f"PinvIK: baked {len(reports)} armature(s), {frames} frames, "
                               f"largest residual {worst:.3g}")
-        return {'FINISHED'}
 
 
 CLASSES = (PINVIK_OT_solve, PINVIK_OT_bake, PINVIK_OT_target_add, PINVIK_OT_targets_from_constraints, PINVIK_OT_target_remove)

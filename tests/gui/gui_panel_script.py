@@ -325,6 +325,48 @@ def steps():
         yield from redraws(ui, 1)
         check("undo_restores_pose", pose_state(bpy.data.objects[rig_name]) == pose_before,
               "the pose after ed.undo equals the pose before pinvik.solve")
+        yield from modal_bake(win, area, region, ui, bpy.data.objects[rig_name])
+
+
+def _action(obj):
+    return obj.animation_data.action if obj.animation_data is not None else None
+
+
+def modal_bake(win, area, region, ui, obj):
+    """The Bake operator in a window: it runs modal with the percentage in the status bar, Esc cancels it
+    with nothing written, and left alone it keys the range."""
+    goal = bpy.data.objects["Goal"]
+    for frame, loc in ((1, (1.0, 0.0, 2.2)), (40, (-0.8, 0.6, 2.0))):
+        goal.location = loc
+        goal.keyframe_insert("location", frame=frame)
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        ret = bpy.ops.pinvik.bake('EXEC_DEFAULT', frame_start=1, frame_end=200000)
+    check("bake_runs_modal", ret == {'RUNNING_MODAL'}, str(ret))
+    scene = bpy.context.scene
+    frame_before = scene.frame_current
+    yield 0.3  # a few timer steps of sampling
+    sampling = scene.frame_current != frame_before  # the bake steps through frames while it samples
+    win.event_simulate(type='ESC', value='PRESS')
+    win.event_simulate(type='ESC', value='RELEASE')
+    yield 0.3
+    frame_after_esc = scene.frame_current
+    yield 0.3
+    check("esc_cancels_bake", sampling and frame_after_esc == frame_before == scene.frame_current
+          and _action(obj) is None, f"sampling seen: {sampling}; after Esc the frame is back at {frame_before} "
+          "and stays there, and the armature has no action: nothing was written")
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        ret = bpy.ops.pinvik.bake('EXEC_DEFAULT', frame_start=1, frame_end=40)
+    for _ in range(50):
+        if _action(obj) is not None:
+            break
+        yield 0.1
+    action = _action(obj)
+    check("modal_bake_writes_keys", action is not None, "the bake left an action")
+    if action is not None:
+        bpy.context.scene.frame_set(20)
+        tail = obj.matrix_world @ obj.pose.bones["Lower"].tail
+        err = (tail - goal.matrix_world.translation).length
+        check("modal_bake_reaches_goal", err < 1e-4, err)
 
 
 def pose_state(obj):
