@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from . import api, goals, keyframes, native, pole, rotation_keys
+from . import api, key_reduction, keyframes, native, pole, rotation_keys
 from .errors import PinvikError
 from .rig_model import build_skeleton, check_inheritance
 from .rig_read import check_armature, read_rig
@@ -44,6 +44,7 @@ class BakeReport:
     seconds: float
     action: str
     bones: list = field(default_factory=list)
+    keyed_frames: np.ndarray = None  # the frames that got keys (all of them without reduction)
 
     def summary(self):
         r = self.residuals
@@ -51,7 +52,8 @@ class BakeReport:
                 "frames_per_second": len(self.frames) / self.seconds if self.seconds > 0 else float("inf"),
                 "median_residual": float(np.median(r)) if r.size else 0.0,
                 "max_residual": float(r.max()) if r.size else 0.0,
-                "frames_not_converged": int((~self.converged).sum()), "action": self.action}
+                "frames_not_converged": int((~self.converged).sum()), "action": self.action,
+                "keys_per_channel": int(len(self.keyed_frames)) if self.keyed_frames is not None else 0}
 
 
 def constraint_targets(obj):
@@ -79,7 +81,7 @@ def _replaced_constraints(obj, targets):
 
 
 def bake(armature_object, frame_start, frame_end, step=1, targets=None, source="targets", new_action=True,
-         after="keep", options=None, progress=None, should_cancel=None):
+         after="keep", options=None, progress=None, should_cancel=None, max_error=None):
     """Bakes the targets over [frame_start, frame_end] into keys and returns a BakeReport.
 
     source: "targets" (the enabled target list; default) or "constraints" (the IK constraints).
@@ -87,8 +89,11 @@ def bake(armature_object, frame_start, frame_end, step=1, targets=None, source="
     False replaces only the baked channels within the range of the current action.
     after: "keep", "mute" or "remove" the IK constraints that were baked.
     progress(fraction) is called while sampling; should_cancel() returning True stops with nothing written.
+    max_error: key only the frames needed so that linear interpolation keeps every effector within this
+    distance (armature units) of the full bake; None keys every frame.
     """
-    steps = bake_steps(armature_object, frame_start, frame_end, step, targets, source, new_action, after, options)
+    steps = bake_steps(armature_object, frame_start, frame_end, step, targets, source, new_action, after, options,
+                       max_error)
     try:
         while True:
             fraction = next(steps)
@@ -102,7 +107,7 @@ def bake(armature_object, frame_start, frame_end, step=1, targets=None, source="
 
 
 def bake_steps(armature_object, frame_start, frame_end, step=1, targets=None, source="targets", new_action=True,
-               after="keep", options=None):
+               after="keep", options=None, max_error=None):
     """bake() one frame at a time: yields the fraction sampled after each frame (a modal operator
     runs it between events); returns the BakeReport. Closing it early writes nothing."""
     obj = armature_object
@@ -168,7 +173,10 @@ def bake_steps(armature_object, frame_start, frame_end, step=1, targets=None, so
             for f in range(len(frames)):  # per frame and pole target only; bones stay vectorised
                 basis[f] = pole.apply_pole(skel, rig.rest, basis[f], root, positions[f, i],
                                            pole_positions[f, i], item.pole_angle)
-    action = _write(obj, rig, frames, basis, new_action)
+    if max_error is not None and not max_error > 0:
+        raise PinvikError(f"max_error must be > 0, not {max_error}")
+    reduction = None if max_error is None else (skel, core_targets, max_error)
+    action, keyed = _write(obj, rig, frames, basis, new_action, reduction)
     if after == "mute":
         for c in replaced:
             c.mute = True
@@ -178,7 +186,7 @@ def bake_steps(armature_object, frame_start, frame_end, step=1, targets=None, so
     changed = np.flatnonzero(np.any(basis != rig.basis[None], axis=(0, 2, 3)))
     return BakeReport(obj.name, frames, [t.bone for t in targets], seq.residuals, seq.rotation_residuals,
                       seq.iterations, seq.converged, time.perf_counter() - started, action.name,
-                      [rig.names[b] for b in changed])
+                      [rig.names[b] for b in changed], keyed)
 
 
 def _owner(obj, constraint):
@@ -188,8 +196,8 @@ def _owner(obj, constraint):
     raise KeyError(constraint.name)
 
 
-def _write(obj, rig, frames, basis, new_action):
-    """One bulk write per F-curve for every bone the bake moved."""
+def _write(obj, rig, frames, basis, new_action, reduction=None):
+    """One bulk write per F-curve for every bone the bake moved; returns the action and keyed frames."""
     changed = np.flatnonzero(np.any(basis != rig.basis[None], axis=(0, 2, 3)))
     ad = obj.animation_data
     current = ad.action if ad is not None else None
@@ -202,19 +210,26 @@ def _write(obj, rig, frames, basis, new_action):
         if slot is not None and keyframes.SLOTTED:
             ad.action_slot = copy.slots[slot.identifier]
     action = keyframes.ensure_action(obj, f"{obj.name}_baked" if new_action else None)
-    channels, columns = [], []
+    channels, columns, per_bone = [], [], []
     for b in changed:
         pb = obj.pose.bones[int(b)]
         channels += keyframes.rotation_channels(pb.name, pb.rotation_mode)
-        previous = _current_rotation(pb)
-        columns.append(rotation_keys.channel_values(basis[:, b], pb.rotation_mode, previous))
+        values = rotation_keys.channel_values(basis[:, b], pb.rotation_mode, _current_rotation(pb))
+        columns.append(values)
+        per_bone.append((pb.rotation_mode, values))
         _, scale = rotation_keys.rotations(basis[:, b])
         if np.abs(scale - np.array(pb.scale)[None]).max() > 1e-6:  # stretch moved the scale
             channels += keyframes.pose_bone_channels(pb.name, "scale", 3)
             columns.append(scale)
+    keep = np.arange(len(frames))
+    if reduction is not None and channels:
+        skel, targets, max_error = reduction
+        keep = key_reduction.reduce(skel, basis, targets, rig.lengths, [int(b) for b in changed], per_bone,
+                                    max_error)
     if channels:
-        keyframes.write_keys(obj, action, channels, frames, np.concatenate(columns, axis=1))
-    return action
+        keyframes.write_keys(obj, action, channels, frames[keep], np.concatenate(columns, axis=1)[keep],
+                             interpolation='LINEAR' if reduction is not None else None)
+    return action, frames[keep]
 
 
 def _current_rotation(pb):

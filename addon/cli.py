@@ -3,7 +3,7 @@
 
     blender -b scene.blend --python-exit-code 1 --python addon/cli.py -- --armature Armature \\
         [--frames 1-250] [--step 1] [--source targets|constraints] [--output baked.blend] \\
-        [--report report.json] [--plot report.png]
+        [--report report.json] [--plot report.png] [--max-error 0.001] [--current-action] [--after mute]
     blender -b --python-exit-code 1 --python addon/cli.py -- --armature Armature --files a.blend b.blend \\
         --output-dir out/
 
@@ -43,6 +43,8 @@ def parser():
                    help="replace the baked channels in the current action instead of keying a new one")
     p.add_argument("--after", choices=("keep", "mute", "remove"), default="mute",
                    help="what to do with baked IK constraints afterwards (default: mute)")
+    p.add_argument("--max-error", type=float,
+                   help="key only the frames needed to keep every effector within this distance of the full bake")
     p.add_argument("--output", help="save the baked file here (.blend)")
     p.add_argument("--report", help="write the JSON report here")
     p.add_argument("--plot", help="write a PNG of the residual over frames here")
@@ -98,7 +100,7 @@ def bake_open_file(args, output, report_path, plot_path):
     if bpy.context.view_layer.objects.get(obj.name) is not None:
         bpy.context.view_layer.objects.active = obj
     report = pinvik.api.bake(obj, start, end, args.step, source=args.source, new_action=not args.current_action,
-                             after=args.after, progress=progress_line(obj.name))
+                             after=args.after, progress=progress_line(obj.name), max_error=args.max_error)
     summary = report.summary()
     for key, value in summary.items():
         print(f"{key:>22}: {value:.6g}" if isinstance(value, float) else f"{key:>22}: {value}")
@@ -131,6 +133,8 @@ def main(argv):
     args = parser().parse_args(argv)
     if args.step < 1:
         parser().error(f"argument --step: must be >= 1, got {args.step}")
+    if args.max_error is not None and not args.max_error > 0:
+        parser().error(f"argument --max-error: must be > 0, got {args.max_error}")
     if args.files and not args.output_dir:
         parser().error("argument --files needs --output-dir")
     import bpy

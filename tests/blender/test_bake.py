@@ -127,3 +127,24 @@ def test_bake_operator_bakes_every_selected_armature():
         assert a.animation_data.action is not None
         bpy.context.scene.frame_set(6)
         assert np.linalg.norm(tail_world(a, "B2") - np.array(goal.matrix_world.translation)) <= 1e-5
+
+
+def test_key_reduction_stays_within_the_error():
+    obj = rigs.chain("Arm", n=3)
+    goal = animated_goal(frames=(1, 31, 61))
+    add_target(obj, "B2", goal)
+    full = pinvik.api.bake(obj, 1, 61)
+    reference = []
+    for f in range(1, 62):
+        bpy.context.scene.frame_set(f)
+        reference.append(tail_world(obj, "B2"))
+    obj.animation_data.action = None
+    reduced = pinvik.api.bake(obj, 1, 61, max_error=1e-2)
+    assert 2 <= len(reduced.keyed_frames) < len(full.keyed_frames) // 2
+    worst = 0.0
+    for f in range(1, 62):
+        bpy.context.scene.frame_set(f)
+        worst = max(worst, np.linalg.norm(tail_world(obj, "B2") - reference[f - 1]))
+    assert worst <= 1e-2 + 1e-5
+    with pytest.raises(PinvikError, match="max_error"):
+        pinvik.api.bake(obj, 1, 21, max_error=0)

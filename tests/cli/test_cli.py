@@ -37,6 +37,7 @@ def test_help_exits_zero():
     (("--armature", "Body", "--frames", "9-3"), "argument --frames: '9-3': the end frame comes before the start"),
     (("--armature", "Body", "--frames", "x"), "argument --frames: 'x' is not a frame range"),
     (("--armature", "Body", "--step", "0"), "argument --step: must be >= 1"),
+    (("--armature", "Body", "--max-error", "-1"), "argument --max-error: must be > 0"),
     (("--armature", "Body", "--source", "bones"), "argument --source: invalid choice"),
     (("--armature", "Body", "--files", "nowhere.blend", "--output-dir", "x"), "no such file 'nowhere.blend'"),
 ])
