@@ -81,7 +81,7 @@ def _replaced_constraints(obj, targets):
 
 
 def bake(armature_object, frame_start, frame_end, step=1, targets=None, source="targets", new_action=True,
-         after="keep", options=None, progress=None, should_cancel=None, max_error=None):
+         after="keep", options=None, progress=None, should_cancel=None, max_error=None, rotation_mode=None):
     """Bakes the targets over [frame_start, frame_end] into keys and returns a BakeReport.
 
     source: "targets" (the enabled target list; default) or "constraints" (the IK constraints).
@@ -91,9 +91,11 @@ def bake(armature_object, frame_start, frame_end, step=1, targets=None, source="
     progress(fraction) is called while sampling; should_cancel() returning True stops with nothing written.
     max_error: key only the frames needed so that linear interpolation keeps every effector within this
     distance (armature units) of the full bake; None keys every frame.
+    rotation_mode: key the rotations in this mode ('QUATERNION', an Euler order, 'AXIS_ANGLE') and switch
+    the baked bones to it; None keeps each bone's own mode.
     """
     steps = bake_steps(armature_object, frame_start, frame_end, step, targets, source, new_action, after, options,
-                       max_error)
+                       max_error, rotation_mode)
     try:
         while True:
             fraction = next(steps)
@@ -107,7 +109,7 @@ def bake(armature_object, frame_start, frame_end, step=1, targets=None, source="
 
 
 def bake_steps(armature_object, frame_start, frame_end, step=1, targets=None, source="targets", new_action=True,
-               after="keep", options=None, max_error=None):
+               after="keep", options=None, max_error=None, rotation_mode=None):
     """bake() one frame at a time: yields the fraction sampled after each frame (a modal operator
     runs it between events); returns the BakeReport. Closing it early writes nothing."""
     obj = armature_object
@@ -119,6 +121,10 @@ def bake_steps(armature_object, frame_start, frame_end, step=1, targets=None, so
         raise PinvikError(f"source must be 'targets' or 'constraints', not '{source}'")
     if after not in ("keep", "mute", "remove"):
         raise PinvikError(f"after must be 'keep', 'mute' or 'remove', not '{after}'")
+    if rotation_mode is not None and rotation_mode not in ('QUATERNION', 'AXIS_ANGLE', *rotation_keys.EULER_ORDERS):
+        raise PinvikError(f"rotation_mode must be 'QUATERNION', 'AXIS_ANGLE' or an Euler order, not '{rotation_mode}'")
+    if max_error is not None and not max_error > 0:
+        raise PinvikError(f"max_error must be > 0, not {max_error}")
     if targets is None:
         targets = constraint_targets(obj) if source == "constraints" else api.enabled_targets(obj)
     targets = list(targets)
@@ -173,10 +179,8 @@ def bake_steps(armature_object, frame_start, frame_end, step=1, targets=None, so
             for f in range(len(frames)):  # per frame and pole target only; bones stay vectorised
                 basis[f] = pole.apply_pole(skel, rig.rest, basis[f], root, positions[f, i],
                                            pole_positions[f, i], item.pole_angle)
-    if max_error is not None and not max_error > 0:
-        raise PinvikError(f"max_error must be > 0, not {max_error}")
     reduction = None if max_error is None else (skel, core_targets, max_error)
-    action, keyed = _write(obj, rig, frames, basis, new_action, reduction)
+    action, keyed = _write(obj, rig, frames, basis, new_action, reduction, rotation_mode)
     if after == "mute":
         for c in replaced:
             c.mute = True
@@ -196,7 +200,7 @@ def _owner(obj, constraint):
     raise KeyError(constraint.name)
 
 
-def _write(obj, rig, frames, basis, new_action, reduction=None):
+def _write(obj, rig, frames, basis, new_action, reduction=None, rotation_mode=None):
     """One bulk write per F-curve for every bone the bake moved; returns the action and keyed frames."""
     changed = np.flatnonzero(np.any(basis != rig.basis[None], axis=(0, 2, 3)))
     ad = obj.animation_data
@@ -213,6 +217,8 @@ def _write(obj, rig, frames, basis, new_action, reduction=None):
     channels, columns, per_bone = [], [], []
     for b in changed:
         pb = obj.pose.bones[int(b)]
+        if rotation_mode is not None and pb.rotation_mode != rotation_mode:
+            pb.rotation_mode = rotation_mode  # the keys below drive this mode
         channels += keyframes.rotation_channels(pb.name, pb.rotation_mode)
         values = rotation_keys.channel_values(basis[:, b], pb.rotation_mode, _current_rotation(pb))
         columns.append(values)

@@ -148,3 +148,17 @@ def test_key_reduction_stays_within_the_error():
     assert worst <= 1e-2 + 1e-5
     with pytest.raises(PinvikError, match="max_error"):
         pinvik.api.bake(obj, 1, 21, max_error=0)
+
+
+def test_rotation_mode_of_the_keys_can_be_chosen():
+    obj = rigs.chain("Arm", n=3)
+    goal = animated_goal()
+    add_target(obj, "B2", goal)
+    pinvik.api.bake(obj, 1, 21, rotation_mode='ZXY')
+    assert all(pb.rotation_mode == 'ZXY' for pb in obj.pose.bones)
+    paths = {fc.data_path for fc in _fcurves(obj)}
+    assert paths == {f'pose.bones["B{i}"].rotation_euler' for i in range(3)}
+    bpy.context.scene.frame_set(11)
+    assert np.linalg.norm(tail_world(obj, "B2") - np.array(goal.matrix_world.translation)) <= 1e-5
+    with pytest.raises(PinvikError, match="rotation_mode"):
+        pinvik.api.bake(obj, 1, 21, rotation_mode='XXY')
