@@ -162,3 +162,12 @@ def test_rotation_mode_of_the_keys_can_be_chosen():
     assert np.linalg.norm(tail_world(obj, "B2") - np.array(goal.matrix_world.translation)) <= 1e-5
     with pytest.raises(PinvikError, match="rotation_mode"):
         pinvik.api.bake(obj, 1, 21, rotation_mode='XXY')
+
+
+def test_bake_can_remove_the_baked_constraints():
+    obj = rigs.chain("Arm", n=3)
+    goal = animated_goal()
+    obj.pose.bones["B2"].constraints.new('IK').target = goal
+    other = obj.pose.bones["B1"].constraints.new('COPY_SCALE')
+    pinvik.api.bake(obj, 1, 21, source="constraints", after="remove")
+    assert [c.type for pb in obj.pose.bones for c in pb.constraints] == ['COPY_SCALE'] and other.name

@@ -223,3 +223,25 @@ def test_pole_target_bends_like_blender(pole_angle):
     assert flat(up).dot(flat(np.array(pole.location) - head)) > 1 - 1e-9
     # Ball joints leave the twist free, so the elbow may sit elsewhere than Blender's, but on its side.
     assert flat(tail_world(obj, "B0") - head).dot(flat(blender_elbow - head)) > 0.9
+
+
+def test_target_add_uses_active_bone_and_selected_goal():
+    obj = rigs.chain(n=3)
+    goal = rigs.empty("Goal", (0.5, 0.5, 2.0))
+    for o in bpy.context.scene.objects:
+        o.select_set(False)
+    obj.data.bones.active = obj.data.bones["B2"]
+    goal.select_set(True)
+    obj.select_set(True)
+    assert bpy.ops.pinvik.target_add() == {'FINISHED'}
+    t = obj.pinvik.targets[0]
+    assert (t.bone, t.goal, t.goal_bone, t.chain_count) == ("B2", goal, "", 2)
+    goal.select_set(False)
+    obj.data.bones["B0"].select = True  # no other object: another selected bone is the goal
+    assert bpy.ops.pinvik.target_add() == {'FINISHED'}
+    t = obj.pinvik.targets[1]
+    assert (t.bone, t.goal, t.goal_bone) == ("B2", obj, "B0")
+    obj.data.bones["B0"].select = False
+    with pytest.raises(RuntimeError, match="Select a goal too"):
+        bpy.ops.pinvik.target_add()
+    assert len(obj.pinvik.targets) == 2

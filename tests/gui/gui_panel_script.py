@@ -335,6 +335,7 @@ def _action(obj):
 def modal_bake(win, area, region, ui, obj):
     """The Bake operator in a window: it runs modal with the percentage in the status bar, Esc cancels it
     with nothing written, and left alone it keys the range."""
+    obj_name = obj.name
     goal = bpy.data.objects["Goal"]
     for frame, loc in ((1, (1.0, 0.0, 2.2)), (40, (-0.8, 0.6, 2.0))):
         goal.location = loc
@@ -355,7 +356,8 @@ def modal_bake(win, area, region, ui, obj):
           and _action(obj) is None, f"sampling seen: {sampling}; after Esc the frame is back at {frame_before} "
           "and stays there, and the armature has no action: nothing was written")
     with bpy.context.temp_override(window=win, area=area, region=region):
-        ret = bpy.ops.pinvik.bake('EXEC_DEFAULT', frame_start=1, frame_end=40)
+        bpy.ops.ed.undo_push(message="before PinvIK bake")
+        ret = bpy.ops.pinvik.bake('EXEC_DEFAULT', True, frame_start=1, frame_end=40)
     for _ in range(50):
         if _action(obj) is not None:
             break
@@ -367,6 +369,10 @@ def modal_bake(win, area, region, ui, obj):
         tail = obj.matrix_world @ obj.pose.bones["Lower"].tail
         err = (tail - goal.matrix_world.translation).length
         check("modal_bake_reaches_goal", err < 1e-4, err)
+        with bpy.context.temp_override(window=win, area=area, region=region):
+            bpy.ops.ed.undo()
+        yield 0.2
+        check("undo_removes_bake", _action(bpy.data.objects[obj_name]) is None, "ed.undo after the bake")
 
 
 def pose_state(obj):
