@@ -16,7 +16,7 @@ MODULE_DEPS  := CMakeLists.txt pyproject.toml $(VENV)/.requirements.stamp \
                 $(wildcard native/src native/python native/include/pinvik \
                            native/src/* native/python/* native/include/pinvik/*)
 
-.PHONY: setup build test test-native test-sanitize test-python test-blender test-gui test-cli bench demo demo-native clean distclean
+.PHONY: setup build test test-native test-sanitize test-python test-blender test-gui test-cli bench demo demo-native package clean distclean
 .NOTPARALLEL:
 
 setup:
@@ -90,6 +90,10 @@ demo: build
 # The same body solved by the native module alone, without Blender.
 demo-native: build
 	$(PY) tools/demo_sequence.py
+
+# A Blender 4.2+ extension zip with the pinvik_core wheel: dist/pinvik-<version>.zip.
+package: build
+	@tools/package_extension.sh
 
 clean:
 	rm -rf build $(MODULE_STAMP)
