@@ -70,12 +70,15 @@ test-blender: build
 	blender -b --factory-startup --python-exit-code 1 \
 	    --python tests/blender/run_in_blender34.py -- tests/blender
 
-bench: setup
+bench: build
 	@$(CONFIG) -B build/bench -DCMAKE_BUILD_TYPE=Release \
 	    -DPINVIK_BENCH=ON -DPINVIK_PYTHON=OFF -DPINVIK_TESTS=OFF -DPINVIK_SANITIZE=OFF
 	@$(CMAKE) --build build/bench $(JOBS)
 	@set -e; n=0; for b in build/bench/bin/*; do [ -x "$$b" ] || continue; \
-	    echo "== $$b"; "$$b"; n=$$((n+1)); done; echo "bench: ran $$n benchmark(s)"
+	    echo "== $$b"; "$$b"; n=$$((n+1)); done; echo "bench: ran $$n native benchmark(s)"
+	@tools/blender_path.sh >/dev/null
+	@echo "== bench/bake_vs_blender.py (Blender 3.4: nla.bake against pinvik.api.bake)"
+	@tools/blender.sh -b --factory-startup --python-exit-code 1 --python bench/bake_vs_blender.py
 
 # The main job: build the bundled scene (a body whose feet walk and hands reach), bake it headless
 # through the command line, leave out/demo_baked.blend, out/report.json, out/report.png.

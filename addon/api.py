@@ -119,6 +119,7 @@ def _key_current_frame(obj, pose_bones):
 
 
 def bake(armature_object, frame_start, frame_end, step=1, **kwargs):
-    """Bakes targets over a frame range into keys; see pinvik.bake.bake for the options."""
+    """Bakes targets over a frame range into keys; see pinvik.bake.bake for the options. Given a list of
+    armatures, bakes them all in one pass over the frames and returns a list of reports."""
     from . import bake as _bake
     return _bake.bake(armature_object, frame_start, frame_end, step, **kwargs)

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from . import api, key_reduction, keyframes, native, pole, rotation_keys
+from . import api, goals, key_reduction, keyframes, native, pole, rotation_keys
 from .errors import PinvikError
 from .rig_model import build_skeleton, check_inheritance
 from .rig_read import check_armature, read_rig
@@ -108,12 +108,26 @@ def bake(armature_object, frame_start, frame_end, step=1, targets=None, source="
         return done.value
 
 
-def bake_steps(armature_object, frame_start, frame_end, step=1, targets=None, source="targets", new_action=True,
+@dataclass
+class _Job:
+    """One armature of a bake: what it bakes and the world matrices sampled for it."""
+    obj: object
+    targets: list
+    replaced: list
+    rig: object = None
+    core_targets: list = None
+    arm_world: np.ndarray = None
+    goal_world: np.ndarray = None
+    pole_world: np.ndarray = None
+
+
+def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, source="targets", new_action=True,
                after="keep", options=None, max_error=None, rotation_mode=None):
-    """bake() one frame at a time: yields the fraction sampled after each frame (a modal operator
-    runs it between events); returns the BakeReport. Closing it early writes nothing."""
-    obj = armature_object
-    check_armature(obj)
+    """bake() one frame at a time: yields the fraction sampled after each frame (a modal operator runs it
+    between events); returns the BakeReport, or a list of them when given a list of armatures. Several
+    armatures share one frame_set sweep. Closing it early writes nothing."""
+    many = isinstance(armature_objects, (list, tuple))
+    objects = list(armature_objects) if many else [armature_objects]
     pk = native.require()
     if step < 1 or frame_end < frame_start:
         raise PinvikError(f"Frame range {frame_start}-{frame_end} step {step} is empty")
@@ -125,72 +139,105 @@ def bake_steps(armature_object, frame_start, frame_end, step=1, targets=None, so
         raise PinvikError(f"rotation_mode must be 'QUATERNION', 'AXIS_ANGLE' or an Euler order, not '{rotation_mode}'")
     if max_error is not None and not max_error > 0:
         raise PinvikError(f"max_error must be > 0, not {max_error}")
-    if targets is None:
-        targets = constraint_targets(obj) if source == "constraints" else api.enabled_targets(obj)
-    targets = list(targets)
-    if not targets:
-        raise PinvikError(f"Armature '{obj.name}' has nothing to bake: no enabled "
-                          f"{'IK constraints' if source == 'constraints' else 'PinvIK targets'}")
+    if targets is not None and len(objects) != 1:
+        raise PinvikError("targets can only be given when baking one armature")
+    jobs = []
+    for obj in objects:
+        check_armature(obj)
+        chosen = list(targets) if targets is not None else (
+            constraint_targets(obj) if source == "constraints" else api.enabled_targets(obj))
+        if not chosen:
+            raise PinvikError(f"Armature '{obj.name}' has nothing to bake: no enabled "
+                              f"{'IK constraints' if source == 'constraints' else 'PinvIK targets'}")
+        jobs.append(_Job(obj, chosen, _replaced_constraints(obj, chosen)))
     scene = bpy.context.scene
     frames = np.arange(frame_start, frame_end + 1, step, dtype=np.float64)
+    F = len(frames)
     frame_before = scene.frame_current
-    replaced = _replaced_constraints(obj, targets)
-    muted_before = [c.mute for c in replaced]
+    muted_before = [[c.mute for c in job.replaced] for job in jobs]
     started = time.perf_counter()
     try:
-        for c in replaced:  # Blender must not solve what we replace while we sample
-            c.mute = True
+        for job in jobs:  # Blender must not solve what we replace while we sample
+            for c in job.replaced:
+                c.mute = True
         scene.frame_set(int(frames[0]))
-        rig = read_rig(obj)
         depsgraph = bpy.context.evaluated_depsgraph_get()
-        core_targets, poles = api.native_targets(depsgraph, obj, rig, targets)
-        check_inheritance(rig, [b for t in core_targets for b in rig.ancestors(t.bone)])
-        k = len(targets)
-        positions = np.empty((len(frames), k, 3))
-        rotations = np.tile(np.eye(3), (len(frames), k, 1, 1))
-        pole_positions = np.full((len(frames), k, 3), np.nan)
+        for job in jobs:
+            job.rig = read_rig(job.obj)
+            job.core_targets, _ = api.native_targets(depsgraph, job.obj, job.rig, job.targets)  # checks names
+            check_inheritance(job.rig, [b for t in job.core_targets for b in job.rig.ancestors(t.bone)])
+            k = len(job.targets)
+            job.arm_world = np.empty((F, 4, 4))
+            job.goal_world = np.empty((F, k, 4, 4))
+            job.pole_world = np.full((F, k, 4, 4), np.nan)
+        # The loop only copies world matrices; the conversion to armature space runs once, after it.
         for f, frame in enumerate(frames):
             scene.frame_set(int(frame), subframe=float(frame - int(frame)))
             depsgraph = bpy.context.evaluated_depsgraph_get()
-            frame_targets, frame_poles = api.native_targets(depsgraph, obj, rig, targets)
-            for i, (t, p) in enumerate(zip(frame_targets, frame_poles)):
-                positions[f, i] = t.position
-                if t.rotation is not None:
-                    rotations[f, i] = t.rotation
-                if p is not None:
-                    pole_positions[f, i] = p
-            yield (f + 1) / len(frames)
+            for job in jobs:
+                job.arm_world[f] = job.obj.evaluated_get(depsgraph).matrix_world
+                for i, t in enumerate(job.targets):
+                    job.goal_world[f, i] = goals.world_matrix(depsgraph, t.goal, t.goal_bone, f"Target {i + 1}")
+                    if t.pole is not None:
+                        job.pole_world[f, i] = goals.world_matrix(depsgraph, t.pole, t.pole_bone,
+                                                                  f"Target {i + 1} pole")
+            yield (f + 1) / F
     finally:
-        for c, m in zip(replaced, muted_before):
-            c.mute = m
+        for job, mutes in zip(jobs, muted_before):
+            for c, m in zip(job.replaced, mutes):
+                c.mute = m
         scene.frame_set(frame_before)
 
+    solved = [_solve(pk, job, frames, options) for job in jobs]  # everything checked before anything is written
+    reports = []
+    for job, (skel, seq, basis, positions) in zip(jobs, solved):
+        reduction = None if max_error is None else (skel, job.core_targets, max_error)
+        action, keyed = _write(job.obj, job.rig, frames, basis, new_action, reduction, rotation_mode)
+        if after == "mute":
+            for c in job.replaced:
+                c.mute = True
+        elif after == "remove":
+            for c in job.replaced:
+                job.obj.pose.bones[_owner(job.obj, c)].constraints.remove(c)
+        changed = np.flatnonzero(np.any(basis != job.rig.basis[None], axis=(0, 2, 3)))
+        reports.append(BakeReport(job.obj.name, frames, [t.bone for t in job.targets], seq.residuals,
+                                  seq.rotation_residuals, seq.iterations, seq.converged,
+                                  time.perf_counter() - started, action.name,
+                                  [job.rig.names[b] for b in changed], keyed))
+    return reports if many else reports[0]
+
+
+def _solve(pk, job, frames, options):
+    """Armature-space goals for all frames at once, one solve_sequence, poles applied."""
+    obj, rig = job.obj, job.rig
+    try:
+        local = np.linalg.solve(job.arm_world[:, None], job.goal_world)
+    except np.linalg.LinAlgError:
+        raise PinvikError(f"Armature '{obj.name}' has a singular object transform (a zero scale?)") from None
+    bad = np.argwhere(~np.isfinite(local).all(axis=(2, 3)))
+    if len(bad):
+        f, i = bad[0]
+        raise PinvikError(f"Target {i + 1} ('{job.targets[i].bone}'): the goal has a non-finite transform at "
+                          f"frame {frames[f]:g}")
+    positions = local[:, :, :3, 3]
+    rotations = goals.rotation_of(local)
     opt = options if options is not None else api.options_from_settings(obj.pinvik)
     try:
         skel = build_skeleton(rig)
-        seq = pk.solve_sequence(skel, rig.basis, core_targets, positions,
-                                rotations if any(t.rotation is not None for t in core_targets) else None, opt)
+        seq = pk.solve_sequence(skel, rig.basis, job.core_targets, positions,
+                                rotations if any(t.rotation is not None for t in job.core_targets) else None, opt)
     except ValueError as exc:
         raise PinvikError(f"Armature '{obj.name}': {exc}") from None
     basis = seq.basis
-    for i, (t, item) in enumerate(zip(core_targets, targets)):
-        if item.pole is not None:
-            root = api.chain_root(rig, t)
+    poles = [i for i, item in enumerate(job.targets) if item.pole is not None]
+    if poles:
+        pole_positions = np.linalg.solve(job.arm_world[:, None], job.pole_world)[:, :, :3, 3]
+        for i in poles:
+            root = api.chain_root(rig, job.core_targets[i])
             for f in range(len(frames)):  # per frame and pole target only; bones stay vectorised
-                basis[f] = pole.apply_pole(skel, rig.rest, basis[f], root, positions[f, i],
-                                           pole_positions[f, i], item.pole_angle)
-    reduction = None if max_error is None else (skel, core_targets, max_error)
-    action, keyed = _write(obj, rig, frames, basis, new_action, reduction, rotation_mode)
-    if after == "mute":
-        for c in replaced:
-            c.mute = True
-    elif after == "remove":
-        for c in replaced:
-            c.id_data.pose.bones[_owner(obj, c)].constraints.remove(c)
-    changed = np.flatnonzero(np.any(basis != rig.basis[None], axis=(0, 2, 3)))
-    return BakeReport(obj.name, frames, [t.bone for t in targets], seq.residuals, seq.rotation_residuals,
-                      seq.iterations, seq.converged, time.perf_counter() - started, action.name,
-                      [rig.names[b] for b in changed], keyed)
+                basis[f] = pole.apply_pole(skel, rig.rest, basis[f], root, positions[f, i], pole_positions[f, i],
+                                           job.targets[i].pole_angle)
+    return skel, seq, basis, positions
 
 
 def _owner(obj, constraint):

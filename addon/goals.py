@@ -5,7 +5,7 @@ import numpy as np
 from .errors import PinvikError
 
 
-def _world_matrix(depsgraph, obj, bone_name, what):
+def world_matrix(depsgraph, obj, bone_name, what):
     ob = obj.evaluated_get(depsgraph)
     m = np.array(ob.matrix_world, dtype=np.float64)
     if bone_name:
@@ -20,16 +20,17 @@ def armature_space(depsgraph, armature, obj, bone_name, what):
     if obj is None:
         raise PinvikError(f"{what} has no goal object (was it deleted?)")
     arm = np.array(armature.evaluated_get(depsgraph).matrix_world, dtype=np.float64)
-    m = np.linalg.solve(arm, _world_matrix(depsgraph, obj, bone_name, what))
+    m = np.linalg.solve(arm, world_matrix(depsgraph, obj, bone_name, what))
     if not np.isfinite(m).all():
         raise PinvikError(f"{what}: the goal '{obj.name}' has a non-finite transform")
     return m
 
 
 def rotation_of(m):
-    """The nearest rotation to a goal's 3x3 (goals may be scaled or sheared by their parents)."""
-    u, _, vt = np.linalg.svd(m[:3, :3])
-    r = u @ vt
-    if np.linalg.det(r) < 0:
-        r = u @ np.diag([1.0, 1.0, -1.0]) @ vt
-    return r
+    """The nearest rotation to a goal's 3x3 (goals may be scaled or sheared by their parents); any
+    leading dimensions are kept, so whole frame ranges convert at once."""
+    u, _, vt = np.linalg.svd(m[..., :3, :3])
+    flip = np.where(np.linalg.det(u @ vt) < 0, -1.0, 1.0)
+    u = u.copy()
+    u[..., :, 2] *= flip[..., None]
+    return u @ vt

@@ -114,60 +114,45 @@ class PINVIK_OT_bake(_ArmatureOperator):
         """In a window: runs modal (status-bar percentage, Esc cancels); headless: all at once."""
         if bpy.app.background or context.window is None:
             return super().execute(context)
-        self._armatures = [o for o in context.selected_objects if o.type == 'ARMATURE'] or [_armature(context)]
-        self._reports, self._steps = [], None
+        self._steps = bake.bake_steps(self._armatures(context), self.frame_start, self.frame_end, self.step,
+                                      source=self.source, new_action=self.new_action, after=self.after)
         self._timer = context.window_manager.event_timer_add(0.01, window=context.window)
         context.window_manager.modal_handler_add(self)
         return {'RUNNING_MODAL'}
 
     def modal(self, context, event):
         if event.type == 'ESC':
-            return self._finish(context, cancelled=True)
+            self._steps.close()  # restores constraints and frame; nothing is written
+            self.report({'WARNING'}, "PinvIK: bake cancelled; nothing was written")
+            return self._finish(context, {'CANCELLED'})
         if event.type != 'TIMER':
             return {'RUNNING_MODAL'}
         try:
             started = time.perf_counter()
             while time.perf_counter() - started < 0.05:  # about 20 updates a second
-                if self._steps is None:
-                    if len(self._reports) == len(self._armatures):
-                        return self._finish(context)
-                    self._steps = self._start(self._armatures[len(self._reports)])
-                try:
-                    fraction = next(self._steps)
-                except StopIteration as done:
-                    self._reports.append(done.value)
-                    self._steps = None
-                    continue
-                done_share = (len(self._reports) + fraction) / len(self._armatures)
-                context.workspace.status_text_set(f"PinvIK: baking {100 * done_share:.0f}%  (Esc cancels)")
+                fraction = next(self._steps)
+                context.workspace.status_text_set(f"PinvIK: baking {100 * fraction:.0f}%  (Esc cancels)")
+        except StopIteration as done:
+            self._summary(done.value)
+            return self._finish(context, {'FINISHED'})
         except PinvikError as exc:
             self.report({'ERROR'}, str(exc))
-            return self._finish(context, cancelled=True)
+            return self._finish(context, {'CANCELLED'})
         return {'RUNNING_MODAL'}
 
-    def _start(self, arm):
-        return bake.bake_steps(arm, self.frame_start, self.frame_end, self.step, source=self.source,
-                               new_action=self.new_action, after=self.after)
-
-    def _finish(self, context, cancelled=False):
-        if self._steps is not None:
-            self._steps.close()  # restores constraints and frame; nothing of this armature is written
+    def _finish(self, context, result):
         context.window_manager.event_timer_remove(self._timer)
         context.workspace.status_text_set(None)
-        if cancelled:
-            self.report({'WARNING'}, f"PinvIK: bake cancelled; {len(self._reports)} armature(s) were baked "
-                                     "before, the rest is unchanged")
-            return {'CANCELLED'} if not self._reports else {'FINISHED'}
-        self._summary(self._reports)
-        return {'FINISHED'}
+        return result
+
+    @staticmethod
+    def _armatures(context):
+        return [o for o in context.selected_objects if o.type == 'ARMATURE'] or [_armature(context)]
 
     def run(self, context, obj):
-        armatures = [o for o in context.selected_objects if o.type == 'ARMATURE'] or [obj]
-        reports = [api.bake(arm, self.frame_start, self.frame_end, self.step, source=self.source,
-                            new_action=self.new_action, after=self.after,
-                            progress=lambda f, name=arm.name: print(f"\rpinvik: {name} {100 * f:.0f}%", end="",
-                                                                     file=sys.stderr))
-                   for arm in armatures]
+        reports = bake.bake(self._armatures(context), self.frame_start, self.frame_end, self.step,
+                            source=self.source, new_action=self.new_action, after=self.after,
+                            progress=lambda f: print(f"\rpinvik: baking {100 * f:.0f}%", end="", file=sys.stderr))
         print(file=sys.stderr)
         self._summary(reports)
         return {'FINISHED'}

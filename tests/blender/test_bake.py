@@ -171,3 +171,19 @@ def test_bake_can_remove_the_baked_constraints():
     other = obj.pose.bones["B1"].constraints.new('COPY_SCALE')
     pinvik.api.bake(obj, 1, 21, source="constraints", after="remove")
     assert [c.type for pb in obj.pose.bones for c in pb.constraints] == ['COPY_SCALE'] and other.name
+
+
+def test_several_armatures_in_one_pass_equal_separate_bakes():
+    a, b = rigs.chain("ArmA", n=3), rigs.chain("ArmB", n=3)
+    goal = animated_goal()
+    for arm in (a, b):
+        add_target(arm, "B2", goal)
+    reports = pinvik.api.bake([a, b], 1, 21)
+    assert [r.armature for r in reports] == ["ArmA", "ArmB"]
+    both = [pose_at(a, f) for f in (5, 15)]
+    a.animation_data.action = None
+    for pb in a.pose.bones:  # start from the rest pose again, as the first bake did
+        pb.rotation_quaternion = (1, 0, 0, 0)
+    single = pinvik.api.bake(a, 1, 21)
+    np.testing.assert_array_equal(single.residuals, reports[0].residuals)
+    np.testing.assert_allclose([pose_at(a, f) for f in (5, 15)], both, atol=1e-6)

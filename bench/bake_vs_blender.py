@@ -1,0 +1,451 @@
+"""Blender's own IK bake against PinvIK's bake of the same IK constraints, in one Blender process.
+
+    tools/blender.sh -b --factory-startup --python-exit-code 1 --python bench/bake_vs_blender.py -- [--quick]
+
+Every row builds a fresh scene twice from the same data (Rigify human metarig(s), goal empties keyed on
+every frame, IK constraints) and bakes it once with each tool:
+
+  Blender  bpy.ops.nla.bake(frame_start, frame_end, step=1, only_selected=True, visual_keying=True,
+           clear_constraints=True, bake_types={'POSE'}), only the chain bones selected, Standard
+           ('LEGACY') solver, the constraints' default 500 iterations.
+  PinvIK   pinvik.api.bake(obj, start, end, source="constraints", after="mute") per armature, with the
+           armature's default PinvIK settings (DLS, 100 iterations, tolerance 1e-5).
+
+Goals are exactly reachable: they are the effector tails of the same rig posed by smooth sinusoidal FK
+rotations of the chain bones (a different phase per armature), recorded by Blender itself.
+Residuals are measured the same way for both after the bake: frame_set over the baked range with the
+IK constraints removed (Blender) or muted (PinvIK), distance in world space from each effector's tail
+to its goal empty. "peak MB" is how far the process's peak RSS rose above its RSS at the start of the bake
+(VmHWM is reset before each bake through /proc/self/clear_refs; falls back to ru_maxrss growth).
+A bake faster than 5 s is run 3 times (fresh scene each time) and the fastest run counts, for both tools.
+"""
+import gc
+import math
+import re
+import resource
+import sys
+import time
+
+import addon_utils
+import bpy
+import numpy as np
+
+import pinvik
+
+ARGS = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+QUICK = "--quick" in ARGS
+FPS = 24.0
+SPACING = 1.5  # metres between armatures along X
+
+# Effector, chain_count (0 = to the root).
+LIMBS = [("forearm.L", 2), ("forearm.R", 2), ("shin.L", 2), ("shin.R", 2)]
+BODY = [("hand.L", 0), ("hand.R", 0), ("foot.L", 0), ("foot.R", 0), ("spine.006", 0)]
+
+if QUICK:
+    LIMB_FRAMES, BODY_FRAMES = 50, 50
+    SCALE_FRAMES, ARMATURE_COUNTS, ARMATURE_FRAMES = [20, 50, 100], [1, 2], 50
+    BLENDER_MAX_FRAMES = 100
+else:
+    LIMB_FRAMES, BODY_FRAMES = 1000, 1000
+    SCALE_FRAMES, ARMATURE_COUNTS, ARMATURE_FRAMES = [100, 500, 1000, 2000, 5000, 10000], [1, 2, 4], 1000
+    # Blender's bake is quadratic in frames; at 5000 it would take minutes (estimate printed with the table).
+    BLENDER_MAX_FRAMES = 2000
+
+
+# ---------------------------------------------------------------------------------------------- scene
+
+def log(msg):
+    print(msg, file=sys.stderr, flush=True)
+
+
+def clear_scene():
+    if bpy.context.object is not None and bpy.context.object.mode != 'OBJECT':
+        bpy.ops.object.mode_set(mode='OBJECT')
+    for coll in (bpy.data.objects, bpy.data.armatures, bpy.data.meshes, bpy.data.cameras, bpy.data.lights,
+                 bpy.data.actions):
+        for item in list(coll):
+            coll.remove(item)
+    gc.collect()
+
+
+def add_metarig(name, location):
+    bpy.ops.object.select_all(action='DESELECT')
+    bpy.ops.object.armature_human_metarig_add()
+    obj = bpy.context.object
+    obj.name = obj.data.name = name
+    obj.location = location
+    obj.pose.ik_solver = 'LEGACY'
+    return obj
+
+
+def chain_bones(obj, effectors):
+    """The bones each IK constraint moves (effector and `chain_count - 1` parents; 0 = to the root)."""
+    out = []
+    for bone, count in effectors:
+        b = obj.data.bones[bone]
+        n = 0
+        while b is not None and (count == 0 or n < count):
+            if b.name not in out:
+                out.append(b.name)
+            b, n = b.parent, n + 1
+    return out
+
+
+def fcurve_keys(action, data_path, index, group, frames, values):
+    fc = action.fcurves.new(data_path, index=index, action_group=group)
+    kp = fc.keyframe_points
+    kp.add(len(frames))
+    kp.foreach_set("co", np.column_stack([frames, values]).ravel().astype(np.float32))
+    kp.foreach_set("interpolation", np.full(len(frames), 1, dtype=np.int32))  # 'LINEAR'
+    fc.update()
+
+
+def key_fk(obj, bones, frames, phase):
+    """Smooth FK motion on `bones`: sinusoidal rotation vectors about each bone's rest, knees/elbows bent."""
+    t = frames / FPS
+    action = bpy.data.actions.new(obj.name + "_FK")
+    obj.animation_data_create().action = action
+    rng = np.random.default_rng(1234)  # frequencies and phases per bone and axis; the same for every call
+    for name in bones:
+        pb = obj.pose.bones[name]
+        freq = 2 * math.pi / rng.uniform(2.0, 5.0, 3)
+        ph = rng.uniform(0, 2 * math.pi, 3) + phase
+        amp = np.array([0.45, 0.25, 0.35])
+        if name.startswith(("spine", "shoulder")):
+            amp = np.array([0.12, 0.08, 0.10])
+        w = amp[None] * np.sin(freq[None] * t[:, None] + ph[None])
+        if name.startswith(("forearm", "shin")):  # hinge bend about local X, kept away from straight
+            w = np.zeros_like(w)
+            w[:, 0] = 0.9 + 0.45 * np.sin(freq[0] * t + ph[0])
+        if pb.rotation_mode == 'QUATERNION':
+            angle = np.linalg.norm(w, axis=1)
+            axis = w / np.maximum(angle, 1e-12)[:, None]
+            q = np.column_stack([np.cos(angle / 2), np.sin(angle / 2)[:, None] * axis])
+            for i in range(4):
+                fcurve_keys(action, f'pose.bones["{name}"].rotation_quaternion', i, name, frames, q[:, i])
+        else:  # Euler bones (shoulders): the same angles as Euler angles
+            for i in range(3):
+                fcurve_keys(action, f'pose.bones["{name}"].rotation_euler', i, name, frames, w[:, i])
+
+
+_GOAL_CACHE = {}
+
+
+def goal_paths(effectors, n_frames, phase):
+    """(F, k, 3) world positions of the effector tails of an FK-animated metarig at the origin, frames 1..F."""
+    key = (tuple(effectors), phase)
+    cached = _GOAL_CACHE.get(key)
+    if cached is not None and len(cached) >= n_frames:
+        return cached[:n_frames]
+    clear_scene()
+    obj = add_metarig("fk_source", (0, 0, 0))
+    frames = np.arange(1, n_frames + 1, dtype=np.float64)
+    key_fk(obj, chain_bones(obj, effectors), frames, phase)
+    scene = bpy.context.scene
+    out = np.empty((n_frames, len(effectors), 3))
+    for f in range(n_frames):
+        scene.frame_set(f + 1)
+        mw = obj.matrix_world
+        for i, (bone, _) in enumerate(effectors):
+            out[f, i] = mw @ obj.pose.bones[bone].tail
+    clear_scene()
+    _GOAL_CACHE[key] = out
+    return out
+
+
+def build(effectors, n_frames, n_armatures):
+    """Fresh scene: `n_armatures` metarigs side by side, one keyed goal empty and IK constraint per effector."""
+    clear_scene()
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, n_frames
+    frames = np.arange(1, n_frames + 1, dtype=np.float64)
+    all_paths = [goal_paths(effectors, n_frames, phase=0.7 * j) for j in range(n_armatures)]  # clears the scene
+    rigs = []
+    for j, paths in enumerate(all_paths):
+        offset = np.array([SPACING * j, 0.0, 0.0])
+        obj = add_metarig(f"rig{j}", offset)
+        goals = []
+        for i, (bone, count) in enumerate(effectors):
+            goal = bpy.data.objects.new(f"goal{j}_{bone}", None)
+            scene.collection.objects.link(goal)
+            action = bpy.data.actions.new(goal.name + "_path")
+            goal.animation_data_create().action = action
+            for axis in range(3):
+                fcurve_keys(action, "location", axis, "Object Transforms", frames, paths[:, i, axis] + offset[axis])
+            con = obj.pose.bones[bone].constraints.new('IK')
+            con.target = goal
+            con.chain_count = count
+            goals.append(goal)
+        rigs.append((obj, goals))
+    scene.frame_set(1)
+    return rigs
+
+
+def reach_fractions(effectors, n_frames):
+    """min, max over frames and two-bone chains of |goal - chain root head| / chain length (rest, armature 0)."""
+    paths = goal_paths(effectors, n_frames, 0.0)
+    clear_scene()
+    obj = add_metarig("probe", (0, 0, 0))
+    fr = []
+    for i, (bone, count) in enumerate(effectors):
+        names = chain_bones(obj, [(bone, count)])
+        root = obj.data.bones[names[-1]]
+        length = sum(obj.data.bones[n].length for n in names)
+        fr.append(np.linalg.norm(paths[:, i] - np.array(root.head_local), axis=1) / length)
+        log(f"[bench] reach {bone}: {fr[-1].min():.3f}..{fr[-1].max():.3f}")
+    clear_scene()
+    fr = np.concatenate(fr)
+    return fr.min(), fr.max()
+
+
+# ---------------------------------------------------------------------------------------------- measuring
+
+def _status_kb(field):
+    with open("/proc/self/status") as f:
+        m = re.search(rf"^{field}:\s+(\d+)", f.read(), re.M)
+    return int(m.group(1)) if m else 0
+
+
+def _reset_peak():
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return True
+    except OSError:
+        return False
+
+
+class Peak:
+    """Peak RSS growth (MB) over a `with` block."""
+
+    def __enter__(self):
+        gc.collect()
+        self.hwm = _reset_peak()
+        self.rss0 = _status_kb("VmRSS")
+        self.max0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        return self
+
+    def __exit__(self, *exc):
+        if self.hwm:
+            self.mb = (_status_kb("VmHWM") - self.rss0) / 1024
+        else:
+            self.mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - self.max0) / 1024
+        return False
+
+
+def residuals(rigs, effectors, n_frames):
+    """(F, n_armatures * k) world distance effector tail -> goal, constraints already removed/muted."""
+    scene = bpy.context.scene
+    for obj, _ in rigs:
+        live = [c.name for b, _ in effectors for c in obj.pose.bones[b].constraints if not c.mute]
+        assert not live, f"{obj.name}: constraints still active after the bake: {live}"
+    out = np.empty((n_frames, len(rigs) * len(effectors)))
+    for f in range(n_frames):
+        scene.frame_set(f + 1)
+        col = 0
+        for obj, goals in rigs:
+            mw = obj.matrix_world
+            for (bone, _), goal in zip(effectors, goals):
+                out[f, col] = (mw @ obj.pose.bones[bone].tail - goal.matrix_world.translation).length
+                col += 1
+    scene.frame_set(1)
+    return out
+
+
+def stats(r):
+    return float(np.median(r)), float(np.percentile(r, 99)), float(r.max())
+
+
+def bake_blender(effectors, n_frames, n_armatures, measure=True):
+    rigs = build(effectors, n_frames, n_armatures)
+    bpy.ops.object.select_all(action='DESELECT')
+    for obj, _ in rigs:
+        obj.select_set(True)
+    bpy.context.view_layer.objects.active = rigs[0][0]
+    bpy.ops.object.mode_set(mode='POSE')
+    n_keyed = 0
+    for obj, _ in rigs:
+        chosen = set(chain_bones(obj, effectors))
+        for b in obj.data.bones:
+            b.select = b.select_head = b.select_tail = b.name in chosen
+        n_keyed += len(chosen)
+    assert len(bpy.context.selected_pose_bones) == n_keyed
+    with Peak() as peak:
+        t0 = time.perf_counter()
+        result = bpy.ops.nla.bake(frame_start=1, frame_end=n_frames, step=1, only_selected=True,
+                                  visual_keying=True, clear_constraints=True, bake_types={'POSE'})
+        seconds = time.perf_counter() - t0
+    assert result == {'FINISHED'}, result
+    bpy.ops.object.mode_set(mode='OBJECT')
+    return {"seconds": seconds, "peak_mb": peak.mb, "bones": n_keyed,
+            "res": residuals(rigs, effectors, n_frames) if measure else None}
+
+
+def sweep_seconds(rigs, n_frames):
+    """A bare frame_set sweep over the range with every IK constraint muted: what any sampling pass costs."""
+    cons = [c for obj, _ in rigs for pb in obj.pose.bones for c in pb.constraints if not c.mute]
+    for c in cons:
+        c.mute = True
+    scene = bpy.context.scene
+    t0 = time.perf_counter()
+    for f in range(1, n_frames + 1):
+        scene.frame_set(f)
+    seconds = time.perf_counter() - t0
+    for c in cons:
+        c.mute = False
+    scene.frame_set(1)
+    return seconds
+
+
+def bake_pinvik(effectors, n_frames, n_armatures, measure=True):
+    rigs = build(effectors, n_frames, n_armatures)
+    sweep = sweep_seconds(rigs, n_frames) if measure else None
+    reports, calls = [], []
+    with Peak() as peak:
+        t0 = time.perf_counter()
+        for obj, _ in rigs:
+            t1 = time.perf_counter()
+            reports.append(pinvik.api.bake(obj, 1, n_frames, source="constraints", after="mute"))
+            calls.append(time.perf_counter() - t1)
+        seconds = time.perf_counter() - t0
+    own = np.concatenate([r.residuals for r in reports], axis=1)
+    not_conv = int(sum((~r.converged).sum() for r in reports))
+    return {"seconds": seconds, "peak_mb": peak.mb, "bones": sum(len(r.bones) for r in reports),
+            "res": residuals(rigs, effectors, n_frames) if measure else None, "calls": calls, "sweep": sweep,
+            "own_max": float(own.max()), "not_converged": not_conv,
+            "iterations": float(np.mean([r.iterations.mean() for r in reports]))}
+
+
+# ---------------------------------------------------------------------------------------------- output
+
+def table(headers, rows):
+    cells = [headers] + [[str(c) for c in r] for r in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
+    line = lambda r: "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))
+    out = [line(cells[0]), "  ".join("-" * w for w in widths)] + [line(r) for r in cells[1:]]
+    return "\n".join(out)
+
+
+def e(x):
+    return f"{x:.1e}"
+
+
+REPEAT_BELOW = 5.0  # a bake faster than this (seconds) is run 3 times and the fastest counts; the same for both
+
+
+def timed(fn, *args):
+    first = fn(*args)
+    runs = [first["seconds"]]
+    if first["seconds"] < REPEAT_BELOW:
+        for _ in range(2):
+            again = fn(*args, measure=False)
+            runs.append(again["seconds"])
+            if "calls" in again and again["seconds"] < min(runs[:-1]):
+                first["calls"] = again["calls"]
+    first["runs"], first["seconds"] = len(runs), min(runs)
+    return first
+
+
+def run_row(label, effectors, n_frames, n_armatures, blender=True):
+    log(f"[bench] {label}, {n_frames} frames, {n_armatures} rig(s): PinvIK ...")
+    p = timed(bake_pinvik, effectors, n_frames, n_armatures)
+    b = None
+    if blender:
+        log(f"[bench] {label}, {n_frames} frames, {n_armatures} rig(s): Blender ...")
+        b = timed(bake_blender, effectors, n_frames, n_armatures)
+    return {"label": label, "frames": n_frames, "armatures": n_armatures, "p": p, "b": b}
+
+
+HEAD_CMP = ["case", "frames", "rigs", "bones", "tool", "runs", "bake s", "ms/frame", "median m", "p99 m", "max m",
+            "peak MB", "ratio"]
+
+
+def compare_rows(rows):
+    out = []
+    for r in rows:
+        p, b = r["p"], r["b"]
+        for tool, d in (("Blender", b), ("PinvIK", p)):
+            if d is None:
+                out.append([r["label"], r["frames"], r["armatures"], "", tool, "", "skipped", "", "", "", "", "", ""])
+                continue
+            med, p99, mx = stats(d["res"])
+            ratio = f"{b['seconds'] / p['seconds']:.1f}x" if (tool == "PinvIK" and b is not None) else ""
+            out.append([r["label"], r["frames"], r["armatures"], d["bones"], tool, d["runs"], f"{d['seconds']:.3f}",
+                        f"{1000 * d['seconds'] / r['frames']:.3f}", e(med), e(p99), e(mx),
+                        f"{max(0.0, d['peak_mb']):.1f}", ratio])
+    return table(HEAD_CMP, out)
+
+
+def pinvik_detail(rows):
+    out = []
+    for r in rows:
+        p = r["p"]
+        out.append([r["label"], r["frames"], r["armatures"], f"{p['iterations']:.1f}", p["not_converged"],
+                    e(p["own_max"]), e(stats(p["res"])[2]), f"{p['sweep']:.3f}",
+                    " ".join(f"{c:.3f}" for c in p["calls"])])
+    return table(["case", "frames", "rigs", "mean iter", "not conv", "reported max m", "measured max m",
+                  "sweep s", "api.bake calls s"], out)
+
+
+def main():
+    addon_utils.enable("rigify", default_set=True)
+    wall = time.perf_counter()
+    print(f"PinvIK bake vs Blender {bpy.app.version_string} nla.bake (Standard/LEGACY solver)"
+          f"{'  [--quick]' if QUICK else ''}")
+    lo, hi = reach_fractions(LIMBS, max(SCALE_FRAMES + [LIMB_FRAMES]))
+    print(f"limb goals: distance from chain root = {100 * lo:.0f}%..{100 * hi:.0f}% of chain length (reachable)")
+
+    cases = [run_row("limbs 4x2", LIMBS, LIMB_FRAMES, 1),
+             run_row("body 5 to root", BODY, BODY_FRAMES, 1)]
+    print("\n(1), (2) Cases: one metarig, Blender bake vs PinvIK bake; residual = world effector-tail-to-goal distance")
+    print(compare_rows(cases))
+
+    limb_row = cases[0]
+    by_frames, skipped = [], []
+    for n in SCALE_FRAMES:
+        if n == LIMB_FRAMES:
+            by_frames.append(limb_row)
+            continue
+        run_b = n <= BLENDER_MAX_FRAMES
+        if not run_b:
+            skipped.append(n)
+        by_frames.append(run_row("limbs 4x2", LIMBS, n, 1, blender=run_b))
+    print("\n(3a) Scaling with frames (limbs case, one metarig)")
+    print(compare_rows(by_frames))
+    if skipped:
+        ref = max((r for r in by_frames if r["b"] is not None), key=lambda r: r["frames"])
+        est = ", ".join(f"{n}: ~{ref['b']['seconds'] * (n / ref['frames']) ** 2:.0f} s" for n in skipped)
+        print(f"Blender skipped at {', '.join(map(str, skipped))} frames (quadratic estimate from "
+              f"{ref['frames']} frames: {est})")
+
+    by_rigs = []
+    for n in ARMATURE_COUNTS:
+        if n == 1 and ARMATURE_FRAMES == LIMB_FRAMES:
+            by_rigs.append(limb_row)
+            continue
+        by_rigs.append(run_row("limbs 4x2", LIMBS, ARMATURE_FRAMES, n))
+    print(f"\n(3b) Scaling with armatures (limbs case, {ARMATURE_FRAMES} frames; Blender: one nla.bake of all "
+          f"armatures in multi-object Pose Mode; PinvIK: one api.bake call per armature, times summed)")
+    print(compare_rows(by_rigs))
+
+    print("\nPinvIK detail: mean solver iterations per frame, frames not converged, its reported max residual vs the "
+          "measured one,\na bare frame_set sweep of the same scene with all IK muted (the floor of any sampling pass), "
+          "and each api.bake call's time")
+    print(pinvik_detail(cases + [r for r in by_frames if r is not limb_row] + [r for r in by_rigs if r is not limb_row]))
+
+    lb, lp = limb_row["b"], limb_row["p"]
+    speed = lb["seconds"] / lp["seconds"]
+    mb, mp = stats(lb["res"])[2], stats(lp["res"])[2]
+    print(f"\nGoal (limbs, {LIMB_FRAMES} frames): >= 30x faster with max residual no worse than Blender's: "
+          f"{speed:.1f}x, max {e(mp)} vs {e(mb)} m -> "
+          f"{'MET' if speed >= 30 and mp <= mb else 'NOT MET'}")
+    if len(by_frames) >= 2:
+        a, z = by_frames[0], by_frames[-1]
+        print(f"PinvIK per-frame time {1000 * a['p']['seconds'] / a['frames']:.3f} ms at {a['frames']} frames, "
+              f"{1000 * z['p']['seconds'] / z['frames']:.3f} ms at {z['frames']}; peak memory per frame "
+              f"{1024 * z['p']['peak_mb'] / z['frames']:.1f} KB at {z['frames']}")
+    print(f"\nbenchmark wall time {time.perf_counter() - wall:.1f} s")
+
+
+if __name__ == "__main__":
+    main()
