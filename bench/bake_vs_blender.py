@@ -8,7 +8,7 @@ every frame, IK constraints) and bakes it once with each tool:
   Blender  bpy.ops.nla.bake(frame_start, frame_end, step=1, only_selected=True, visual_keying=True,
            clear_constraints=True, bake_types={'POSE'}), only the chain bones selected, Standard
            ('LEGACY') solver, the constraints' default 500 iterations.
-  PinvIK   pinvik.api.bake(obj, start, end, source="constraints", after="mute") per armature, with the
+  PinvIK   pinvik.api.bake([objs], start, end, source="constraints", after="mute"), all armatures in one call, with the
            armature's default PinvIK settings (DLS, 100 iterations, tolerance 1e-5).
 
 Goals are exactly reachable: they are the effector tails of the same rig posed by smooth sinusoidal FK
@@ -302,12 +302,10 @@ def bake_pinvik(effectors, n_frames, n_armatures, measure=True):
     sweep = sweep_seconds(rigs, n_frames) if measure else None
     reports, calls = [], []
     with Peak() as peak:
-        t0 = time.perf_counter()
-        for obj, _ in rigs:
-            t1 = time.perf_counter()
-            reports.append(pinvik.api.bake(obj, 1, n_frames, source="constraints", after="mute"))
-            calls.append(time.perf_counter() - t1)
+        t0 = time.perf_counter()  # several armatures: one api.bake call, one frame_set sweep for all
+        reports = pinvik.api.bake([obj for obj, _ in rigs], 1, n_frames, source="constraints", after="mute")
         seconds = time.perf_counter() - t0
+        calls.append(seconds)
     own = np.concatenate([r.residuals for r in reports], axis=1)
     not_conv = int(sum((~r.converged).sum() for r in reports))
     return {"seconds": seconds, "peak_mb": peak.mb, "bones": sum(len(r.bones) for r in reports),
@@ -425,7 +423,7 @@ def main():
             continue
         by_rigs.append(run_row("limbs 4x2", LIMBS, ARMATURE_FRAMES, n))
     print(f"\n(3b) Scaling with armatures (limbs case, {ARMATURE_FRAMES} frames; Blender: one nla.bake of all "
-          f"armatures in multi-object Pose Mode; PinvIK: one api.bake call per armature, times summed)")
+          f"armatures in multi-object Pose Mode; PinvIK: one api.bake call for all armatures)")
     print(compare_rows(by_rigs))
 
     print("\nPinvIK detail: mean solver iterations per frame, frames not converged, its reported max residual vs the "
