@@ -190,7 +190,7 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
 
     solved = [_solve(pk, job, frames, options) for job in jobs]  # everything checked before anything is written
     reports = []
-    for job, (skel, seq, basis, positions) in zip(jobs, solved):
+    for job, (skel, stats, basis, positions) in zip(jobs, solved):
         reduction = None if max_error is None else (skel, job.core_targets, max_error)
         action, keyed = _write(job.obj, job.rig, frames, basis, new_action, reduction, rotation_mode)
         if after == "mute":
@@ -200,8 +200,8 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
             for c in job.replaced:
                 job.obj.pose.bones[_owner(job.obj, c)].constraints.remove(c)
         changed = np.flatnonzero(np.any(basis != job.rig.basis[None], axis=(0, 2, 3)))
-        reports.append(BakeReport(job.obj.name, frames, [t.bone for t in job.targets], seq.residuals,
-                                  seq.rotation_residuals, seq.iterations, seq.converged,
+        reports.append(BakeReport(job.obj.name, frames, [t.bone for t in job.targets], stats["residuals"],
+                                  stats["rotation_residuals"], stats["iterations"], stats["converged"],
                                   time.perf_counter() - started, action.name,
                                   [job.rig.names[b] for b in changed], keyed))
     return reports if many else reports[0]
@@ -229,6 +229,10 @@ def _solve(pk, job, frames, options):
     except ValueError as exc:
         raise PinvikError(f"Armature '{obj.name}': {exc}") from None
     basis = seq.basis
+    # Keep the small arrays and let the native copy of every bone's pose go before the next armature.
+    stats = {"residuals": seq.residuals, "rotation_residuals": seq.rotation_residuals,
+             "iterations": seq.iterations, "converged": seq.converged}
+    del seq
     poles = [i for i, item in enumerate(job.targets) if item.pole is not None]
     if poles:
         pole_positions = np.linalg.solve(job.arm_world[:, None], job.pole_world)[:, :, :3, 3]
@@ -237,7 +241,7 @@ def _solve(pk, job, frames, options):
             for f in range(len(frames)):  # per frame and pole target only; bones stay vectorised
                 basis[f] = pole.apply_pole(skel, rig.rest, basis[f], root, positions[f, i], pole_positions[f, i],
                                            job.targets[i].pole_angle)
-    return skel, seq, basis, positions
+    return skel, stats, basis, positions
 
 
 def _owner(obj, constraint):
