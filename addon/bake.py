@@ -10,26 +10,10 @@ import bpy
 import numpy as np
 
 from . import api, goals, key_reduction, keyframes, native, pole, rotation_keys
+from . import targets as targets_mod
 from .errors import PinvikError
 from .rig_model import build_skeleton, check_inheritance
 from .rig_read import check_armature, read_rig
-
-
-@dataclass
-class TargetSpec:
-    """A target read from an IK constraint without touching the user's target list."""
-    bone: str
-    goal: object
-    goal_bone: str = ""
-    use_tail: bool = True
-    use_rotation: bool = False
-    weight: float = 1.0
-    rotation_weight: float = 1.0
-    chain_count: int = 0
-    pole: object = None
-    pole_bone: str = ""
-    pole_angle: float = 0.0
-    constraint: str = ""
 
 
 @dataclass
@@ -54,24 +38,6 @@ class BakeReport:
                 "max_residual": float(r.max()) if r.size else 0.0,
                 "frames_not_converged": int((~self.converged).sum()), "action": self.action,
                 "keys_per_channel": int(len(self.keyed_frames)) if self.keyed_frames is not None else 0}
-
-
-def constraint_targets(obj):
-    """TargetSpecs for the armature's enabled IK constraints (the same mapping as the target list)."""
-    out = []
-    for pb in obj.pose.bones:
-        for con in pb.constraints:
-            if con.type != 'IK' or con.target is None or con.mute:
-                continue
-            out.append(TargetSpec(
-                bone=pb.name, goal=con.target, goal_bone=con.subtarget if con.target.type == 'ARMATURE' else "",
-                use_tail=con.use_tail, use_rotation=con.use_rotation, weight=con.weight,
-                rotation_weight=con.orient_weight,
-                chain_count=con.chain_count + (0 if con.use_tail or con.chain_count == 0 else 1),
-                pole=con.pole_target,
-                pole_bone=con.pole_subtarget if con.pole_target is not None and con.pole_target.type == 'ARMATURE' else "",
-                pole_angle=con.pole_angle, constraint=con.name))
-    return out
 
 
 def _replaced_constraints(obj, targets):
@@ -145,7 +111,8 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
     for obj in objects:
         check_armature(obj)
         chosen = list(targets) if targets is not None else (
-            constraint_targets(obj) if source == "constraints" else api.enabled_targets(obj))
+            [spec for spec, _ in targets_mod.constraint_targets(obj)] if source == "constraints"
+            else api.enabled_targets(obj))
         if not chosen:
             raise PinvikError(f"Armature '{obj.name}' has nothing to bake: no enabled "
                               f"{'IK constraints' if source == 'constraints' else 'PinvIK targets'}")

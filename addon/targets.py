@@ -1,5 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Filling the target list: from the selection, or from the armature's IK constraints."""
+from dataclasses import dataclass
+
 from .errors import PinvikError
 
 
@@ -23,26 +25,52 @@ def add_from_selection(context, obj):
     return t
 
 
-def from_constraints(obj):
-    """One target per IK constraint (updating the target already read from that constraint)."""
-    existing = {(t.bone, t.constraint): t for t in obj.pinvik.targets if t.constraint}
-    count = 0
+@dataclass
+class TargetSpec:
+    """A target read from an IK constraint, with the fields of the target list's items."""
+    bone: str
+    goal: object
+    goal_bone: str = ""
+    use_tail: bool = True
+    use_rotation: bool = False
+    weight: float = 1.0
+    rotation_weight: float = 1.0
+    chain_count: int = 0
+    pole: object = None
+    pole_bone: str = ""
+    pole_angle: float = 0.0
+    constraint: str = ""
+
+
+def _bone_of(obj, name):
+    return name if obj is not None and obj.type == 'ARMATURE' else ""
+
+
+def constraint_targets(obj, include_muted=False):
+    """(TargetSpec, constraint) for each IK constraint with a target. Blender's chain_count counts from the
+    tip; without the tail the tip is the parent (the bone's head is the effector), one more bone for us."""
+    out = []
     for pb in obj.pose.bones:
         for con in pb.constraints:
-            if con.type != 'IK' or con.target is None:
+            if con.type != 'IK' or con.target is None or (con.mute and not include_muted):
                 continue
-            t = existing.get((pb.name, con.name)) or obj.pinvik.targets.add()
-            t.bone, t.constraint = pb.name, con.name
-            t.goal, t.goal_bone = con.target, con.subtarget if con.target.type == 'ARMATURE' else ""
-            # Blender's chain_count counts from the tip; without the tail the tip is the parent
-            # (the bone's head is the effector), which our chain counts as one more bone.
-            t.use_tail = con.use_tail
-            t.chain_count = con.chain_count + (0 if con.use_tail or con.chain_count == 0 else 1)
-            t.weight = con.weight
-            t.use_rotation, t.rotation_weight = con.use_rotation, con.orient_weight
-            t.pole = con.pole_target
-            t.pole_bone = con.pole_subtarget if con.pole_target is not None and con.pole_target.type == 'ARMATURE' else ""
-            t.pole_angle = con.pole_angle
-            t.enabled = not con.mute
-            count += 1
-    return count
+            out.append((TargetSpec(
+                bone=pb.name, goal=con.target, goal_bone=_bone_of(con.target, con.subtarget),
+                use_tail=con.use_tail, use_rotation=con.use_rotation, weight=con.weight,
+                rotation_weight=con.orient_weight,
+                chain_count=con.chain_count + (0 if con.use_tail or con.chain_count == 0 else 1),
+                pole=con.pole_target, pole_bone=_bone_of(con.pole_target, con.pole_subtarget),
+                pole_angle=con.pole_angle, constraint=con.name), con))
+    return out
+
+
+def from_constraints(obj):
+    """One list item per IK constraint (updating the item already read from that constraint)."""
+    existing = {(t.bone, t.constraint): t for t in obj.pinvik.targets if t.constraint}
+    specs = constraint_targets(obj, include_muted=True)
+    for spec, con in specs:
+        t = existing.get((spec.bone, spec.constraint)) or obj.pinvik.targets.add()
+        for name in TargetSpec.__dataclass_fields__:
+            setattr(t, name, getattr(spec, name))
+        t.enabled = not con.mute
+    return len(specs)
