@@ -345,20 +345,27 @@ def modal_bake(win, area, region, ui, obj):
     check("bake_runs_modal", ret == {'RUNNING_MODAL'}, str(ret))
     scene = bpy.context.scene
     frame_before = scene.frame_current
-    yield 0.3  # a few timer steps of sampling
-    sampling = scene.frame_current != frame_before  # the bake steps through frames while it samples
+    sampling = False
+    for _ in range(100):  # up to 10 s: the bake steps through frames between events while it samples
+        yield 0.1
+        sampling = scene.frame_current != frame_before
+        if sampling:
+            break
     win.event_simulate(type='ESC', value='PRESS')
     win.event_simulate(type='ESC', value='RELEASE')
-    yield 0.3
+    for _ in range(100):  # up to 10 s for the modal operator to see the key on a loaded machine
+        yield 0.1
+        if scene.frame_current == frame_before:
+            break
     frame_after_esc = scene.frame_current
-    yield 0.3
+    yield 0.5  # and it stays there: the bake stopped, it did not just pass frame 1
     check("esc_cancels_bake", sampling and frame_after_esc == frame_before == scene.frame_current
           and _action(obj) is None, f"sampling seen: {sampling}; after Esc the frame is back at {frame_before} "
           "and stays there, and the armature has no action: nothing was written")
     with bpy.context.temp_override(window=win, area=area, region=region):
         bpy.ops.ed.undo_push(message="before PinvIK bake")
         ret = bpy.ops.pinvik.bake('EXEC_DEFAULT', True, frame_start=1, frame_end=40)
-    for _ in range(50):
+    for _ in range(200):  # up to 20 s
         if _action(obj) is not None:
             break
         yield 0.1
