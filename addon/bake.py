@@ -41,8 +41,9 @@ class BakeReport:
 
 
 def _replaced_constraints(obj, targets):
+    """The IK constraints the targets were read from, as (owning pose bone, constraint)."""
     names = {(t.bone, t.constraint) for t in targets if t.constraint}
-    return [con for pb in obj.pose.bones for con in pb.constraints
+    return [(pb, con) for pb in obj.pose.bones for con in pb.constraints
             if con.type == 'IK' and (pb.name, con.name) in names]
 
 
@@ -121,11 +122,11 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
     frames = np.arange(frame_start, frame_end + 1, step, dtype=np.float64)
     F = len(frames)
     frame_before = scene.frame_current
-    muted_before = [[c.mute for c in job.replaced] for job in jobs]
+    muted_before = [[c.mute for _, c in job.replaced] for job in jobs]
     started = time.perf_counter()
     try:
         for job in jobs:  # Blender must not solve what we replace while we sample
-            for c in job.replaced:
+            for _, c in job.replaced:
                 c.mute = True
         scene.frame_set(int(frames[0]))
         depsgraph = bpy.context.evaluated_depsgraph_get()
@@ -151,22 +152,21 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
             yield (f + 1) / F
     finally:
         for job, mutes in zip(jobs, muted_before):
-            for c, m in zip(job.replaced, mutes):
+            for (_, c), m in zip(job.replaced, mutes):
                 c.mute = m
         scene.frame_set(frame_before)
 
     solved = [_solve(pk, job, frames, options) for job in jobs]  # everything checked before anything is written
     reports = []
-    for job, (skel, stats, basis, positions) in zip(jobs, solved):
-        reduction = None if max_error is None else (skel, job.core_targets, max_error)
-        action, keyed = _write(job.obj, job.rig, frames, basis, new_action, reduction, rotation_mode)
-        if after == "mute":
-            for c in job.replaced:
-                c.mute = True
-        elif after == "remove":
-            for c in job.replaced:
-                job.obj.pose.bones[_owner(job.obj, c)].constraints.remove(c)
+    for job, (skel, stats, basis) in zip(jobs, solved):
         changed = np.flatnonzero(np.any(basis != job.rig.basis[None], axis=(0, 2, 3)))
+        reduction = None if max_error is None else (skel, job.core_targets, max_error)
+        action, keyed = _write(job.obj, job.rig, frames, basis, changed, new_action, reduction, rotation_mode)
+        for pb, c in job.replaced:
+            if after == "mute":
+                c.mute = True
+            elif after == "remove":
+                pb.constraints.remove(c)
         reports.append(BakeReport(job.obj.name, frames, [t.bone for t in job.targets], stats["residuals"],
                                   stats["rotation_residuals"], stats["iterations"], stats["converged"],
                                   time.perf_counter() - started, action.name,
@@ -208,19 +208,11 @@ def _solve(pk, job, frames, options):
             for f in range(len(frames)):  # per frame and pole target only; bones stay vectorised
                 basis[f] = pole.apply_pole(skel, rig.rest, basis[f], root, positions[f, i], pole_positions[f, i],
                                            job.targets[i].pole_angle)
-    return skel, stats, basis, positions
+    return skel, stats, basis
 
 
-def _owner(obj, constraint):
-    for pb in obj.pose.bones:
-        if any(c == constraint for c in pb.constraints):
-            return pb.name
-    raise KeyError(constraint.name)
-
-
-def _write(obj, rig, frames, basis, new_action, reduction=None, rotation_mode=None):
-    """One bulk write per F-curve for every bone the bake moved; returns the action and keyed frames."""
-    changed = np.flatnonzero(np.any(basis != rig.basis[None], axis=(0, 2, 3)))
+def _write(obj, rig, frames, basis, changed, new_action, reduction=None, rotation_mode=None):
+    """One bulk write per F-curve for every `changed` bone; returns the action and keyed frames."""
     ad = obj.animation_data
     current = ad.action if ad is not None else None
     if new_action and current is not None:
