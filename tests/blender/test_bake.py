@@ -45,16 +45,21 @@ def test_bake_reaches_goals_and_equals_frame_by_frame(mode):
 
 def test_keys_are_continuous():
     obj = rigs.chain("Arm", n=3)
+    start_q = np.array([-1.0, 0.0, 0.0, 0.0])  # the rest pose, written in the negative hemisphere
+    obj.pose.bones["B0"].rotation_quaternion = start_q
     obj.pose.bones["B1"].rotation_mode = 'XYZ'
+    obj.pose.bones["B1"].rotation_euler = (2 * np.pi, 0.0, 0.0)  # the rest pose, a full turn around
     goal = animated_goal()
     add_target(obj, "B2", goal)
     pinvik.api.bake(obj, 1, 21)
     fcurves = {(fc.data_path, fc.array_index): fc for fc in _fcurves(obj)}
     quat = np.array([[fcurves[('pose.bones["B0"].rotation_quaternion', i)].evaluate(f) for i in range(4)]
                      for f in range(1, 22)])
+    assert quat[0].dot(start_q) > 0  # the keys continue from the bone's own value
     assert (np.einsum("ij,ij->i", quat[1:], quat[:-1]) > 0).all()  # no sign flips
     euler = np.array([[fcurves[('pose.bones["B1"].rotation_euler', i)].evaluate(f) for i in range(3)]
                       for f in range(1, 22)])
+    assert abs(euler[0, 0] - 2 * np.pi) < 1.0  # near the current value, not wrapped back to 0
     assert np.abs(np.diff(euler, axis=0)).max() < 1.0  # no 2 pi jumps
 
 
