@@ -203,11 +203,9 @@ def _solve(pk, job, frames, options):
     poles = [i for i, item in enumerate(job.targets) if item.pole is not None]
     if poles:
         pole_positions = np.linalg.solve(job.arm_world[:, None], job.pole_world)[:, :, :3, 3]
-        for i in poles:
-            root = api.chain_root(rig, job.core_targets[i])
-            for f in range(len(frames)):  # per frame and pole target only; bones stay vectorised
-                basis[f] = pole.apply_pole(skel, rig.rest, basis[f], root, positions[f, i], pole_positions[f, i],
-                                           job.targets[i].pole_angle)
+        for i in poles:  # all frames in one batch
+            basis = pole.apply_pole(skel, rig.rest, basis, api.chain_root(rig, job.core_targets[i]),
+                                    positions[:, i], pole_positions[:, i], job.targets[i].pole_angle)
     return skel, stats, basis
 
 

@@ -12,14 +12,10 @@ from . import rotation_keys
 
 
 def effector_points(skel, basis, targets, lengths):
-    """(F, k, 3) effector positions of (F, n, 4, 4) bases."""
-    out = np.empty((len(basis), len(targets), 3))
-    for f, b in enumerate(basis):
-        pose = skel.fk(b)
-        for i, t in enumerate(targets):
-            m = pose[t.bone]
-            out[f, i] = m[:3, 3] + (m[:3, 1] * lengths[t.bone] if t.use_tail else 0.0)
-    return out
+    """(F, k, 3) effector positions of (F, n, 4, 4) bases (one native FK call for all frames)."""
+    pose = skel.fk(basis)
+    return np.stack([pose[:, t.bone, :3, 3] + (pose[:, t.bone, :3, 1] * lengths[t.bone] if t.use_tail else 0.0)
+                     for t in targets], axis=1)
 
 
 def interpolated_basis(basis, bones, columns, keys, frames_idx):

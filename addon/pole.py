@@ -8,37 +8,43 @@ X cos(pole_angle) + Z sin(pole_angle) of the root bone, points at the pole as se
 import numpy as np
 
 
-def _rotation(axis, angle):
-    x, y, z = axis
-    c, s, C = np.cos(angle), np.sin(angle), 1.0 - np.cos(angle)
-    return np.array([[c + x * x * C, x * y * C - z * s, x * z * C + y * s],
-                     [y * x * C + z * s, c + y * y * C, y * z * C - x * s],
-                     [z * x * C - y * s, z * y * C + x * s, c + z * z * C]])
+def _rotations(axis, angle):
+    """(F, 3, 3) rotations by `angle` (F,) about unit `axis` (F, 3) (Rodrigues)."""
+    x, y, z = axis.T
+    c, s = np.cos(angle), np.sin(angle)
+    C = 1.0 - c
+    return np.stack([np.stack([c + x * x * C, x * y * C - z * s, x * z * C + y * s], -1),
+                     np.stack([y * x * C + z * s, c + y * y * C, y * z * C - x * s], -1),
+                     np.stack([z * x * C - y * s, z * y * C + x * s, c + z * z * C], -1)], 1)
 
 
 def _unit(v):
-    n = np.linalg.norm(v)
-    return v / n if n > 1e-12 else None
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.maximum(n, 1e-300), n[..., 0] > 1e-12
 
 
 def apply_pole(skel, rest, basis, root, goal, pole, pole_angle):
-    """`basis` with the chain below `root` turned towards `pole` (all in armature space)."""
+    """`basis` with the chain below `root` turned towards `pole` (armature space). One pose (n,4,4) with
+    goal and pole (3,), or frames (F,n,4,4) with (F,3) each, in one batch."""
+    single = basis.ndim == 3
+    if single:
+        basis, goal, pole = basis[None], np.asarray(goal)[None], np.asarray(pole)[None]
     pose = skel.fk(basis)
-    head = pose[root, :3, 3]
-    axis = _unit(goal - head)
-    lin = pose[root, :3, :3]
-    x, z = _unit(lin[:, 0]), _unit(lin[:, 2])
-    if axis is None or x is None or z is None:
-        return basis
+    head = pose[:, root, :3, 3]
+    lin = pose[:, root, :3, :3]
+    axis, ok_axis = _unit(goal - head)
+    x, ok_x = _unit(lin[:, :, 0])
+    z, ok_z = _unit(lin[:, :, 2])
     up = x * np.cos(pole_angle) + z * np.sin(pole_angle)
-    up_p, pole_p = _unit(up - axis * axis.dot(up)), _unit((pole - head) - axis * axis.dot(pole - head))
-    if up_p is None or pole_p is None:
-        return basis
-    turn = np.arctan2(axis.dot(np.cross(up_p, pole_p)), up_p.dot(pole_p))
+    flat = lambda v: v - axis * np.einsum("fi,fi->f", axis, v)[:, None]  # noqa: E731
+    up_p, ok_up = _unit(flat(up))
+    pole_p, ok_pole = _unit(flat(pole - head))
+    turn = np.arctan2(np.einsum("fi,fi->f", axis, np.cross(up_p, pole_p)), np.einsum("fi,fi->f", up_p, pole_p))
+    turn = np.where(ok_axis & ok_x & ok_z & ok_up & ok_pole, turn, 0.0)  # degenerate frames stay as they are
     # The root's parent frame P: pose = P @ basis, so the basis rotation becomes P^-1 Q P R.
     parent = skel.parents[root]
-    P = rest[root] if parent < 0 else pose[parent] @ np.linalg.inv(rest[parent]) @ rest[root]
-    A = P[:3, :3]
+    P = rest[root][None] if parent < 0 else pose[:, parent] @ np.linalg.inv(rest[parent]) @ rest[root]
+    A = np.broadcast_to(P[:, :3, :3], (len(basis), 3, 3))
     out = basis.copy()
-    out[root, :3, :3] = np.linalg.solve(A, _rotation(axis, turn) @ A @ basis[root, :3, :3])
-    return out
+    out[:, root, :3, :3] = np.linalg.solve(A, _rotations(axis, turn) @ A @ basis[:, root, :3, :3])
+    return out[0] if single else out

@@ -79,10 +79,30 @@ void bind_skeleton(py::module_& m) {
       .def(
           "fk",
           [](const Skeleton& s, const py::handle& basis) {
-            const Mat4List b = to_mat4_list(basis, "basis", s.bone_count());
-            return from_mat4_list(forward_kinematics(s, b), {s.bone_count()});
+            const py::ssize_t n = s.bone_count();
+            FloatArray a = as_float_array(basis, "basis");
+            if (a.ndim() != 4) {  // one pose
+              const Mat4List b = to_mat4_list(a, "basis", n);
+              return from_mat4_list(forward_kinematics(s, b), {n});
+            }
+            // Many poses (frames, n, 4, 4) in one call: no Python loop per frame.
+            require_shape(a, {-1, n, 4, 4}, "basis", "(n, 4, 4) or (frames, " + std::to_string(n) + ", 4, 4)");
+            const py::ssize_t frames = a.shape(0);
+            const Mat4List all = to_mat4_list(a.reshape({frames * n, py::ssize_t{4}, py::ssize_t{4}}), "basis", -1);
+            Mat4List out(all.size()), one(n), pose;
+            {
+              py::gil_scoped_release release;
+              for (py::ssize_t f = 0; f < frames; ++f) {
+                std::copy(all.begin() + f * n, all.begin() + (f + 1) * n, one.begin());
+                check_basis(s, one, "basis");
+                forward_kinematics(s, one, pose);
+                std::copy(pose.begin(), pose.end(), out.begin() + f * n);
+              }
+            }
+            return from_mat4_list(out, {frames, n});
           },
-          py::arg("basis"), "PoseBone.matrix of every bone (n,4,4) from matrix_basis (n,4,4).");
+          py::arg("basis"),
+          "PoseBone.matrix of every bone from matrix_basis: (n,4,4) -> (n,4,4), or (F,n,4,4) -> (F,n,4,4).");
 
   m.def(
       "swing_twist",

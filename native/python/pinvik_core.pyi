@@ -33,7 +33,7 @@ class Skeleton:
         """Blender's lock_ik_*, use_ik_limit_*, ik_min_*/ik_max_* (radians), ik_stiffness_*, ik_stretch."""
     def get_ik(self, bone: int) -> dict: ...
     def fk(self, basis: npt.ArrayLike) -> FloatArray:
-        """PoseBone.matrix (n,4,4) of every bone from matrix_basis (n,4,4)."""
+        """PoseBone.matrix of every bone from matrix_basis: (n,4,4) -> (n,4,4), or (F,n,4,4) -> (F,n,4,4)."""
 
 def swing_twist(basis: npt.ArrayLike) -> FloatArray:
     """(n,3) angles (x, y, z) the limits bound: rotation = exp([x,0,z]) @ rotY(y)."""

@@ -192,3 +192,21 @@ def test_several_armatures_in_one_pass_equal_separate_bakes():
     single = pinvik.api.bake(a, 1, 21)
     np.testing.assert_array_equal(single.residuals, reports[0].residuals)
     np.testing.assert_allclose([pose_at(a, f) for f in (5, 15)], both, atol=1e-6)
+
+
+def test_bake_honours_the_pole_on_every_frame():
+    from test_solve import pole_rule_holds
+    obj = rigs.chain("Arm", n=3)  # chain 2 below B0: B1 is the chain root
+    goal = animated_goal()
+    pole = rigs.empty("Pole", (1.5, -1.0, 1.0))
+    for f, loc in ((1, (1.5, -1.0, 1.0)), (21, (-1.0, -1.5, 1.2))):
+        pole.location = loc
+        pole.keyframe_insert("location", frame=f)
+    con = obj.pose.bones["B2"].constraints.new('IK')
+    con.target, con.pole_target, con.pole_angle, con.chain_count = goal, pole, 0.4, 2
+    pinvik.api.bake(obj, 1, 21, source="constraints", after="mute")
+    for f in (1, 8, 15, 21):
+        bpy.context.scene.frame_set(f)
+        pole_rule_holds(obj, "B1", np.array(goal.matrix_world.translation), np.array(pole.matrix_world.translation),
+                        0.4)
+        assert np.linalg.norm(tail_world(obj, "B2") - np.array(goal.matrix_world.translation)) <= 1e-5

@@ -214,15 +214,22 @@ def test_pole_target_bends_like_blender(pole_angle):
     con.mute = True
     pinvik.api.solve(obj)
     assert np.linalg.norm(tail_world(obj, "B1") - np.array(goal.location)) <= max(blender_err, 1e-5)
-    # Blender's rule, exactly: the root's X cos(a) + Z sin(a), seen along root->goal, points at the pole.
-    root = obj.pose.bones["B0"].matrix
-    head, axis = np.array(root.translation), np.array(goal.location) - np.array(root.translation)
-    axis /= np.linalg.norm(axis)
+    flat = pole_rule_holds(obj, "B0", np.array(goal.location), np.array(pole.location), pole_angle)
+    # Ball joints leave the twist free, so the elbow may sit elsewhere than Blender's, but on its side.
+    head = np.array(obj.pose.bones["B0"].head)
+    assert flat(tail_world(obj, "B0") - head).dot(flat(blender_elbow - head)) > 0.9
+
+
+def pole_rule_holds(obj, root_bone, goal, pole, pole_angle):
+    """Blender's rule, exactly: the root's X cos(a) + Z sin(a), seen along root->goal, points at the pole
+    (armature at the origin). Returns the projection onto the plane across that axis."""
+    root = obj.pose.bones[root_bone].matrix
+    head = np.array(root.translation)
+    axis = (goal - head) / np.linalg.norm(goal - head)
     flat = lambda v: (v - axis * axis.dot(v)) / np.linalg.norm(v - axis * axis.dot(v))  # noqa: E731
     up = np.array(root.col[0][:3]) * math.cos(pole_angle) + np.array(root.col[2][:3]) * math.sin(pole_angle)
-    assert flat(up).dot(flat(np.array(pole.location) - head)) > 1 - 1e-9
-    # Ball joints leave the twist free, so the elbow may sit elsewhere than Blender's, but on its side.
-    assert flat(tail_world(obj, "B0") - head).dot(flat(blender_elbow - head)) > 0.9
+    assert flat(up).dot(flat(pole - head)) > 1 - 1e-9
+    return flat
 
 
 def test_target_add_uses_active_bone_and_selected_goal():

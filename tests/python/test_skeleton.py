@@ -87,3 +87,20 @@ def test_blender_float32_pi_limits_are_accepted_and_clamped():
     assert ik["min"] == (-np.pi,) * 3 and ik["max"] == (np.pi,) * 3
     with pytest.raises(ValueError, match="min/max x must lie in"):
         skel.set_ik(0, use_limit=(True, False, False), min=(-3.2, 0, 0), max=(0, 0, 0))
+
+
+def test_fk_of_many_poses_equals_one_by_one(rng):
+    parents, rest, lengths = chain_rig(5, seed=11)
+    skel = pk.Skeleton(parents, rest, lengths)
+    basis = np.tile(np.eye(4), (7, 5, 1, 1))
+    for b in basis.reshape(-1, 4, 4):
+        b[:3, :3] = random_rotation(rng)
+    many = skel.fk(basis)
+    assert many.shape == (7, 5, 4, 4)
+    for f in range(7):
+        np.testing.assert_array_equal(many[f], skel.fk(basis[f]))
+    with pytest.raises(ValueError, match=r"basis must have shape \(n, 4, 4\) or \(frames, 5, 4, 4\)"):
+        skel.fk(basis[:, :3])
+    basis[3, 2, 0, 0] = np.nan
+    with pytest.raises(ValueError, match=r"basis\[2\]"):
+        skel.fk(basis)
