@@ -191,7 +191,7 @@ void bind_solver(py::module_& m) {
   m.def(
       "solve_sequence",
       [](const Skeleton& skel, const py::handle& basis0, const py::handle& targets, const py::handle& positions,
-         const py::handle& rotations, const py::object& options) {
+         const py::handle& rotations, const py::object& options, const py::handle& poses) {
         const Mat4List b = to_mat4_list(basis0, "basis0", skel.bone_count());
         const std::vector<Target> t = to_targets(targets);
         const auto k = static_cast<py::ssize_t>(t.size());
@@ -209,10 +209,19 @@ void bind_solver(py::module_& m) {
           for (size_t i = 0; i < r.size(); ++i) r[i] = Eigen::Map<const RowMat3>(rot.data() + 9 * i);
         }
         const Options o = to_options(options);
+        Mat4List still;
+        if (!poses.is_none()) {
+          FloatArray a = as_float_array(poses, "poses");
+          const std::string want = "(" + std::to_string(frames) + ", " + std::to_string(skel.bone_count()) + ", 4, 4)";
+          require_shape(a, {frames, skel.bone_count(), 4, 4}, "poses", want);
+          still.resize(static_cast<size_t>(frames) * skel.bone_count());
+          for (size_t i = 0; i < still.size(); ++i) still[i] = Eigen::Map<const RowMat4>(a.data() + 16 * i);
+        }
         py::gil_scoped_release release;
-        return solve_sequence(skel, b, t, p, r, o);
+        return solve_sequence(skel, b, t, p, r, o, still);
       },
       py::arg("skeleton"), py::arg("basis0"), py::arg("targets"), py::arg("positions"),
-      py::arg("rotations") = py::none(), py::arg("options") = py::none(),
-      "Solve F frames of goals in one call, each frame warm-started from the previous one.");
+      py::arg("rotations") = py::none(), py::arg("options") = py::none(), py::arg("poses") = py::none(),
+      "Solve F frames of goals in one call, each frame warm-started from the previous one; poses (F,n,4,4), "
+      "when given, is each frame's matrix_basis for the bones no target moves.");
 }

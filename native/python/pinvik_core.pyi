@@ -124,5 +124,6 @@ def solve(skeleton: Skeleton, basis: npt.ArrayLike, targets: Sequence[Target],
           options: Optional[Options] = None) -> Result: ...
 def solve_sequence(skeleton: Skeleton, basis0: npt.ArrayLike, targets: Sequence[Target],
                    positions: npt.ArrayLike, rotations: Optional[npt.ArrayLike] = None,
-                   options: Optional[Options] = None) -> SequenceResult:
-    """positions (F,k,3); rotations (F,k,3,3) apply to the targets created with a rotation."""
+                   options: Optional[Options] = None, poses: Optional[npt.ArrayLike] = None) -> SequenceResult:
+    """positions (F,k,3); rotations (F,k,3,3) apply to the targets created with a rotation; poses
+    (F,n,4,4) is each frame's matrix_basis for the bones no target moves (they follow it)."""

@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <cmath>
 
 #include "methods.hpp"
@@ -116,7 +117,7 @@ Result solve(const Skeleton& skel, const Mat4List& basis, const std::vector<Targ
 
 SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, const std::vector<Target>& targets,
                               const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
-                              const Options& opt) {
+                              const Options& opt, const Mat4List& poses) {
   Problem P(skel, basis0, targets, opt);
   if (opt.method == Method::Analytic) detail::check_two_bone(P);
   const int k = static_cast<int>(targets.size());
@@ -135,6 +136,16 @@ SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, cons
                     "rotations" + at + " is not a rotation matrix");
   }
 
+  detail::require(poses.empty() || poses.size() == static_cast<size_t>(frames) * n,
+                  "poses must be empty or hold frames x bones matrices");
+  for (int f = 0; f < static_cast<int>(poses.size()) / std::max(n, 1); ++f) {
+    const Mat4List frame(poses.begin() + static_cast<long>(f) * n, poses.begin() + static_cast<long>(f + 1) * n);
+    check_basis(skel, frame, ("poses[" + std::to_string(f) + "]").c_str());
+  }
+  std::vector<int> still;  // the bones no DOF moves: they follow `poses`
+  for (int b = 0; b < n; ++b)
+    if (P.first_dof(b) < 0) still.push_back(b);
+
   SequenceResult s;
   s.frames = frames, s.bones = n, s.targets = k;
   s.basis.resize(static_cast<size_t>(frames) * n);
@@ -143,8 +154,15 @@ SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, cons
   s.iterations.resize(frames);
   s.converged.resize(frames);
   Result r;
+  Mat4List start;
   for (int f = 0; f < frames; ++f) {
-    if (f > 0) P.reset(r.basis);  // warm start: exactly what solve() on the previous result sees
+    if (!poses.empty()) {  // the previous solution (basis0 at first) with the still bones' pose of frame f
+      start = f > 0 ? r.basis : basis0;
+      for (int b : still) start[b] = poses[static_cast<size_t>(f) * n + b];
+      P.reset(start);
+    } else if (f > 0) {
+      P.reset(r.basis);  // warm start: exactly what solve() on the previous result sees
+    }
     for (int t = 0; t < k; ++t)
       P.set_goal(t, positions[f * k + t], rotations.empty() ? nullptr : &rotations[f * k + t]);
     solve_problem(P, opt, r);

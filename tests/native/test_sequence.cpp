@@ -206,3 +206,66 @@ TEST(Determinism, IdenticalSequencesAreBitIdentical) {
   EXPECT_EQ(a.residuals, b.residuals);
   EXPECT_EQ(a.iterations, b.iterations);
 }
+
+// An animated spine under IK arms: the bones no target moves take each frame's pose, the chains solve
+// against it, exactly as solve() frame by frame on the previous result with those bones replaced.
+TEST(Sequence, StillBonesFollowPosesFrameByFrame) {
+  Rng g(908);
+  Scene sc = tree_limbs_scene(g, kFrames);
+  const int n = sc.skel.bone_count(), k = static_cast<int>(sc.targets.size());
+  std::vector<char> moved(n, 0);
+  for (const Target& t : sc.targets)
+    for (int b = 0; b < n; ++b) moved[b] = moved[b] || chain_members(sc.skel, t)[b];
+  Mat4List poses;
+  for (int f = 0; f < kFrames; ++f)
+    for (int b = 0; b < n; ++b)
+      poses.push_back(moved[b] ? affine(joint_rotation(Vec3(1, 2, 3)), Vec3(5, 5, 5)) :  // ignored: moved bones
+                      affine(joint_rotation(Vec3(0.1 * std::sin(0.4 * f + b), 0.05 * f / kFrames, 0.0)),
+                             Vec3(0, 0.01 * f, 0)));
+  sc.positions.clear();  // goals the chains can reach on the moving spine
+  for (int f = 0; f < kFrames; ++f) {
+    Mat4List basis(poses.begin() + f * n, poses.begin() + (f + 1) * n);
+    for (int b = 0; b < n; ++b)
+      if (moved[b]) basis[b] = affine(joint_rotation(Vec3(0.5 * std::sin(0.3 * f + b), 0.2, 0.3)), Vec3::Zero());
+    const Mat4List pose = reference_fk(sc.skel, basis);
+    for (const Target& t : sc.targets) sc.positions.push_back(effector_point(sc.skel, pose, t));
+  }
+  const Options opt = options_for(Method::Dls);
+  const SequenceResult seq = pinvik::solve_sequence(sc.skel, sc.basis0, sc.targets, sc.positions, {}, opt, poses);
+  Mat4List basis = sc.basis0;
+  int converged = 0;
+  for (int f = 0; f < kFrames; ++f) {
+    for (int b = 0; b < n; ++b)
+      if (!moved[b]) basis[b] = poses[f * n + b];
+    std::vector<Target> targets = sc.targets;
+    for (int t = 0; t < k; ++t) targets[t].position = sc.positions[f * k + t];
+    const Result r = pinvik::solve(sc.skel, basis, targets, opt);
+    for (int b = 0; b < n; ++b) {
+      EXPECT_TRUE(same_bits(seq.basis[f * n + b], r.basis[b])) << "frame " << f << " bone " << b;
+      if (!moved[b]) EXPECT_TRUE(same_bits(seq.basis[f * n + b], poses[f * n + b])) << "frame " << f << " bone " << b;
+    }
+    for (int t = 0; t < k; ++t) EXPECT_EQ(seq.residuals[f * k + t], r.residuals[t]) << "frame " << f;
+    converged += r.converged;
+    basis = r.basis;
+  }
+  EXPECT_GT(converged, kFrames / 2);  // the chains reach their goals on the moving spine
+}
+
+TEST(Sequence, BadPosesAreNamed) {
+  Rng g(909);
+  const Scene sc = tree_limbs_scene(g, 3);
+  const int n = sc.skel.bone_count();
+  const auto message = [&](const Mat4List& poses) {
+    try {
+      pinvik::solve_sequence(sc.skel, sc.basis0, sc.targets, sc.positions, {}, Options{}, poses);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message(Mat4List(2 * n, Mat4::Identity())).find("poses must be empty or hold frames x bones"),
+            std::string::npos);
+  Mat4List poses(3 * n, Mat4::Identity());
+  poses[2 * n + 4](0, 3) = std::nan("");
+  EXPECT_NE(message(poses).find("poses[2]"), std::string::npos) << message(poses);
+}

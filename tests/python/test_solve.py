@@ -123,6 +123,24 @@ def test_sequence_rotations_apply_to_rotation_targets(rng):
         pk.solve_sequence(skel, identity(5), [pk.Target(4, goals[0][0])], positions, rotations[:2])
 
 
+def test_sequence_poses_move_the_bones_no_target_moves(rng):
+    parents, rest, lengths = chain_rig(4, seed=10)
+    skel = pk.Skeleton(parents, rest, lengths)
+    frames = 6
+    poses = np.tile(identity(4), (frames, 1, 1, 1))
+    for f in range(frames):  # the root swings; bones 1-3 are the chain (chain=3 from bone 3)
+        poses[f, 0, :3, :3] = random_rotation(rng) if f else np.eye(3)
+    start = tail(numpy_fk(parents, rest, identity(4)), lengths, 3)
+    positions = np.array([[start + [0.1, 0.0, -0.05]]] * frames)
+    s = pk.solve_sequence(skel, identity(4), [pk.Target(3, start, chain=3)], positions, poses=poses)
+    assert s.converged.all()
+    np.testing.assert_array_equal(s.basis[:, 0], poses[:, 0])
+    for f in range(frames):  # the chain reached the goal on the moved root
+        assert np.linalg.norm(tail(numpy_fk(parents, rest, s.basis[f]), lengths, 3) - positions[f, 0]) <= 1e-5
+    with pytest.raises(ValueError, match=r"poses must have shape \(6, 4, 4, 4\)"):
+        pk.solve_sequence(skel, identity(4), [pk.Target(3, start, chain=3)], positions, poses=poses[:2])
+
+
 def test_determinism_bit_identical():
     parents, rest, lengths = chain_rig(6, seed=10)
     skel = pk.Skeleton(parents, rest, lengths)
