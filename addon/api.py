@@ -61,10 +61,15 @@ def native_targets(depsgraph, obj, rig, targets):
     return out, poles
 
 
-def chain_root(rig, target):
-    """The topmost bone a target moves (what its chain count reaches)."""
+def chain_bones(rig, target):
+    """The bones a target moves, effector first, up to what its chain count reaches."""
     path = rig.ancestors(target.bone)
-    return path[min(len(path), target.chain or len(path)) - 1]
+    return path[:min(len(path), target.chain or len(path))]
+
+
+def chain_root(rig, target):
+    """The topmost bone a target moves."""
+    return chain_bones(rig, target)[-1]
 
 
 def solve(armature_object, targets=None, options=None, insert_keyframes=None):

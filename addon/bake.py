@@ -9,10 +9,10 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from . import api, goals, key_reduction, keyframes, native, pole, rotation_keys
+from . import api, goals, key_reduction, keyframes, native, pole, rotation_keys, sampling
 from . import targets as targets_mod
 from .errors import PinvikError
-from .rig_model import build_skeleton, check_inheritance
+from .rig_model import basis_from_pose, build_skeleton, check_inheritance
 from .rig_read import check_armature, read_rig
 
 
@@ -86,6 +86,12 @@ class _Job:
     arm_world: np.ndarray = None
     goal_world: np.ndarray = None
     pole_world: np.ndarray = None
+    first: int = 0  # index of its armature among the sampled sources, then its goals, then its poles
+    moving: list = None  # rig bones the targets move
+    still: list = None   # rig bones they do not move (ancestors of the chains)
+    posed: bool = False  # whether the still bones change over time (then sampled)
+    full_index: list = None  # rig bone -> bone index in the armature
+    poses: np.ndarray = None  # (F, n, 4, 4) basis whose still bones follow the sampled pose, or None
 
 
 def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, source="targets", new_action=True,
@@ -131,35 +137,45 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
         scene.frame_set(int(frames[0]))
         depsgraph = bpy.context.evaluated_depsgraph_get()
         for job in jobs:
-            job.rig = read_rig(job.obj)
+            full = read_rig(job.obj)  # only the effectors' bones and their ancestors are solved
+            job.rig = full.subset([full.names.index(t.bone) for t in job.targets if t.bone in full.names])
             job.core_targets, _ = api.native_targets(depsgraph, job.obj, job.rig, job.targets)  # checks names
             check_inheritance(job.rig, [b for t in job.core_targets for b in job.rig.ancestors(t.bone)])
-            k = len(job.targets)
-            job.arm_world = np.empty((F, 4, 4))
-            job.goal_world = np.empty((F, k, 4, 4))
-            job.pole_world = np.full((F, k, 4, 4), np.nan)
-        # The loop only copies world matrices; the conversion to armature space runs once, after it.
-        for f, frame in enumerate(frames):
-            scene.frame_set(int(frame), subframe=float(frame - int(frame)))
-            depsgraph = bpy.context.evaluated_depsgraph_get()
-            for job in jobs:
-                job.arm_world[f] = job.obj.evaluated_get(depsgraph).matrix_world
-                for i, t in enumerate(job.targets):
-                    job.goal_world[f, i] = goals.world_matrix(depsgraph, t.goal, t.goal_bone, f"Target {i + 1}")
-                    if t.pole is not None:
-                        job.pole_world[f, i] = goals.world_matrix(depsgraph, t.pole, t.pole_bone,
-                                                                  f"Target {i + 1} pole")
-            yield (f + 1) / F
+            job.moving = sorted({b for t in job.core_targets for b in api.chain_bones(job.rig, t)})
+            job.still = [b for b in range(len(job.rig.names)) if b not in job.moving]
+            # Bones above the chains that keys, drivers or constraints move are sampled on every frame.
+            job.posed = bool(job.still) and not sampling.fixed_bones(job.obj, [job.rig.names[b] for b in job.still])
+            if job.posed:
+                job.full_index = [full.names.index(name) for name in job.rig.names]
+        sources = []  # (object, bone) whose world matrix is read on every frame
+        for job in jobs:
+            job.first = len(sources)
+            sources.append((job.obj, None))
+            sources += [(t.goal, t.goal_bone) for t in job.targets]
+            sources += [(t.pole, t.pole_bone) for t in job.targets if t.pole is not None]
+        posed_jobs = [job for job in jobs if job.posed]
+        world, poses = yield from sampling.sample(scene, frames, sources, [job.obj for job in jobs],
+                                                  [(job.obj, job.full_index) for job in posed_jobs])
+        for job, pose in zip(posed_jobs, poses):
+            job.poses = np.broadcast_to(job.rig.basis, pose.shape).copy()
+            job.poses[:, job.still] = basis_from_pose(job.rig, pose, job.still)
     finally:
         for job, mutes in zip(jobs, muted_before):
             for (_, c), m in zip(job.replaced, mutes):
                 c.mute = m
         scene.frame_set(frame_before)
 
+    for job in jobs:
+        k, at = len(job.targets), job.first
+        job.arm_world, job.goal_world = world[:, at], world[:, at + 1:at + 1 + k]
+        job.pole_world = np.full((F, k, 4, 4), np.nan)
+        poles = [i for i, t in enumerate(job.targets) if t.pole is not None]
+        job.pole_world[:, poles] = world[:, at + 1 + k:at + 1 + k + len(poles)]
     solved = [_solve(pk, job, frames, options) for job in jobs]  # everything checked before anything is written
     reports = []
     for job, (skel, stats, basis) in zip(jobs, solved):
-        changed = np.flatnonzero(np.any(basis != job.rig.basis[None], axis=(0, 2, 3)))
+        moving = np.array(job.moving, dtype=np.int64)
+        changed = moving[np.any(basis[:, moving] != job.rig.basis[None, moving], axis=(0, 2, 3))]
         reduction = None if max_error is None else (skel, job.core_targets, max_error)
         action, keyed = _write(job.obj, job.rig, frames, basis, changed, new_action, reduction, rotation_mode)
         for pb, c in job.replaced:
@@ -187,12 +203,11 @@ def _solve(pk, job, frames, options):
         raise PinvikError(f"Target {i + 1} ('{job.targets[i].bone}'): the goal has a non-finite transform at "
                           f"frame {frames[f]:g}")
     positions = local[:, :, :3, 3]
-    rotations = goals.rotation_of(local)
+    rotations = goals.rotation_of(local) if any(t.rotation is not None for t in job.core_targets) else None
     opt = options if options is not None else api.options_from_settings(obj.pinvik)
     try:
         skel = build_skeleton(rig)
-        seq = pk.solve_sequence(skel, rig.basis, job.core_targets, positions,
-                                rotations if any(t.rotation is not None for t in job.core_targets) else None, opt)
+        seq = pk.solve_sequence(skel, rig.basis, job.core_targets, positions, rotations, opt, job.poses)
     except ValueError as exc:
         raise PinvikError(f"Armature '{obj.name}': {exc}") from None
     basis = seq.basis
@@ -224,7 +239,7 @@ def _write(obj, rig, frames, basis, changed, new_action, reduction=None, rotatio
     action = keyframes.ensure_action(obj, f"{obj.name}_baked" if new_action else None)
     channels, columns, per_bone = [], [], []
     for b in changed:
-        pb = obj.pose.bones[int(b)]
+        pb = obj.pose.bones[rig.names[b]]
         if rotation_mode is not None and pb.rotation_mode != rotation_mode:
             pb.rotation_mode = rotation_mode  # the keys below drive this mode
         channels += keyframes.rotation_channels(pb.name, pb.rotation_mode)

@@ -233,3 +233,17 @@ def rotation_channels(bone_name, rotation_mode):
     if rotation_mode == "AXIS_ANGLE":
         return pose_bone_channels(bone_name, "rotation_axis_angle", 4)
     raise ValueError(f"unknown rotation_mode {rotation_mode!r}")
+
+
+def animated_paths(obj):
+    """Data paths the object's action animates for it (read only; nothing is created)."""
+    ad = obj.animation_data
+    action = ad.action if ad is not None else None
+    if action is None:
+        return []
+    if not SLOTTED:
+        return [fc.data_path for fc in action.fcurves]
+    if ad.action_slot is None:
+        return []
+    return [fc.data_path for layer in action.layers for strip in layer.strips
+            for bag in [strip.channelbag(ad.action_slot)] if bag is not None for fc in bag.fcurves]

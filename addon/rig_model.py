@@ -36,6 +36,31 @@ class Rig:
             bone = int(self.parents[bone])
         return out
 
+    def subset(self, bones):
+        """The Rig of `bones` and all their ancestors, in the same order. A bone's pose depends only on
+        its ancestors, so solving the subset gives the same numbers as solving the whole rig, for a
+        fraction of the work and memory (a limb of a 159-bone metarig keeps 7 bones)."""
+        keep = sorted({a for b in bones for a in self.ancestors(int(b))})
+        where = np.full(len(self.names), -1, dtype=np.int64)
+        where[keep] = np.arange(len(keep))
+        parents = self.parents[keep]
+        return Rig(names=[self.names[i] for i in keep], parents=np.where(parents >= 0, where[parents], -1),
+                   rest=self.rest[keep], lengths=self.lengths[keep], basis=self.basis[keep],
+                   ik={k: v[keep] for k, v in self.ik.items()}, unsupported=self.unsupported)
+
+
+def basis_from_pose(rig, pose, bones):
+    """(F, len(bones), 4, 4) matrix_basis that makes FK give `pose` (F, n, 4, 4) PoseBone.matrix for
+    `bones`, given the poses of their parents: whatever moved them in Blender (keys, drivers,
+    constraints) becomes a basis the solver can hold still."""
+    out = np.empty((len(pose), len(bones), 4, 4))
+    for j, b in enumerate(bones):
+        p = int(rig.parents[b])
+        offset = rig.rest[b] if p < 0 else np.linalg.solve(rig.rest[p], rig.rest[b])
+        frame = offset[None] if p < 0 else pose[:, p] @ offset
+        out[:, j] = np.linalg.solve(frame, pose[:, b])
+    return out
+
 
 def check_inheritance(rig, bones):
     """Refuses, naming the bone, when a bone the targets depend on inherits in a way FK ignores."""

@@ -1,0 +1,188 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""World matrices over a frame range in one frame_set sweep, evaluating only what the goals need.
+
+A bake needs the goals' matrices on every frame, not the armature's pose, yet a visible armature (and
+the meshes it deforms) is evaluated on every frame_set: 80 of the 92 µs per frame of a 159-bone
+metarig with four goal empties. So while sampling, each armature being baked whose own object
+transform cannot change over time is disabled in the viewport, together with its children and the
+objects it deforms; its world matrix is its matrix_basis. The depsgraph still evaluates whatever a goal
+depends on (a goal parented to one of its bones pulls it back in), so goals stay exact, and should a
+goal drop out of the depsgraph the hiding is undone. Visibility is restored when sampling ends, also
+on cancel or error.
+"""
+import bpy
+import numpy as np
+
+from .errors import PinvikError
+from .keyframes import animated_paths
+
+
+CHUNK = 64  # frames of matrix rows gathered in a Python list before they go into the array
+
+
+def fixed_transform(obj):
+    """True when nothing can move the object itself over time: no parent, object constraints,
+    drivers, NLA, rigid body or F-curves outside its pose bones."""
+    if obj.parent is not None or len(obj.constraints) or obj.rigid_body is not None:
+        return False
+    ad = obj.animation_data
+    if ad is None:
+        return True
+    if len(ad.drivers) or len(ad.nla_tracks):
+        return False
+    return all(path.startswith("pose.bones[") for path in animated_paths(obj))
+
+
+def fixed_bones(obj, names):
+    """True when nothing can change the pose of the named bones over time: no drivers or NLA on the
+    armature, no F-curves on those bones and no active constraints on them."""
+    ad = obj.animation_data
+    if ad is not None and (len(ad.drivers) or len(ad.nla_tracks)):
+        return False
+    prefixes = tuple(f'pose.bones["{n}"]' for n in names)
+    if any(path.startswith(prefixes) for path in animated_paths(obj)):
+        return False
+    return not any(not c.mute for n in names for c in obj.pose.bones[n].constraints)
+
+
+def _dependents(obj):
+    """Objects that follow `obj`: its children (all levels) and what its Armature modifiers deform."""
+    return list(obj.children_recursive) + [o for o in bpy.data.objects
+                                           if any(m.type == 'ARMATURE' and m.object == obj for m in o.modifiers)]
+
+
+def _hideable(armatures, sources, posed):
+    """Objects to disable while sampling, and the names of the armatures whose world matrix is fixed."""
+    needed = {o.original.as_pointer() for o, _ in sources}
+    # An armature whose own bones are read (a goal on one of them, or its pose) must be evaluated.
+    own_bones = {o.original.as_pointer() for o, bone in sources if bone} | {o.as_pointer() for o in posed}
+    hide, once = [], set()
+    for arm in armatures:
+        if arm.as_pointer() in own_bones or not fixed_transform(arm):
+            continue
+        once.add(arm.name)
+        for o in [arm] + _dependents(arm):
+            if (o == arm or o.as_pointer() not in needed) and not o.hide_viewport and o not in hide:
+                hide.append(o)
+    return hide, once
+
+
+def _read(depsgraph, sources, fixed, flat):
+    """Appends the 16 floats of every matrix read this frame: each source's world matrix, then its
+    bone's pose matrix when it has one (rows of a Matrix: 2 µs against 9 for np.array per matrix)."""
+    for o, bone in sources:
+        if bone is None and o.name in fixed:
+            continue
+        ev = o.evaluated_get(depsgraph)
+        for row in ev.matrix_world:
+            flat.extend(row)
+        if bone:
+            for row in ev.pose.bones[bone].matrix:
+                flat.extend(row)
+
+
+def _compose(raw, sources, fixed):
+    """(F, len(sources), 4, 4) world matrices from the rows _read gathered, (F, reads, 4, 4)."""
+    out = np.empty((len(raw), len(sources), 4, 4))
+    r = 0
+    for i, (o, bone) in enumerate(sources):
+        if bone is None and o.name in fixed:
+            out[:, i] = fixed[o.name]
+            continue
+        out[:, i] = raw[:, r]
+        r += 1
+        if bone:
+            out[:, i] = out[:, i] @ raw[:, r]
+            r += 1
+    return out
+
+
+def _enabled_objects(view_layer):
+    """Pointers of the objects whose collections are neither excluded nor disabled in the viewport
+    (what the depsgraph evaluates on its own; the eye icon only hides them from drawing)."""
+    out, stack = set(), [view_layer.layer_collection]
+    while stack:
+        lc = stack.pop()
+        if lc.exclude or lc.collection.hide_viewport:
+            continue
+        out.update(o.as_pointer() for o in lc.collection.objects)
+        stack.extend(lc.children)
+    return out
+
+
+def _constraint_targets(armatures):
+    """Pointers of the objects the armatures' bone constraints point at (muted ones too: their
+    relations keep those objects evaluated while the armature is)."""
+    out = set()
+    for arm in armatures:
+        for pb in arm.pose.bones:
+            for c in pb.constraints:
+                for name in ("target", "pole_target"):
+                    o = getattr(c, name, None)
+                    if o is not None:
+                        out.add(o.as_pointer())
+    return out
+
+
+def _check_sources(view_layer, sources, armatures, fixed):
+    """Which sources the user disabled in the viewport (they are shown while sampling), and whether
+    the armatures may be hidden: only when every source is evaluated on its own. A source in a
+    disabled or excluded collection that no constraint pulls in is refused, naming it: Blender would
+    not evaluate it, and its matrix would never change."""
+    objects = []
+    for o, _ in sources:
+        if o.name not in fixed and o not in objects:
+            objects.append(o)
+    enabled = _enabled_objects(view_layer)
+    pulled = {o.as_pointer() for o in objects if o.as_pointer() not in enabled}
+    if pulled:
+        lost = pulled - _constraint_targets(armatures)
+        if lost:
+            name = next(o.name for o in objects if o.as_pointer() in lost)
+            raise PinvikError(f"'{name}' is in a collection that is excluded or disabled in the viewport of "
+                              f"view layer '{view_layer.name}', so Blender does not evaluate it; enable it there")
+    return [o for o in objects if o.hide_viewport], not pulled
+
+
+def sample(scene, frames, sources, armatures=(), poses=()):
+    """Generator: steps `scene` through `frames` (F,), yields the fraction done after each frame and
+    returns (F, len(sources), 4, 4) world matrices of `sources`, (object, bone name or None) pairs, a
+    bone's matrix being object world @ PoseBone.matrix (the bones must exist), and a list with the
+    (F, m, 4, 4) PoseBone.matrix of the bones of each (armature, m bone indices) in `poses`.
+    `armatures` may be disabled in the viewport as described above."""
+    hide, once = _hideable(armatures, sources, [o for o, _ in poses])
+    posed = [np.empty((len(frames), len(idx), 4, 4)) for _, idx in poses]
+    buffers = [np.empty(len(o.pose.bones) * 16, dtype=np.float32) for o, _ in poses]
+    # Without parent or constraints the world matrix is matrix_basis, current even when not evaluated.
+    fixed = {a.name: np.array(a.matrix_basis, dtype=np.float64) for a in armatures if a.name in once}
+    shown, may_hide = _check_sources(bpy.context.view_layer, sources, armatures, fixed)
+    flips = []  # what sampling disabled in the viewport; `shown`: what it enabled
+    try:
+        for o in shown:
+            o.hide_viewport = False
+        for o in hide if may_hide else ():
+            try:
+                o.hide_viewport = True
+                flips.append(o)
+            except (AttributeError, TypeError, RuntimeError):  # not editable (linked data): stays visible
+                pass
+        raw, flat, done = None, [], 0
+        for f, frame in enumerate(frames):
+            scene.frame_set(int(frame), subframe=float(frame - int(frame)))
+            depsgraph = bpy.context.evaluated_depsgraph_get()
+            _read(depsgraph, sources, fixed, flat)
+            for (o, idx), buf, out in zip(poses, buffers, posed):
+                o.evaluated_get(depsgraph).pose.bones.foreach_get("matrix", buf)
+                out[f] = buf.reshape(-1, 4, 4)[idx].transpose(0, 2, 1)  # foreach_get is column-major
+            if raw is None:
+                raw = np.empty((len(frames), len(flat) // 16, 4, 4))
+            if f + 1 - done == CHUNK or f + 1 == len(frames):  # one numpy conversion per chunk of frames
+                raw[done:f + 1] = np.reshape(flat, (f + 1 - done,) + raw.shape[1:])
+                flat, done = [], f + 1
+            yield (f + 1) / len(frames)
+    finally:
+        for o in flips:
+            o.hide_viewport = False
+        for o in shown:
+            o.hide_viewport = True
+    return _compose(raw, sources, fixed), posed

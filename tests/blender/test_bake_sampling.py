@@ -1,0 +1,171 @@
+"""Bake sampling evaluates only what the goals need, and the goals stay exact whatever they depend on."""
+import bpy
+import numpy as np
+import pytest
+
+import pinvik
+import rigs
+from pinvik.errors import PinvikError
+from test_bake import animated_goal
+from test_solve import add_target, tail_world
+
+FRAMES = (1, 6, 11, 16, 21)
+
+
+def deformed_mesh(arm):
+    """The factory cube, deformed by `arm` (what a character mesh is to its rig)."""
+    cube = bpy.data.objects["Cube"]
+    cube.modifiers.new("Armature", 'ARMATURE').object = arm
+    return cube
+
+
+def reaches_goal_in_world(obj, bone, goal, frames=FRAMES):
+    for f in frames:
+        bpy.context.scene.frame_set(f)
+        assert np.linalg.norm(tail_world(obj, bone) - np.array(goal.matrix_world.translation)) <= 1e-5, f
+
+
+def visibility_while_sampling(steps, objects):
+    next(steps)
+    seen = [o.hide_viewport for o in objects]
+    for _ in steps:
+        pass
+    return seen
+
+
+def test_the_armature_and_what_follows_it_are_hidden_while_sampling_and_shown_after():
+    obj = rigs.chain("Arm", n=3)
+    goal = animated_goal()
+    add_target(obj, "B2", goal)
+    cube = deformed_mesh(obj)
+    child = rigs.empty("Child", (0, 0, 0))
+    child.parent = obj
+    hidden_before = rigs.empty("Hidden", (0, 0, 0))
+    hidden_before.parent = obj
+    hidden_before.hide_viewport = True
+    seen = visibility_while_sampling(pinvik.bake.bake_steps(obj, 1, 21), [obj, cube, child, goal])
+    assert seen == [True, True, True, False]
+    assert [o.hide_viewport for o in (obj, cube, child, goal, hidden_before)] == [False] * 4 + [True]
+    reaches_goal_in_world(obj, "B2", goal)
+
+
+def test_visibility_comes_back_on_cancel_and_on_error():
+    obj = rigs.chain("Arm", n=3)
+    goal = animated_goal()
+    add_target(obj, "B2", goal)
+    cube = deformed_mesh(obj)
+    with pytest.raises(PinvikError, match="cancelled"):
+        pinvik.api.bake(obj, 1, 21, should_cancel=lambda: True)
+    assert not obj.hide_viewport and not cube.hide_viewport
+    goal.keyframe_insert("scale", frame=1)
+    goal.scale = (0, 0, 0)  # a singular goal matrix is fine, a NaN one is refused after sampling
+    goal.location = (float("nan"), 0, 0)
+    goal.keyframe_insert("location", frame=11)
+    with pytest.raises(PinvikError, match="non-finite"):
+        pinvik.api.bake(obj, 1, 21)
+    assert not obj.hide_viewport and not cube.hide_viewport
+
+
+def test_a_moving_armature_is_sampled_on_every_frame():
+    obj = rigs.chain("Arm", n=3)
+    for f, loc in ((1, (0, 0, 0)), (21, (0.8, -0.6, 0.4))):
+        obj.location = loc
+        obj.keyframe_insert("location", frame=f)
+    goal = animated_goal()
+    add_target(obj, "B2", goal)
+    seen = visibility_while_sampling(pinvik.bake.bake_steps(obj, 1, 21), [obj])
+    assert seen == [False]
+    reaches_goal_in_world(obj, "B2", goal)
+
+
+def test_a_parented_armature_is_sampled_on_every_frame():
+    carrier = animated_goal("Carrier")
+    obj = rigs.chain("Arm", n=3)
+    obj.parent = carrier
+    goal = animated_goal("Goal", frames=(21, 11, 1))
+    add_target(obj, "B2", goal)
+    pinvik.api.bake(obj, 1, 21)
+    reaches_goal_in_world(obj, "B2", goal)
+
+
+def test_a_goal_parented_to_a_bone_outside_the_chain_follows_that_bone():
+    obj = rigs.chain("Arm", n=4)
+    root = obj.pose.bones["B0"]
+    for f, angle in ((1, 0.0), (21, 0.5)):  # the user's animation of a bone the bake does not touch
+        root.rotation_quaternion = (np.cos(angle / 2), np.sin(angle / 2), 0, 0)
+        root.keyframe_insert("rotation_quaternion", frame=f)
+    goal = rigs.empty("Goal", (0.6, 1.4, 0.3))  # in B0's tail frame: beside B2's head, within reach
+    goal.parent, goal.parent_type, goal.parent_bone = obj, 'BONE', "B0"
+    add_target(obj, "B3", goal, chain=2)
+    report = pinvik.api.bake(obj, 1, 21)
+    assert report.bones == ["B2", "B3"]  # the animated B0 keeps the user's keys
+    root_keys = [fc for fc in pinvik.keyframes.channel_fcurves(obj.animation_data.action, obj).fcurves
+                 if fc.data_path == 'pose.bones["B0"].rotation_quaternion']
+    np.testing.assert_allclose([tuple(k.co) for k in root_keys[1].keyframe_points], [(1, 0), (21, np.sin(0.25))],
+                               atol=1e-7)
+    reaches_goal_in_world(obj, "B3", goal)
+
+
+def test_bones_above_the_chain_moved_by_a_constraint_are_followed():
+    obj = rigs.chain("Arm", n=4)
+    driver = animated_goal("Driver")  # B0 copies its rotation: up along Z, tilting by 0.6 over the range
+    for f, angle in ((1, 0.0), (21, 0.6)):
+        driver.rotation_euler = (np.pi / 2 + angle, 0.0, 0.0)
+        driver.keyframe_insert("rotation_euler", frame=f)
+    obj.pose.bones["B0"].constraints.new('COPY_ROTATION').target = driver
+    goal = rigs.empty("Goal", (0.3, -0.4, 2.6))
+    add_target(obj, "B3", goal, chain=2)
+    pinvik.api.bake(obj, 1, 21)
+    reaches_goal_in_world(obj, "B3", goal)
+
+
+def test_a_goal_bone_of_the_same_armature_keeps_it_evaluated():
+    obj = rigs.chain("Arm", n=4)
+    bpy.ops.object.mode_set(mode='EDIT')
+    obj.data.edit_bones["B3"].parent = None  # a free control bone
+    bpy.ops.object.mode_set(mode='POSE')
+    ctrl = obj.pose.bones["B3"]
+    for f, loc in ((1, (0.3, -1.0, 0.2)), (21, (-0.5, -1.2, 0.4))):  # within reach of B0-B2
+        ctrl.location = loc
+        ctrl.keyframe_insert("location", frame=f)
+    t = add_target(obj, "B2", obj, chain=3)
+    t.goal_bone = "B3"
+    seen = visibility_while_sampling(pinvik.bake.bake_steps(obj, 1, 21), [obj])
+    assert seen == [False]
+    for f in FRAMES:
+        bpy.context.scene.frame_set(f)
+        head = np.array(obj.matrix_world @ obj.pose.bones["B3"].head)
+        assert np.linalg.norm(tail_world(obj, "B2") - head) <= 1e-5, f
+
+
+def test_a_goal_hidden_by_the_user_is_sampled_and_stays_hidden():
+    obj = rigs.chain("Arm", n=3)
+    goal = animated_goal()
+    goal.hide_viewport = True
+    add_target(obj, "B2", goal)
+    pinvik.api.bake(obj, 1, 21)
+    assert goal.hide_viewport and not obj.hide_viewport
+    goal.hide_viewport = False
+    reaches_goal_in_world(obj, "B2", goal)
+
+
+def test_a_goal_in_an_excluded_collection_is_named_unless_a_constraint_pulls_it_in():
+    obj = rigs.chain("Arm", n=3)
+    goal = animated_goal()
+    hidden = bpy.data.collections.new("Hidden")
+    bpy.context.scene.collection.children.link(hidden)
+    bpy.context.scene.collection.objects.unlink(goal)
+    hidden.objects.link(goal)
+    bpy.context.view_layer.layer_collection.children["Hidden"].exclude = True
+    add_target(obj, "B2", goal)
+    with pytest.raises(PinvikError, match="'Goal' is in a collection that is excluded"):
+        pinvik.api.bake(obj, 1, 21)
+    assert obj.animation_data is None or obj.animation_data.action is None
+    obj.pinvik.targets.clear()
+    con = obj.pose.bones["B2"].constraints.new('IK')  # Blender evaluates a constraint's target
+    con.target = goal
+    seen = visibility_while_sampling(pinvik.bake.bake_steps(obj, 1, 21, source="constraints", after="mute"),
+                                     [obj])
+    assert seen == [False]  # the armature pulls the goal in, so it stays evaluated
+    bpy.context.view_layer.layer_collection.children["Hidden"].exclude = False
+    reaches_goal_in_world(obj, "B2", goal)
