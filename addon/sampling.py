@@ -6,9 +6,10 @@ the meshes it deforms) is evaluated on every frame_set: 80 of the 92 µs per fra
 metarig with four goal empties. So while sampling, each armature being baked whose own object
 transform cannot change over time is disabled in the viewport, together with its children and the
 objects it deforms; its world matrix is its matrix_basis. The depsgraph still evaluates whatever a goal
-depends on (a goal parented to one of its bones pulls it back in), so goals stay exact, and should a
-goal drop out of the depsgraph the hiding is undone. Visibility is restored when sampling ends, also
-on cancel or error.
+depends on (a goal parented to one of its bones pulls it back in), so goals stay exact. A goal the
+user disabled in the viewport is enabled while sampling; with a goal in a disabled or excluded
+collection nothing is hidden, as only the armature's constraints may keep it evaluated. Visibility is
+restored when sampling ends, also on cancel or error.
 """
 import bpy
 import numpy as np
@@ -39,7 +40,7 @@ def fixed_bones(obj, names):
     ad = obj.animation_data
     if ad is not None and (len(ad.drivers) or len(ad.nla_tracks)):
         return False
-    prefixes = tuple(f'pose.bones["{n}"]' for n in names)
+    prefixes = tuple(f'pose.bones["{bpy.utils.escape_identifier(n)}"]' for n in names)
     if any(path.startswith(prefixes) for path in animated_paths(obj)):
         return False
     return not any(not c.mute for n in names for c in obj.pose.bones[n].constraints)

@@ -282,7 +282,7 @@ def bake_blender(effectors, n_frames, n_armatures, measure=True):
 
 
 def sweep_seconds(rigs, n_frames):
-    """A bare frame_set sweep over the range with every IK constraint muted: what any sampling pass costs."""
+    """A bare frame_set sweep over the range with every IK constraint muted and nothing hidden."""
     cons = [c for obj, _ in rigs for pb in obj.pose.bones for c in pb.constraints if not c.mute]
     for c in cons:
         c.mute = True
@@ -427,7 +427,7 @@ def main():
     print(compare_rows(by_rigs))
 
     print("\nPinvIK detail: mean solver iterations per frame, frames not converged, its reported max residual vs the "
-          "measured one,\na bare frame_set sweep of the same scene with all IK muted (the floor of any sampling pass), "
+          "measured one,\na bare frame_set sweep of the same scene with all IK muted and nothing hidden (what sampling would cost if it evaluated the armature), "
           "and each api.bake call's time")
     print(pinvik_detail(cases + [r for r in by_frames if r is not limb_row] + [r for r in by_rigs if r is not limb_row]))
 

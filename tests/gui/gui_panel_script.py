@@ -351,6 +351,10 @@ def modal_bake(win, area, region, ui, obj):
         sampling = scene.frame_current != frame_before
         if sampling:
             break
+    # While sampling, the armature (its transform is fixed) is disabled in the viewport so Blender
+    # does not evaluate it; the screenshot shows what the user sees then.
+    hidden_while_sampling = obj.hide_viewport
+    screenshot(win, area, region, f"{MODE}_bake_sampling.png")
     win.event_simulate(type='ESC', value='PRESS')
     win.event_simulate(type='ESC', value='RELEASE')
     for _ in range(100):  # up to 10 s for the modal operator to see the key on a loaded machine
@@ -362,6 +366,8 @@ def modal_bake(win, area, region, ui, obj):
     check("esc_cancels_bake", sampling and frame_after_esc == frame_before == scene.frame_current
           and _action(obj) is None, f"sampling seen: {sampling}; after Esc the frame is back at {frame_before} "
           "and stays there, and the armature has no action: nothing was written")
+    check("armature_hidden_while_sampling_and_back_after_esc", hidden_while_sampling and not obj.hide_viewport,
+          f"hidden while sampling: {hidden_while_sampling}; hidden after Esc: {obj.hide_viewport}")
     with bpy.context.temp_override(window=win, area=area, region=region):
         bpy.ops.ed.undo_push(message="before PinvIK bake")
         ret = bpy.ops.pinvik.bake('EXEC_DEFAULT', True, frame_start=1, frame_end=40)
