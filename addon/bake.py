@@ -93,6 +93,48 @@ class _Job:
     full_index: list = None  # rig bone -> bone index in the armature
     poses: np.ndarray = None  # (F, n, 4, 4) basis whose still bones follow the sampled pose, or None
 
+    def take(self, world):
+        """Its armature, goal and pole matrices out of the sampled (F, sources, 4, 4)."""
+        k, at = len(self.targets), self.first
+        self.arm_world, self.goal_world = world[:, at], world[:, at + 1:at + 1 + k]
+        self.pole_world = np.full((len(world), k, 4, 4), np.nan)
+        poles = [i for i, t in enumerate(self.targets) if t.pole is not None]
+        self.pole_world[:, poles] = world[:, at + 1 + k:at + 1 + k + len(poles)]
+
+    def hold(self, pose):
+        """The solve's per-frame basis: the still bones as sampled in `pose` (F, n, 4, 4)."""
+        self.poses = np.broadcast_to(self.rig.basis, pose.shape).copy()
+        try:
+            self.poses[:, self.still] = basis_from_pose(self.rig, pose, self.still)
+        except np.linalg.LinAlgError:
+            raise PinvikError(f"Armature '{self.obj.name}': a bone above the baked chains is scaled to zero "
+                              "on some frame") from None
+
+
+def _prepare(job, depsgraph):
+    """Reads the rig at the first frame and decides what the job solves and samples."""
+    full = read_rig(job.obj)  # only the effectors' bones and their ancestors are solved
+    job.rig = full.subset([full.names.index(t.bone) for t in job.targets if t.bone in full.names])
+    job.core_targets, _ = api.native_targets(depsgraph, job.obj, job.rig, job.targets)  # checks names
+    check_inheritance(job.rig, [b for t in job.core_targets for b in job.rig.ancestors(t.bone)])
+    job.moving = sorted({b for t in job.core_targets for b in api.chain_bones(job.rig, t)})
+    job.still = [b for b in range(len(job.rig.names)) if b not in job.moving]
+    # Bones above the chains that keys, drivers or constraints move are sampled on every frame.
+    job.posed = bool(job.still) and not sampling.fixed_bones(job.obj, [job.rig.names[b] for b in job.still])
+    if job.posed:
+        job.full_index = [full.names.index(name) for name in job.rig.names]
+
+
+def _sources(jobs):
+    """What sampling reads on every frame: per job its armature, then its goals, then its poles."""
+    sources = []
+    for job in jobs:
+        job.first = len(sources)
+        sources.append((job.obj, None))
+        sources += [(t.goal, t.goal_bone) for t in job.targets]
+        sources += [(t.pole, t.pole_bone) for t in job.targets if t.pole is not None]
+    return sources
+
 
 def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, source="targets", new_action=True,
                after="keep", options=None, max_error=None, rotation_mode=None):
@@ -126,7 +168,6 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
         jobs.append(_Job(obj, chosen, _replaced_constraints(obj, chosen)))
     scene = bpy.context.scene
     frames = np.arange(frame_start, frame_end + 1, step, dtype=np.float64)
-    F = len(frames)
     frame_before = scene.frame_current
     muted_before = [[c.mute for _, c in job.replaced] for job in jobs]
     started = time.perf_counter()
@@ -137,28 +178,11 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
         scene.frame_set(int(frames[0]))
         depsgraph = bpy.context.evaluated_depsgraph_get()
         for job in jobs:
-            full = read_rig(job.obj)  # only the effectors' bones and their ancestors are solved
-            job.rig = full.subset([full.names.index(t.bone) for t in job.targets if t.bone in full.names])
-            job.core_targets, _ = api.native_targets(depsgraph, job.obj, job.rig, job.targets)  # checks names
-            check_inheritance(job.rig, [b for t in job.core_targets for b in job.rig.ancestors(t.bone)])
-            job.moving = sorted({b for t in job.core_targets for b in api.chain_bones(job.rig, t)})
-            job.still = [b for b in range(len(job.rig.names)) if b not in job.moving]
-            # Bones above the chains that keys, drivers or constraints move are sampled on every frame.
-            job.posed = bool(job.still) and not sampling.fixed_bones(job.obj, [job.rig.names[b] for b in job.still])
-            if job.posed:
-                job.full_index = [full.names.index(name) for name in job.rig.names]
-        sources = []  # (object, bone) whose world matrix is read on every frame
-        for job in jobs:
-            job.first = len(sources)
-            sources.append((job.obj, None))
-            sources += [(t.goal, t.goal_bone) for t in job.targets]
-            sources += [(t.pole, t.pole_bone) for t in job.targets if t.pole is not None]
+            _prepare(job, depsgraph)
+        sources = _sources(jobs)
         posed_jobs = [job for job in jobs if job.posed]
         world, poses = yield from sampling.sample(scene, frames, sources, [job.obj for job in jobs],
                                                   [(job.obj, job.full_index) for job in posed_jobs])
-        for job, pose in zip(posed_jobs, poses):
-            job.poses = np.broadcast_to(job.rig.basis, pose.shape).copy()
-            job.poses[:, job.still] = basis_from_pose(job.rig, pose, job.still)
     finally:
         for job, mutes in zip(jobs, muted_before):
             for (_, c), m in zip(job.replaced, mutes):
@@ -166,11 +190,9 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
         scene.frame_set(frame_before)
 
     for job in jobs:
-        k, at = len(job.targets), job.first
-        job.arm_world, job.goal_world = world[:, at], world[:, at + 1:at + 1 + k]
-        job.pole_world = np.full((F, k, 4, 4), np.nan)
-        poles = [i for i, t in enumerate(job.targets) if t.pole is not None]
-        job.pole_world[:, poles] = world[:, at + 1 + k:at + 1 + k + len(poles)]
+        job.take(world)
+    for job, pose in zip(posed_jobs, poses):
+        job.hold(pose)
     solved = [_solve(pk, job, frames, options) for job in jobs]  # everything checked before anything is written
     reports = []
     for job, (skel, stats, basis) in zip(jobs, solved):

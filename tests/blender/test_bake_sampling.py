@@ -169,3 +169,16 @@ def test_a_goal_in_an_excluded_collection_is_named_unless_a_constraint_pulls_it_
     assert seen == [False]  # the armature pulls the goal in, so it stays evaluated
     bpy.context.view_layer.layer_collection.children["Hidden"].exclude = False
     reaches_goal_in_world(obj, "B2", goal)
+
+
+def test_a_bone_above_the_chain_scaled_to_zero_is_named_and_nothing_is_written():
+    obj = rigs.chain("Arm", n=4)
+    root = obj.pose.bones["B0"]
+    for f, s in ((1, 1.0), (11, 0.0), (21, 1.0)):
+        root.scale = (s, s, s)
+        root.keyframe_insert("scale", frame=f)
+    add_target(obj, "B3", animated_goal(), chain=2)
+    action = obj.animation_data.action
+    with pytest.raises(PinvikError, match="'Arm': a bone above the baked chains is scaled to zero"):
+        pinvik.api.bake(obj, 1, 21)
+    assert obj.animation_data.action == action and not action.use_fake_user and not obj.hide_viewport
