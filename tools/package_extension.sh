@@ -7,7 +7,8 @@ cd "$(dirname "$0")/.."
 version=$(sed -n 's/^version = "\(.*\)"/\1/p' blender_manifest.toml)
 stage=build/extension
 rm -rf "$stage" && mkdir -p "$stage/wheels" dist
-.venv/bin/python -m pip wheel -q --no-build-isolation --no-deps -w "$stage/wheels" .
+# The same build directory as `make build`, so only what changed compiles again.
+.venv/bin/python -m pip wheel -q --no-build-isolation --no-deps --config-settings=build-dir=build/py -w "$stage/wheels" .
 wheel=$(basename "$(ls "$stage"/wheels/pinvik_core-*.whl)")
 grep -q "./wheels/$wheel" blender_manifest.toml || {
   echo "package_extension: blender_manifest.toml must list ./wheels/$wheel" >&2; exit 1; }
