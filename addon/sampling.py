@@ -5,7 +5,8 @@ A bake needs the goals' matrices on every frame, not the armature's pose, yet a 
 the meshes it deforms) is evaluated on every frame_set: 80 of the 92 µs per frame of a 159-bone
 metarig with four goal empties. So while sampling, each armature being baked whose own object
 transform cannot change over time is disabled in the viewport, together with its children and the
-objects it deforms; its world matrix is its matrix_basis. The depsgraph still evaluates whatever a goal
+objects it deforms (for bakes of DEPENDENTS_FROM_FRAMES frames or more); its world matrix is its
+matrix_basis. The depsgraph still evaluates whatever a goal
 depends on (a goal parented to one of its bones pulls it back in), so goals stay exact. A goal the
 user disabled in the viewport is enabled while sampling; with a goal in a disabled or excluded
 collection nothing is hidden, as only the armature's constraints may keep it evaluated. Visibility is
@@ -19,6 +20,7 @@ from .keyframes import animated_paths
 
 
 CHUNK = 64  # frames of matrix rows gathered in a Python list before they go into the array
+DEPENDENTS_FROM_FRAMES = 100  # shorter bakes leave what an armature deforms visible (see _hideable)
 
 
 def fixed_transform(obj):
@@ -52,8 +54,11 @@ def _dependents(obj):
                                            if any(m.type == 'ARMATURE' and m.object == obj for m in o.modifiers)]
 
 
-def _hideable(armatures, sources, posed):
-    """Objects to disable while sampling, and the names of the armatures whose world matrix is fixed."""
+def _hideable(armatures, sources, posed, n_frames):
+    """Objects to disable while sampling, and the names of the armatures whose world matrix is fixed.
+    What follows an armature is hidden only for DEPENDENTS_FROM_FRAMES frames or more: showing a
+    subdivided mesh again rebuilds it from scratch (1.7 s for the benchmark's skinned metarig against
+    36 ms per frame to keep it evaluated)."""
     needed = {o.original.as_pointer() for o, _ in sources}
     # An armature whose own bones are read (a goal on one of them, or its pose) must be evaluated.
     own_bones = {o.original.as_pointer() for o, bone in sources if bone} | {o.as_pointer() for o in posed}
@@ -62,7 +67,7 @@ def _hideable(armatures, sources, posed):
         if arm.as_pointer() in own_bones or not fixed_transform(arm):
             continue
         once.add(arm.name)
-        for o in [arm] + _dependents(arm):
+        for o in [arm] + (_dependents(arm) if n_frames >= DEPENDENTS_FROM_FRAMES else []):
             if (o == arm or o.as_pointer() not in needed) and not o.hide_viewport and o not in hide:
                 hide.append(o)
     return hide, once
@@ -151,7 +156,7 @@ def sample(scene, frames, sources, armatures=(), poses=()):
     bone's matrix being object world @ PoseBone.matrix (the bones must exist), and a list with the
     (F, m, 4, 4) PoseBone.matrix of the bones of each (armature, m bone indices) in `poses`.
     `armatures` may be disabled in the viewport as described above."""
-    hide, once = _hideable(armatures, sources, [o for o, _ in poses])
+    hide, once = _hideable(armatures, sources, [o for o, _ in poses], len(frames))
     posed = [np.empty((len(frames), len(idx), 4, 4)) for _, idx in poses]
     buffers = [np.empty(len(o.pose.bones) * 16, dtype=np.float32) for o, _ in poses]
     # Without parent or constraints the world matrix is matrix_basis, current even when not evaluated.

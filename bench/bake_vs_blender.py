@@ -37,6 +37,9 @@ QUICK = "--quick" in ARGS
 FPS = 24.0
 SPACING = 1.5  # metres between armatures along X
 
+SKIN_SEGMENTS, SKIN_RINGS = 128, 64
+SKIN_VERTS = SKIN_SEGMENTS * (SKIN_RINGS - 1) + 2
+
 # Effector, chain_count (0 = to the root).
 LIMBS = [("forearm.L", 2), ("forearm.R", 2), ("shin.L", 2), ("shin.R", 2)]
 BODY = [("hand.L", 0), ("hand.R", 0), ("foot.L", 0), ("foot.R", 0), ("spine.006", 0)]
@@ -153,8 +156,37 @@ def goal_paths(effectors, n_frames, phase):
     return out
 
 
-def build(effectors, n_frames, n_armatures):
-    """Fresh scene: `n_armatures` metarigs side by side, one keyed goal empty and IK constraint per effector."""
+def add_skin(obj):
+    """A character-like mesh on the metarig: a UV sphere stretched over the body (SKIN_VERTS vertices),
+    each vertex bound to its nearest deform bone, an Armature modifier and Subdivision level 1 on top,
+    so every frame deforms and subdivides it as a skinned character would."""
+    bpy.ops.mesh.primitive_uv_sphere_add(segments=SKIN_SEGMENTS, ring_count=SKIN_RINGS, radius=1.0)
+    skin = bpy.context.object
+    skin.name = obj.name + "_skin"
+    n = len(skin.data.vertices)
+    co = np.empty(n * 3)
+    skin.data.vertices.foreach_get("co", co)
+    co = co.reshape(n, 3) * [0.45, 0.25, 0.9] + [0.0, 0.0, 0.95]
+    skin.data.vertices.foreach_set("co", co.ravel())
+    skin.location = obj.location
+    bones = [b for b in obj.data.bones if b.use_deform]
+    heads = np.array([b.head_local for b in bones])
+    tails = np.array([b.tail_local for b in bones])
+    seg = tails - heads
+    t = np.clip(np.einsum("vbi,bi->vb", co[:, None] - heads[None], seg) / np.einsum("bi,bi->b", seg, seg), 0, 1)
+    nearest = np.argmin(np.linalg.norm(co[:, None] - (heads[None] + t[..., None] * seg[None]), axis=2), axis=1)
+    for j, b in enumerate(bones):
+        idx = np.flatnonzero(nearest == j).tolist()
+        if idx:
+            skin.vertex_groups.new(name=b.name).add(idx, 1.0, 'REPLACE')
+    skin.modifiers.new("Armature", 'ARMATURE').object = obj
+    skin.modifiers.new("Subdivision", 'SUBSURF').levels = 1
+    return skin
+
+
+def build(effectors, n_frames, n_armatures, skin=False):
+    """Fresh scene: `n_armatures` metarigs side by side, one keyed goal empty and IK constraint per effector,
+    and with `skin` a character-like mesh deformed by each (add_skin)."""
     clear_scene()
     scene = bpy.context.scene
     scene.frame_start, scene.frame_end = 1, n_frames
@@ -164,6 +196,8 @@ def build(effectors, n_frames, n_armatures):
     for j, paths in enumerate(all_paths):
         offset = np.array([SPACING * j, 0.0, 0.0])
         obj = add_metarig(f"rig{j}", offset)
+        if skin:
+            add_skin(obj)
         goals = []
         for i, (bone, count) in enumerate(effectors):
             goal = bpy.data.objects.new(f"goal{j}_{bone}", None)
@@ -256,8 +290,8 @@ def stats(r):
     return float(np.median(r)), float(np.percentile(r, 99)), float(r.max())
 
 
-def bake_blender(effectors, n_frames, n_armatures, measure=True):
-    rigs = build(effectors, n_frames, n_armatures)
+def bake_blender(effectors, n_frames, n_armatures, skin=False, measure=True):
+    rigs = build(effectors, n_frames, n_armatures, skin)
     bpy.ops.object.select_all(action='DESELECT')
     for obj, _ in rigs:
         obj.select_set(True)
@@ -297,8 +331,8 @@ def sweep_seconds(rigs, n_frames):
     return seconds
 
 
-def bake_pinvik(effectors, n_frames, n_armatures, measure=True):
-    rigs = build(effectors, n_frames, n_armatures)
+def bake_pinvik(effectors, n_frames, n_armatures, skin=False, measure=True):
+    rigs = build(effectors, n_frames, n_armatures, skin)
     sweep = sweep_seconds(rigs, n_frames) if measure else None
     reports, calls = [], []
     with Peak() as peak:
@@ -344,13 +378,13 @@ def timed(fn, *args):
     return first
 
 
-def run_row(label, effectors, n_frames, n_armatures, blender=True):
+def run_row(label, effectors, n_frames, n_armatures, blender=True, skin=False):
     log(f"[bench] {label}, {n_frames} frames, {n_armatures} rig(s): PinvIK ...")
-    p = timed(bake_pinvik, effectors, n_frames, n_armatures)
+    p = timed(bake_pinvik, effectors, n_frames, n_armatures, skin)
     b = None
     if blender:
         log(f"[bench] {label}, {n_frames} frames, {n_armatures} rig(s): Blender ...")
-        b = timed(bake_blender, effectors, n_frames, n_armatures)
+        b = timed(bake_blender, effectors, n_frames, n_armatures, skin)
     return {"label": label, "frames": n_frames, "armatures": n_armatures, "p": p, "b": b}
 
 
@@ -394,8 +428,11 @@ def main():
     print(f"limb goals: distance from chain root = {100 * lo:.0f}%..{100 * hi:.0f}% of chain length (reachable)")
 
     cases = [run_row("limbs 4x2", LIMBS, LIMB_FRAMES, 1),
-             run_row("body 5 to root", BODY, BODY_FRAMES, 1)]
-    print("\n(1), (2) Cases: one metarig, Blender bake vs PinvIK bake; residual = world effector-tail-to-goal distance")
+             run_row("body 5 to root", BODY, BODY_FRAMES, 1),
+             run_row("limbs 4x2, skinned", LIMBS, LIMB_FRAMES, 1, skin=True)]
+    print("\n(1), (2) Cases: one metarig, Blender bake vs PinvIK bake; residual = world effector-tail-to-goal distance."
+          f"\n'skinned': the limb case with a mesh deformed by the rig ({SKIN_VERTS} vertices, Armature then "
+          "Subdivision level 1)")
     print(compare_rows(cases))
 
     limb_row = cases[0]

@@ -43,10 +43,14 @@ def test_the_armature_and_what_follows_it_are_hidden_while_sampling_and_shown_af
     hidden_before = rigs.empty("Hidden", (0, 0, 0))
     hidden_before.parent = obj
     hidden_before.hide_viewport = True
-    seen = visibility_while_sampling(pinvik.bake.bake_steps(obj, 1, 21), [obj, cube, child, goal])
+    long = pinvik.sampling.DEPENDENTS_FROM_FRAMES
+    seen = visibility_while_sampling(pinvik.bake.bake_steps(obj, 1, long), [obj, cube, child, goal])
     assert seen == [True, True, True, False]
     assert [o.hide_viewport for o in (obj, cube, child, goal, hidden_before)] == [False] * 4 + [True]
     reaches_goal_in_world(obj, "B2", goal)
+    # A short bake leaves them visible: showing a subdivided mesh again costs more than it saves.
+    seen = visibility_while_sampling(pinvik.bake.bake_steps(obj, 1, long - 1), [obj, cube, child, goal])
+    assert seen == [True, False, False, False]
 
 
 def test_visibility_comes_back_on_cancel_and_on_error():
