@@ -67,12 +67,13 @@ def bake(armature_object, frame_start, frame_end, step=1, targets=None, source="
         while True:
             fraction = next(steps)
             if should_cancel is not None and should_cancel():
-                steps.close()  # restores the constraints and the frame; nothing was written
                 raise PinvikError("Bake cancelled; nothing was written")
             if progress is not None:
                 progress(fraction)
     except StopIteration as done:
         return done.value
+    finally:  # also when a callback raises: restores visibility, constraints and the frame; nothing written
+        steps.close()
 
 
 @dataclass

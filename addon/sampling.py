@@ -38,14 +38,17 @@ def fixed_transform(obj):
 
 def fixed_bones(obj, names):
     """True when nothing can change the pose of the named bones over time: no drivers or NLA on the
-    armature, no F-curves on those bones and no active constraints on them."""
+    armature, no F-curves on those bones, no active constraints on them, and no active IK or Spline
+    IK anywhere in the armature (their chains turn the bones above them)."""
     ad = obj.animation_data
     if ad is not None and (len(ad.drivers) or len(ad.nla_tracks)):
         return False
     prefixes = tuple(f'pose.bones["{bpy.utils.escape_identifier(n)}"]' for n in names)
     if any(path.startswith(prefixes) for path in animated_paths(obj)):
         return False
-    return not any(not c.mute for n in names for c in obj.pose.bones[n].constraints)
+    if any(not c.mute for n in names for c in obj.pose.bones[n].constraints):
+        return False
+    return not any(not c.mute and c.type in ('IK', 'SPLINE_IK') for pb in obj.pose.bones for c in pb.constraints)
 
 
 def _dependents(obj):
@@ -55,7 +58,7 @@ def _dependents(obj):
 
 
 def _hideable(armatures, sources, posed, n_frames):
-    """Objects to disable while sampling, and the names of the armatures whose world matrix is fixed.
+    """Objects to disable while sampling, and the pointers of the armatures whose world matrix is fixed.
     What follows an armature is hidden only for DEPENDENTS_FROM_FRAMES frames or more: showing a
     subdivided mesh again rebuilds it from scratch (1.7 s for the benchmark's skinned metarig against
     36 ms per frame to keep it evaluated)."""
@@ -66,7 +69,7 @@ def _hideable(armatures, sources, posed, n_frames):
     for arm in armatures:
         if arm.as_pointer() in own_bones or not fixed_transform(arm):
             continue
-        once.add(arm.name)
+        once.add(arm.as_pointer())
         for o in [arm] + (_dependents(arm) if n_frames >= DEPENDENTS_FROM_FRAMES else []):
             if (o == arm or o.as_pointer() not in needed) and not o.hide_viewport and o not in hide:
                 hide.append(o)
@@ -77,7 +80,7 @@ def _read(depsgraph, sources, fixed, flat):
     """Appends the 16 floats of every matrix read this frame: each source's world matrix, then its
     bone's pose matrix when it has one (rows of a Matrix: 2 µs against 9 for np.array per matrix)."""
     for o, bone in sources:
-        if bone is None and o.name in fixed:
+        if bone is None and o.as_pointer() in fixed:
             continue
         ev = o.evaluated_get(depsgraph)
         for row in ev.matrix_world:
@@ -92,8 +95,8 @@ def _compose(raw, sources, fixed):
     out = np.empty((len(raw), len(sources), 4, 4))
     r = 0
     for i, (o, bone) in enumerate(sources):
-        if bone is None and o.name in fixed:
-            out[:, i] = fixed[o.name]
+        if bone is None and o.as_pointer() in fixed:
+            out[:, i] = fixed[o.as_pointer()]
             continue
         out[:, i] = raw[:, r]
         r += 1
@@ -130,24 +133,33 @@ def _constraint_targets(armatures):
     return out
 
 
+def _animated_visibility(obj):
+    ad = obj.animation_data
+    return ad is not None and (any(fc.data_path == "hide_viewport" for fc in ad.drivers)
+                               or "hide_viewport" in animated_paths(obj))
+
+
 def _check_sources(view_layer, sources, armatures, fixed):
     """Which sources the user disabled in the viewport (they are shown while sampling), and whether
     the armatures may be hidden: only when every source is evaluated on its own. A source in a
-    disabled or excluded collection that no constraint pulls in is refused, naming it: Blender would
-    not evaluate it, and its matrix would never change."""
+    disabled or excluded collection, or whose Disable in Viewports is animated, that no constraint
+    pulls in is refused, naming it: Blender would not evaluate it, and its matrix would not change."""
     objects = []
     for o, _ in sources:
-        if o.name not in fixed and o not in objects:
+        if o.as_pointer() not in fixed and o not in objects:
             objects.append(o)
     enabled = _enabled_objects(view_layer)
-    pulled = {o.as_pointer() for o in objects if o.as_pointer() not in enabled}
+    pulled = {o.as_pointer() for o in objects if o.as_pointer() not in enabled or _animated_visibility(o)}
     if pulled:
         lost = pulled - _constraint_targets(armatures)
         if lost:
-            name = next(o.name for o in objects if o.as_pointer() in lost)
-            raise PinvikError(f"'{name}' is in a collection that is excluded or disabled in the viewport of "
-                              f"view layer '{view_layer.name}', so Blender does not evaluate it; enable it there")
-    return [o for o in objects if o.hide_viewport], not pulled
+            o = next(o for o in objects if o.as_pointer() in lost)
+            why = ("its Disable in Viewports is animated" if _animated_visibility(o) else
+                   f"it is in a collection that is excluded or disabled in the viewport of view layer "
+                   f"'{view_layer.name}'")
+            raise PinvikError(f"'{o.name}' cannot be sampled: {why}, so Blender does not evaluate it "
+                              "on every frame")
+    return [o for o in objects if o.hide_viewport and not _animated_visibility(o)], not pulled
 
 
 def sample(scene, frames, sources, armatures=(), poses=()):
@@ -160,9 +172,10 @@ def sample(scene, frames, sources, armatures=(), poses=()):
     posed = [np.empty((len(frames), len(idx), 4, 4)) for _, idx in poses]
     buffers = [np.empty(len(o.pose.bones) * 16, dtype=np.float32) for o, _ in poses]
     # Without parent or constraints the world matrix is matrix_basis, current even when not evaluated.
-    fixed = {a.name: np.array(a.matrix_basis, dtype=np.float64) for a in armatures if a.name in once}
+    fixed = {a.as_pointer(): np.array(a.matrix_basis, dtype=np.float64) for a in armatures if a.as_pointer() in once}
     shown, may_hide = _check_sources(bpy.context.view_layer, sources, armatures, fixed)
     flips = []  # what sampling disabled in the viewport; `shown`: what it enabled
+    selected = [o for o in hide if o.select_get()]  # disabling an object deselects it
     try:
         for o in shown:
             o.hide_viewport = False
@@ -189,6 +202,8 @@ def sample(scene, frames, sources, armatures=(), poses=()):
     finally:
         for o in flips:
             o.hide_viewport = False
+        for o in selected:
+            o.select_set(True)
         for o in shown:
             o.hide_viewport = True
     return _compose(raw, sources, fixed), posed

@@ -53,6 +53,40 @@ def test_the_armature_and_what_follows_it_are_hidden_while_sampling_and_shown_af
     assert seen == [True, False, False, False]
 
 
+def test_selection_comes_back_after_sampling():
+    obj = rigs.chain("Arm", n=3)
+    goal = animated_goal()
+    add_target(obj, "B2", goal)
+    cube = deformed_mesh(obj)
+    for o in (obj, cube, goal):
+        o.select_set(True)
+    pinvik.api.bake(obj, 1, pinvik.sampling.DEPENDENTS_FROM_FRAMES)  # both hidden while sampling
+    assert obj.select_get() and cube.select_get() and goal.select_get()
+    assert bpy.context.view_layer.objects.active == obj
+
+
+def test_an_error_while_sampling_restores_everything_and_writes_nothing():
+    obj = rigs.chain("Arm", n=3)
+    add_target(obj, "B2", animated_goal())
+    cube = deformed_mesh(obj)
+    obj.select_set(True)
+    seen = []
+
+    def progress(fraction):
+        seen.append(obj.hide_viewport and cube.hide_viewport)
+        if fraction > 0.5:
+            raise RuntimeError("stop")
+    kept = None
+    try:
+        pinvik.api.bake(obj, 1, pinvik.sampling.DEPENDENTS_FROM_FRAMES, progress=progress)
+    except RuntimeError as exc:
+        kept = exc  # its traceback keeps the bake's frames alive: the restore must not wait for them to go
+    assert str(kept) == "stop"
+    assert seen[0] and not obj.hide_viewport and not cube.hide_viewport and obj.select_get()
+    assert obj.animation_data is None or obj.animation_data.action is None
+    assert bpy.context.scene.frame_current == 1
+
+
 def test_visibility_comes_back_on_cancel_and_on_error():
     obj = rigs.chain("Arm", n=3)
     goal = animated_goal()
@@ -123,6 +157,47 @@ def test_bones_above_the_chain_moved_by_a_constraint_are_followed():
     reaches_goal_in_world(obj, "B3", goal)
 
 
+def test_a_goal_parented_to_a_bone_pulls_the_hidden_armature_in():
+    obj = rigs.chain("Arm", n=4)  # no keys: the armature is hidden while sampling
+    obj.rotation_euler = (0.3, 0.0, 0.2)  # the bone's frame is not the world's
+    goal = rigs.empty("Goal", (0.0, 0.0, 0.0))
+    goal.parent, goal.parent_type, goal.parent_bone = obj, 'BONE', "B1"
+    for f, loc in ((1, (0.5, 0.6, 0.2)), (21, (-0.4, 1.1, 0.3))):  # in B1's tail frame, beside B2's head
+        goal.location = loc
+        goal.keyframe_insert("location", frame=f)
+    add_target(obj, "B3", goal, chain=2)
+    seen = visibility_while_sampling(pinvik.bake.bake_steps(obj, 1, 21), [obj])
+    assert seen == [True]
+    reaches_goal_in_world(obj, "B3", goal)
+
+
+def test_an_ik_chain_of_another_limb_is_followed():
+    obj = rigs.chain("Arm", n=3)
+    bpy.ops.object.mode_set(mode='EDIT')
+    side = obj.data.edit_bones.new("Side")  # a second limb off B0, with Blender's own IK on it
+    side.head, side.tail, side.parent = (0.0, 0.05, 1.0), (0.8, 0.05, 1.3), obj.data.edit_bones["B0"]
+    bpy.ops.object.mode_set(mode='POSE')
+    lure = animated_goal("Lure", frames=(21, 11, 1))
+    ik = obj.pose.bones["Side"].constraints.new('IK')
+    ik.target, ik.chain_count = lure, 2  # turns B0, above the baked chain, every frame
+    goal = animated_goal()
+    add_target(obj, "B2", goal, chain=2)
+    pinvik.api.bake(obj, 1, 21)
+    reaches_goal_in_world(obj, "B2", goal)
+
+
+def test_a_goal_with_animated_viewport_visibility_is_named():
+    obj = rigs.chain("Arm", n=3)
+    goal = animated_goal()
+    for f, hidden in ((1, False), (11, True)):
+        goal.hide_viewport = hidden
+        goal.keyframe_insert("hide_viewport", frame=f)
+    add_target(obj, "B2", goal)
+    with pytest.raises(PinvikError, match="'Goal' cannot be sampled: its Disable in Viewports is animated"):
+        pinvik.api.bake(obj, 1, 21)
+    assert obj.animation_data is None or obj.animation_data.action is None
+
+
 def test_a_goal_bone_of_the_same_armature_keeps_it_evaluated():
     obj = rigs.chain("Arm", n=4)
     bpy.ops.object.mode_set(mode='EDIT')
@@ -162,7 +237,7 @@ def test_a_goal_in_an_excluded_collection_is_named_unless_a_constraint_pulls_it_
     hidden.objects.link(goal)
     bpy.context.view_layer.layer_collection.children["Hidden"].exclude = True
     add_target(obj, "B2", goal)
-    with pytest.raises(PinvikError, match="'Goal' is in a collection that is excluded"):
+    with pytest.raises(PinvikError, match="'Goal' cannot be sampled: it is in a collection that is excluded"):
         pinvik.api.bake(obj, 1, 21)
     assert obj.animation_data is None or obj.animation_data.action is None
     obj.pinvik.targets.clear()

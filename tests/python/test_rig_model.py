@@ -38,7 +38,11 @@ def test_subset_keeps_the_ancestors_in_order_and_their_poses(rng):
     np.testing.assert_array_equal(sub.ik["ik_stretch"], [0, 1, 2, 3, 4])
     full_pose = numpy_fk(rig.parents, rig.rest, rig.basis)
     np.testing.assert_array_equal(numpy_fk(sub.parents, sub.rest, sub.basis), full_pose[:5])
-    assert rig.subset([5]).names == ["root", "leg"]
+    leg = rig.subset([5])
+    assert leg.names == ["root", "leg"] and leg.parents.tolist() == [-1, 0]
+    head = rig.subset([4])
+    assert head.names == ["root", "spine", "head"] and head.parents.tolist() == [-1, 0, 1]
+    np.testing.assert_array_equal(numpy_fk(head.parents, head.rest, head.basis), full_pose[[0, 1, 4]])
 
 
 def test_basis_from_pose_gives_back_the_pose_under_fk(rng):
