@@ -83,14 +83,21 @@ VecX jacobian_step(const Problem& P, const Options& opt, const StepInput& in, co
   return step;
 }
 
+// The gain of the rest objective's descent z = -gamma beta (theta - theta0): rest_weight, capped so that
+// no DOF overshoots its rest value in one step (gamma beta <= 1).
+double rest_gain(const Problem& P, const Options& opt) {
+  if (!(opt.rest_weight > 0)) return 0.0;
+  double beta_max = 0.0;
+  for (const Dof& dof : P.dofs()) beta_max = std::max(beta_max, dof.beta);
+  return opt.rest_weight / std::max(1.0, opt.rest_weight * beta_max);
+}
+
 }  // namespace
 
 int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iterations) {
   const int d = P.dof_count();
   const bool secondary = opt.rest_weight > 0;
-  double beta_max = 0.0;
-  for (const Dof& dof : P.dofs()) beta_max = std::max(beta_max, dof.beta);
-  const double gamma = secondary ? opt.rest_weight / std::max(1.0, opt.rest_weight * beta_max) : 0.0;
+  const double gamma = rest_gain(P, opt);
 
   VecX e, z(d), trial;
   MatX J, C;
@@ -99,12 +106,15 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
   double E = P.weighted_error();
   double H = P.secondary(theta);
   int it = 0, stalls = 0;
+  bool pull = secondary;  // the rest term while the goals are not met; dropped when it holds them back
+  int slow = 0;           // iterations in a row that cut the error by less than 10%
   for (; it < max_iterations; ++it) {
     const bool reached = P.within_tolerance();
     if (reached && !secondary) break;
+    const bool rest_on = secondary && (reached || pull);
     P.residual(e);
     P.jacobian(J, coupled ? &C : nullptr);
-    for (int j = 0; j < d; ++j) z[j] = -gamma * P.dofs()[j].beta * (theta[j] - P.dofs()[j].rest);
+    for (int j = 0; j < d; ++j) z[j] = rest_on ? -gamma * P.dofs()[j].beta * (theta[j] - P.dofs()[j].rest) : 0.0;
 
     // The lecture's rule: theta += alpha * step, alpha halved while the error does not drop (once the
     // goals are met: while they would not stay met or H would not drop). pinv's undamped step is
@@ -115,7 +125,7 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
     bool accepted = false, at_theta = true;
     for (int attempt = 0; attempt < 2; ++attempt) {
       const bool damped = opt.method != Method::Pinv || attempt == 1;
-      const VecX step = jacobian_step(P, opt, {J, coupled ? &C : nullptr, e, z, E_before, damped, secondary}, start);
+      const VecX step = jacobian_step(P, opt, {J, coupled ? &C : nullptr, e, z, E_before, damped, rest_on}, start);
       double alpha = opt.step;
       bool ok = false;
       int h = 0;
@@ -133,13 +143,15 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
       if (damped || reached || (ok && h <= 3)) break;
     }
     if (!at_theta) P.evaluate(theta);
-    if (!accepted) {  // no step helps: a local minimum, the best reach, or the rest objective settled
-      ++it;
-      break;
+    const bool settled = !accepted || (reached ? H > (1.0 - 1e-3) * H_before : stalled(E_before, E, stalls));
+    slow = (!reached && E_before - E <= 0.1 * E_before) ? slow + 1 : 0;
+    if (!reached && rest_on && (settled || slow >= 3)) {  // the rest term holds the goals back: reach
+      pull = false;                                          // them first, then lower H keeping them
+      stalls = slow = 0;
+      continue;
     }
-    const bool settled = reached ? H > (1.0 - 1e-3) * H_before : stalled(E_before, E, stalls);
-    if (settled) {  // gains below 0.1% of H, or two steps in a row that gain almost nothing
-      ++it;
+    if (settled) {  // no step helps (a local minimum, the best reach), gains below 0.1% of H, or two
+      ++it;         // steps in a row that gain almost nothing
       break;
     }
   }
@@ -148,7 +160,8 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
 
 int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max_iterations) {
   const int d = P.dof_count();
-  VecX w(d), e, dx, step, trial;
+  const double gamma = rest_gain(P, opt);
+  VecX w(d), e, dx, step, trial, z(d);
   MatX J, Jw, C, Cw;
   const bool coupled = P.has_coupling();
   P.evaluate(theta);
@@ -156,6 +169,7 @@ int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max
   double mu = -1.0, nu = 2.0;
   bool fresh = false;  // J and e belong to theta
   int it = 0, stalls = 0;
+  bool pull = gamma > 0;  // the rest term, dropped when it holds the goals back
   for (; it < max_iterations; ++it) {
     if (P.within_tolerance()) break;
     if (!fresh) {
@@ -176,6 +190,10 @@ int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max
       }
       if (!dx.allFinite()) dx.setZero(d);
       step = w.cwiseProduct(dx);
+      if (pull) {  // the rest objective in the null space, as in jacobian_step
+        for (int j = 0; j < d; ++j) z[j] = -gamma * P.dofs()[j].beta * (theta[j] - P.dofs()[j].rest);
+        step += w.cwiseProduct(null_space_project(coupled ? MatX(Jw + Cw) : Jw, w.cwiseProduct(z)));
+      }
       bool changed = false;
       for (int j = 0; j < d; ++j)
         if (w[j] != 0 && pushes_out(P.dofs()[j], theta[j], step[j])) w[j] = 0, changed = true;
@@ -196,6 +214,10 @@ int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max
       const double E_before = E;
       E = E2;
       if (stalled(E_before, E, stalls)) {
+        if (pull) {  // the rest term holds the goals back: reach them first
+          pull = false, stalls = 0;
+          continue;
+        }
         ++it;
         break;
       }
@@ -204,6 +226,10 @@ int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max
       nu *= 2.0;
       P.evaluate(theta);
       if (!(mu < 1e30)) {
+        if (pull) {
+          pull = false, mu = -1.0, nu = 2.0;
+          continue;
+        }
         ++it;
         break;
       }

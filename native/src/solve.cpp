@@ -23,8 +23,16 @@ struct Random {
 };
 
 int run_method(Problem& P, VecX& theta, const Options& opt, int max_iterations) {
-  if (opt.method == Method::Lm) return detail::run_levenberg_marquardt(P, theta, opt, max_iterations);
-  return detail::run_jacobian_steps(P, theta, opt, max_iterations);
+  if (opt.method != Method::Lm) return detail::run_jacobian_steps(P, theta, opt, max_iterations);
+  int it = detail::run_levenberg_marquardt(P, theta, opt, max_iterations);
+  // LM reaches the goals; the rest objective then descends in their null space as with dls, whose
+  // steps keep the goals met (an objective term inside LM would trade reach for rest instead).
+  if (opt.rest_weight > 0 && it < max_iterations && P.within_tolerance()) {
+    Options rest = opt;
+    rest.method = Method::Dls;
+    it += detail::run_jacobian_steps(P, theta, rest, max_iterations - it);
+  }
+  return it;
 }
 
 // A random start inside the bounds; free angles anywhere in [-pi, pi], other DOFs where they were.

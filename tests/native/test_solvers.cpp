@@ -140,7 +140,7 @@ TEST(Solve, GoalAlreadyMet) {
 // pulls the solution towards the rest pose: H = sum beta (theta - theta0)^2 (beta = 1, theta0 = rest
 // angles = 0), computed from the swing-twist angles of the result, ends lower than without it.
 TEST(Redundancy, RestWeightLowersDistanceToRest) {
-  for (Method m : {Method::Pinv, Method::Dls}) {
+  for (Method m : {Method::Pinv, Method::Dls, Method::Lm}) {
     Rng g(505);
     int better = 0, N = 30;
     double sum0 = 0, sum1 = 0;
@@ -169,7 +169,7 @@ TEST(Redundancy, RestWeightLowersDistanceToRest) {
     }
     std::printf("[   REST   ] %-4s H lower and goal reached with rest_weight in %d/%d cases, mean H %.4f -> %.4f\n",
                 pinvik::method_name(m), better, N, sum0 / N, sum1 / N);
-    EXPECT_GE(better, 27) << pinvik::method_name(m);
+    EXPECT_GE(better, 29) << pinvik::method_name(m);
     EXPECT_LT(sum1, sum0) << pinvik::method_name(m);
   }
 }
