@@ -90,7 +90,7 @@ class _Job:
     first: int = 0  # index of its armature among the sampled sources, then its goals, then its poles
     moving: list = None  # rig bones the targets move
     still: list = None   # rig bones they do not move (ancestors of the chains)
-    posed: bool = False  # whether the still bones change over time (then sampled)
+    posed: bool = False  # whether the pose is sampled (see _prepare)
     full_index: list = None  # rig bone -> bone index in the armature
     poses: np.ndarray = None  # (F, n, 4, 4) basis whose still bones follow the sampled pose, or None
 
@@ -103,10 +103,10 @@ class _Job:
         self.pole_world[:, poles] = world[:, at + 1 + k:at + 1 + k + len(poles)]
 
     def hold(self, pose):
-        """The solve's per-frame basis: the still bones as sampled in `pose` (F, n, 4, 4)."""
-        self.poses = np.broadcast_to(self.rig.basis, pose.shape).copy()
+        """The solve's per-frame basis from the sampled `pose` (F, n, 4, 4) (the solve takes the still
+        bones as they are, the location and scale of the others)."""
         try:
-            self.poses[:, self.still] = basis_from_pose(self.rig, pose, self.still)
+            self.poses = basis_from_pose(self.rig, pose, range(len(self.rig.names)))
         except np.linalg.LinAlgError:
             raise PinvikError(f"Armature '{self.obj.name}': a bone above the baked chains is scaled to zero "
                               "on some frame") from None
@@ -120,8 +120,11 @@ def _prepare(job, depsgraph):
     check_inheritance(job.rig, [b for t in job.core_targets for b in job.rig.ancestors(t.bone)])
     job.moving = sorted({b for t in job.core_targets for b in api.chain_bones(job.rig, t)})
     job.still = [b for b in range(len(job.rig.names)) if b not in job.moving]
-    # Bones above the chains that keys, drivers or constraints move are sampled on every frame.
-    job.posed = bool(job.still) and not sampling.fixed_bones(job.obj, [job.rig.names[b] for b in job.still])
+    # Sampled on every frame when keys, drivers or constraints move the bones above the chains, or
+    # locate or scale the chain bones: the solve follows them (it turns the chains only).
+    names = job.rig.names
+    job.posed = (bool(job.still) and not sampling.fixed_bones(job.obj, [names[b] for b in job.still])) or \
+        not sampling.fixed_bones(job.obj, [names[b] for b in job.moving], ("location", "scale"))
     if job.posed:
         job.full_index = [full.names.index(name) for name in job.rig.names]
 

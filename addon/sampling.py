@@ -36,14 +36,16 @@ def fixed_transform(obj):
     return all(path.startswith("pose.bones[") for path in animated_paths(obj))
 
 
-def fixed_bones(obj, names):
+def fixed_bones(obj, names, props=("",)):
     """True when nothing can change the pose of the named bones over time: no drivers or NLA on the
-    armature, no F-curves on those bones, no active constraints on them, and no active IK or Spline
-    IK anywhere in the armature (their chains turn the bones above them)."""
+    armature, no F-curves on those bones (on `props` of them, e.g. location and scale, when given),
+    no active constraints on them, and no active IK or Spline IK anywhere in the armature (their
+    chains turn the bones above them)."""
     ad = obj.animation_data
     if ad is not None and (len(ad.drivers) or len(ad.nla_tracks)):
         return False
-    prefixes = tuple(f'pose.bones["{bpy.utils.escape_identifier(n)}"]' for n in names)
+    prefixes = tuple(f'pose.bones["{bpy.utils.escape_identifier(n)}"]{"." + p if p else ""}'
+                     for n in names for p in props)
     if any(path.startswith(prefixes) for path in animated_paths(obj)):
         return False
     if any(not c.mute for n in names for c in obj.pose.bones[n].constraints):

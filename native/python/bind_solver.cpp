@@ -223,5 +223,6 @@ void bind_solver(py::module_& m) {
       py::arg("skeleton"), py::arg("basis0"), py::arg("targets"), py::arg("positions"),
       py::arg("rotations") = py::none(), py::arg("options") = py::none(), py::arg("poses") = py::none(),
       "Solve F frames of goals in one call, each frame warm-started from the previous one; poses (F,n,4,4), "
-      "when given, is each frame's matrix_basis for the bones no target moves.");
+      "when given, is each frame's matrix_basis: the bones no target moves follow it, the others take its "
+      "location and scale.");
 }

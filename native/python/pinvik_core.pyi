@@ -126,4 +126,5 @@ def solve_sequence(skeleton: Skeleton, basis0: npt.ArrayLike, targets: Sequence[
                    positions: npt.ArrayLike, rotations: Optional[npt.ArrayLike] = None,
                    options: Optional[Options] = None, poses: Optional[npt.ArrayLike] = None) -> SequenceResult:
     """positions (F,k,3); rotations (F,k,3,3) apply to the targets created with a rotation; poses
-    (F,n,4,4) is each frame's matrix_basis for the bones no target moves (they follow it)."""
+    (F,n,4,4) is each frame's matrix_basis: the bones no target moves follow it, the others take its
+    location and scale (their rotation is solved, starting from the previous frame's)."""

@@ -4,6 +4,7 @@
 #include "methods.hpp"
 #include "pinvik/fk.hpp"
 #include "pinvik/problem.hpp"
+#include "pinvik/rotation.hpp"
 #include "pinvik/solver.hpp"
 #include "validate.hpp"
 
@@ -150,10 +151,6 @@ SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, cons
     const Mat4List frame(poses.begin() + static_cast<long>(f) * n, poses.begin() + static_cast<long>(f + 1) * n);
     check_basis(skel, frame, ("poses[" + std::to_string(f) + "]").c_str());
   }
-  std::vector<int> still;  // the bones no DOF moves: they follow `poses`
-  for (int b = 0; b < n; ++b)
-    if (P.first_dof(b) < 0) still.push_back(b);
-
   SequenceResult s;
   s.frames = frames, s.bones = n, s.targets = k;
   s.basis.resize(static_cast<size_t>(frames) * n);
@@ -162,11 +159,15 @@ SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, cons
   s.iterations.resize(frames);
   s.converged.resize(frames);
   Result r;
-  Mat4List start;
+  Mat4List start(n);
   for (int f = 0; f < frames; ++f) {
-    if (!poses.empty()) {  // the previous solution (basis0 at first) with the still bones' pose of frame f
-      start = f > 0 ? r.basis : basis0;
-      for (int b : still) start[b] = poses[static_cast<size_t>(f) * n + b];
+    if (!poses.empty()) {  // frame f's pose, the moved bones turned as the previous solution (basis0 at first)
+      const Mat4List& previous = f > 0 ? r.basis : basis0;
+      for (int b = 0; b < n; ++b) {
+        const Mat4& pose = poses[static_cast<size_t>(f) * n + b];
+        start[b] = P.first_dof(b) < 0 ? pose
+                   : replace_rotation(pose, split_basis(pose), split_basis(previous[b]).rotation.toRotationMatrix(), 1.0);
+      }
       P.reset(start);
     } else if (f > 0) {
       P.reset(r.basis);  // warm start: exactly what solve() on the previous result sees

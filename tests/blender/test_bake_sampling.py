@@ -261,3 +261,19 @@ def test_a_bone_above_the_chain_scaled_to_zero_is_named_and_nothing_is_written()
     with pytest.raises(PinvikError, match="'Arm': a bone above the baked chains is scaled to zero"):
         pinvik.api.bake(obj, 1, 21)
     assert obj.animation_data.action == action and not action.use_fake_user and not obj.hide_viewport
+
+
+def test_a_chain_bone_keyed_to_stretch_is_solved_with_its_length_on_every_frame():
+    obj = rigs.chain("Arm", n=3)
+    mid = obj.pose.bones["B1"]
+    for f, s in ((1, 1.0), (21, 1.3)):  # the user's squash and stretch: B1 grows 30% over the range
+        mid.scale = (1.0, s, 1.0)
+        mid.keyframe_insert("scale", frame=f)
+    goal = animated_goal()
+    add_target(obj, "B2", goal)
+    report = pinvik.api.bake(obj, 1, 21)
+    assert report.converged.all()
+    reaches_goal_in_world(obj, "B2", goal)
+    scale = [fc for fc in pinvik.keyframes.channel_fcurves(obj.animation_data.action, obj).fcurves
+             if fc.data_path == 'pose.bones["B1"].scale']
+    assert scale[1].evaluate(11) == pytest.approx(1.15, abs=1e-6)  # the user's keys still drive it

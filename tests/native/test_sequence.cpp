@@ -207,9 +207,10 @@ TEST(Determinism, IdenticalSequencesAreBitIdentical) {
   EXPECT_EQ(a.iterations, b.iterations);
 }
 
-// An animated spine under IK arms: the bones no target moves take each frame's pose, the chains solve
-// against it, exactly as solve() frame by frame on the previous result with those bones replaced.
-TEST(Sequence, StillBonesFollowPosesFrameByFrame) {
+// An animated spine under IK arms, and squash on the arms: the bones no target moves take each frame's
+// pose, the moved ones its location and scale with their rotation solved from the previous frame's,
+// exactly as solve() frame by frame on such a start.
+TEST(Sequence, PosesMoveStillBonesAndScaleMovedOnesFrameByFrame) {
   Rng g(908);
   Scene sc = tree_limbs_scene(g, kFrames);
   const int n = sc.skel.bone_count(), k = static_cast<int>(sc.targets.size());
@@ -218,35 +219,50 @@ TEST(Sequence, StillBonesFollowPosesFrameByFrame) {
     for (int b = 0; b < n; ++b) moved[b] = moved[b] || chain_members(sc.skel, t)[b];
   Mat4List poses;
   for (int f = 0; f < kFrames; ++f)
-    for (int b = 0; b < n; ++b)
-      poses.push_back(moved[b] ? affine(joint_rotation(Vec3(1, 2, 3)), Vec3(5, 5, 5)) :  // ignored: moved bones
-                      affine(joint_rotation(Vec3(0.1 * std::sin(0.4 * f + b), 0.05 * f / kFrames, 0.0)),
-                             Vec3(0, 0.01 * f, 0)));
-  sc.positions.clear();  // goals the chains can reach on the moving spine
+    for (int b = 0; b < n; ++b) {
+      Mat4 m = affine(joint_rotation(moved[b] ? Vec3(1, 2, 3)  // a moved bone's rotation is not used
+                                              : Vec3(0.1 * std::sin(0.4 * f + b), 0.05 * f / kFrames, 0.0)),
+                      Vec3(0, 0.01 * f, 0));
+      if (moved[b]) m.topLeftCorner<3, 3>() *= Vec3(1.0, 1.0 + 0.2 * std::sin(0.5 * f), 1.0).asDiagonal();
+      poses.push_back(m);
+    }
+  sc.positions.clear();  // goals the chains can reach on the moving spine with the squashed arms
   for (int f = 0; f < kFrames; ++f) {
     Mat4List basis(poses.begin() + f * n, poses.begin() + (f + 1) * n);
     for (int b = 0; b < n; ++b)
-      if (moved[b]) basis[b] = affine(joint_rotation(Vec3(0.5 * std::sin(0.3 * f + b), 0.2, 0.3)), Vec3::Zero());
+      if (moved[b])
+        basis[b].topLeftCorner<3, 3>() = joint_rotation(Vec3(0.5 * std::sin(0.3 * f + b), 0.2, 0.3)) *
+                                         pinvik::split_basis(basis[b]).scale.asDiagonal();
     const Mat4List pose = reference_fk(sc.skel, basis);
     for (const Target& t : sc.targets) sc.positions.push_back(effector_point(sc.skel, pose, t));
   }
   const Options opt = options_for(Method::Dls);
   const SequenceResult seq = pinvik::solve_sequence(sc.skel, sc.basis0, sc.targets, sc.positions, {}, opt, poses);
-  Mat4List basis = sc.basis0;
+  Mat4List previous = sc.basis0;
   int converged = 0;
   for (int f = 0; f < kFrames; ++f) {
-    for (int b = 0; b < n; ++b)
-      if (!moved[b]) basis[b] = poses[f * n + b];
+    Mat4List basis(n);
+    for (int b = 0; b < n; ++b) {
+      const Mat4& pose = poses[f * n + b];
+      basis[b] = !moved[b] ? pose
+                 : pinvik::replace_rotation(pose, pinvik::split_basis(pose),
+                                            pinvik::split_basis(previous[b]).rotation.toRotationMatrix(), 1.0);
+    }
     std::vector<Target> targets = sc.targets;
     for (int t = 0; t < k; ++t) targets[t].position = sc.positions[f * k + t];
     const Result r = pinvik::solve(sc.skel, basis, targets, opt);
     for (int b = 0; b < n; ++b) {
-      EXPECT_TRUE(same_bits(seq.basis[f * n + b], r.basis[b])) << "frame " << f << " bone " << b;
-      if (!moved[b]) EXPECT_TRUE(same_bits(seq.basis[f * n + b], poses[f * n + b])) << "frame " << f << " bone " << b;
+      const Mat4& got = seq.basis[f * n + b];
+      const Mat4& pose = poses[f * n + b];
+      EXPECT_TRUE(same_bits(got, r.basis[b])) << "frame " << f << " bone " << b;
+      if (!moved[b]) EXPECT_TRUE(same_bits(got, pose)) << "frame " << f << " bone " << b;
+      EXPECT_EQ(Vec3(got.block<3, 1>(0, 3)), Vec3(pose.block<3, 1>(0, 3))) << "frame " << f << " bone " << b;
+      EXPECT_NEAR((pinvik::split_basis(got).scale - pinvik::split_basis(pose).scale).norm(), 0.0, 1e-12)
+          << "frame " << f << " bone " << b;
     }
     for (int t = 0; t < k; ++t) EXPECT_EQ(seq.residuals[f * k + t], r.residuals[t]) << "frame " << f;
     converged += r.converged;
-    basis = r.basis;
+    previous = r.basis;
   }
   EXPECT_GT(converged, kFrames / 2);  // the chains reach their goals on the moving spine
 }

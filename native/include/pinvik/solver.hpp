@@ -56,8 +56,9 @@ Result solve(const Skeleton& skel, const Mat4List& basis, const std::vector<Targ
 
 // positions: frames * targets goals (frame-major); rotations: empty, or frames * targets matrices,
 // used for the targets whose use_rotation is set. Each frame starts from the previous frame's solution.
-// poses: empty, or frames * bones matrix_basis (frame-major) that the bones no target moves take on
-// each frame (an animated spine under IK arms); the bones the targets move ignore it.
+// poses: empty, or frames * bones matrix_basis (frame-major) of each frame: the bones no target moves
+// take it as it is (an animated spine under IK arms), the bones the targets move its location and
+// scale (an animated squash), their rotation starting from the previous frame's solution.
 SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, const std::vector<Target>& targets,
                               const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
                               const Options& opt, const Mat4List& poses = {});
