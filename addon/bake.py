@@ -174,8 +174,11 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
     frames = np.arange(frame_start, frame_end + 1, step, dtype=np.float64)
     frame_before = scene.frame_current
     muted_before = [[c.mute for _, c in job.replaced] for job in jobs]
+    disabled = [job.obj for job in jobs if job.obj.hide_viewport]  # not evaluated: show them meanwhile
     started = time.perf_counter()
     try:
+        for obj in disabled:
+            obj.hide_viewport = False
         for job in jobs:  # Blender must not solve what we replace while we sample
             for _, c in job.replaced:
                 c.mute = True
@@ -191,6 +194,8 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
         for job, mutes in zip(jobs, muted_before):
             for (_, c), m in zip(job.replaced, mutes):
                 c.mute = m
+        for obj in disabled:
+            obj.hide_viewport = True
         scene.frame_set(frame_before)
 
     for job in jobs:

@@ -6,7 +6,7 @@ import pytest
 import pinvik
 import rigs
 from pinvik.errors import PinvikError
-from test_bake import animated_goal
+from test_bake import animated_goal, pose_at
 from test_solve import add_target, tail_world
 
 FRAMES = (1, 6, 11, 16, 21)
@@ -277,3 +277,26 @@ def test_a_chain_bone_keyed_to_stretch_is_solved_with_its_length_on_every_frame(
     scale = [fc for fc in pinvik.keyframes.channel_fcurves(obj.animation_data.action, obj).fcurves
              if fc.data_path == 'pose.bones["B1"].scale']
     assert scale[1].evaluate(11) == pytest.approx(1.15, abs=1e-6)  # the user's keys still drive it
+
+
+def test_an_armature_disabled_in_the_viewport_starts_from_its_animated_pose_and_stays_disabled():
+    goal = animated_goal()
+    arms = []
+    for name in ("Arm", "Twin"):
+        obj = rigs.chain(name, n=3)
+        mid = obj.pose.bones["B1"]
+        for f, angle in ((1, 0.5), (21, -0.5)):  # FK keys: the bake's first frame starts from them
+            mid.rotation_quaternion = (np.cos(angle / 2), 0, 0, np.sin(angle / 2))
+            mid.keyframe_insert("rotation_quaternion", frame=f)
+        add_target(obj, "B2", goal)
+        arms.append(obj)
+    obj, twin = arms
+    bpy.context.scene.frame_set(21)
+    obj.hide_viewport = True  # Blender stops evaluating it: its pose stays at frame 21's
+    bpy.context.scene.frame_set(1)
+    baked = [pinvik.api.bake(o, 1, 21) for o in (obj, twin)]
+    assert obj.hide_viewport
+    obj.hide_viewport = False
+    for f in (1, 11, 21):
+        np.testing.assert_allclose(pose_at(obj, f), pose_at(twin, f), atol=1e-6)
+    assert baked[0].converged.all()
