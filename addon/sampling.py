@@ -6,11 +6,11 @@ the meshes it deforms) is evaluated on every frame_set: 80 of the 92 µs per fra
 metarig with four goal empties. So while sampling, each armature being baked whose own object
 transform cannot change over time is disabled in the viewport, together with its children and the
 objects it deforms (for bakes of DEPENDENTS_FROM_FRAMES frames or more); its world matrix is its
-matrix_basis. The depsgraph still evaluates whatever a goal
-depends on (a goal parented to one of its bones pulls it back in), so goals stay exact. A goal the
-user disabled in the viewport is enabled while sampling; with a goal in a disabled or excluded
-collection nothing is hidden, as only the armature's constraints may keep it evaluated. Visibility is
-restored when sampling ends, also on cancel or error.
+matrix_basis. The depsgraph still evaluates whatever a goal depends on (a goal parented to one of
+its bones pulls it back in), so goals stay exact. A goal the user disabled in the viewport is enabled
+while sampling. A goal in a disabled or excluded collection, or with animated viewport visibility,
+is sampled only when a constraint of the armature pulls it in (and then nothing is hidden), else
+refused by name. Visibility and selection are restored when sampling ends, also on cancel or error.
 """
 import bpy
 import numpy as np
