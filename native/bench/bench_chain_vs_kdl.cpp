@@ -31,12 +31,13 @@
 #include "pinvik/skeleton.hpp"
 #include "pinvik/solver.hpp"
 #include "pinvik/target.hpp"
+#include "bench_common.hpp"
 
 using pinvik::Mat3;
 using pinvik::Mat4;
 using pinvik::Mat4List;
 using pinvik::Vec3;
-using Clock = std::chrono::steady_clock;
+using bench::Clock;
 
 namespace {
 
@@ -46,10 +47,7 @@ constexpr double kRotTol = 1e-5;     // rad
 constexpr double kLimitSlack = 1e-9; // rad: quaternion round trip of a value clamped onto a bound
 constexpr double kFkAgree = 1e-9;
 
-[[noreturn]] void die(const std::string& msg) {
-  std::fprintf(stderr, "bench_chain_vs_kdl: ERROR: %s\n", msg.c_str());
-  std::exit(1);
-}
+[[noreturn]] void die(const std::string& msg) { bench::die("bench_chain_vs_kdl", msg); }
 
 // --- geometry -----------------------------------------------------------------------------------------
 // Franka Panda, modified (Craig) DH: T_i = RotX(alpha_i) TransX(a_i) RotZ(q_i) TransZ(d_i); flange d = 0.107.
@@ -125,6 +123,16 @@ KDL::Chain build_kdl(const std::vector<Mat4>& G, const Mat4& tip) {
 // next joint lies on the axis; Y is then any perpendicular). The tip lies on joint 7's axis, which a bone
 // rotating about its own X cannot reach with its tail, so an 8th bone with all axes locked runs from
 // joint 7 to the tip: its tail is the KDL tip point, its pose rotation a constant offset from the KDL tip's.
+// A bone's rest matrix from its X and Y axes (unit, orthogonal) and its head.
+Mat4 frame(const Vec3& x, const Vec3& y, const Vec3& head) {
+  Mat4 R = Mat4::Identity();
+  R.block<3, 1>(0, 0) = x;
+  R.block<3, 1>(0, 1) = y;
+  R.block<3, 1>(0, 2) = x.cross(y);
+  R.block<3, 1>(0, 3) = head;
+  return R;
+}
+
 pinvik::Skeleton build_skeleton(const std::vector<Mat4>& G, const Mat4& tip, const Model& m) {
   std::vector<int> parents;
   Mat4List rest;
@@ -145,13 +153,8 @@ pinvik::Skeleton build_skeleton(const std::vector<Mat4>& G, const Mat4& tip, con
       if (y.norm() < 1e-6) y = x.unitOrthogonal();
       y.normalize();
     }
-    Mat4 R = Mat4::Identity();
-    R.block<3, 1>(0, 0) = x;
-    R.block<3, 1>(0, 1) = y;
-    R.block<3, 1>(0, 2) = x.cross(y);
-    R.block<3, 1>(0, 3) = p;
     parents.push_back(i - 1);
-    rest.push_back(R);
+    rest.push_back(frame(x, y, p));
     lengths.push_back(len);
     prev_y = y;
   }
@@ -162,13 +165,8 @@ pinvik::Skeleton build_skeleton(const std::vector<Mat4>& G, const Mat4& tip, con
     Vec3 x = prev_y - y * y.dot(prev_y);
     if (x.norm() < 1e-6) x = y.unitOrthogonal();
     x.normalize();
-    Mat4 R = Mat4::Identity();
-    R.block<3, 1>(0, 0) = x;
-    R.block<3, 1>(0, 1) = y;
-    R.block<3, 1>(0, 2) = x.cross(y);
-    R.block<3, 1>(0, 3) = p;
     parents.push_back(kJoints - 1);
-    rest.push_back(R);
+    rest.push_back(frame(x, y, p));
     lengths.push_back(d.norm());
   }
   pinvik::Skeleton s(parents, rest, lengths);
@@ -286,14 +284,11 @@ void print_row(const Row& r) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc > 1 && (std::string(argv[1]) == "-h" || std::string(argv[1]) == "--help")) {
-    std::printf("usage: %s [N=10000] [max_iterations=100] [kdl_N=N]\n", argv[0]);
-    return 0;
-  }
-  const int N = argc > 1 ? std::atoi(argv[1]) : 10000;
-  const int max_iter = argc > 2 ? std::atoi(argv[2]) : 100;
-  const int kdl_n = std::min(N, argc > 3 ? std::atoi(argv[3]) : N);
-  if (N <= 0 || max_iter <= 0 || kdl_n <= 0) die("N, max_iterations and kdl_N must be > 0");
+  if (bench::help_asked(argc, argv, "[N=10000] [max_iterations=100] [kdl_N=N]")) return 0;
+  const char* me = "bench_chain_vs_kdl";
+  const int N = bench::positive_arg(argc, argv, 1, 10000, me, "N");
+  const int max_iter = bench::positive_arg(argc, argv, 2, 100, me, "max_iterations");
+  const int kdl_n = std::min(N, bench::positive_arg(argc, argv, 3, N, me, "kdl_N"));
 
   const auto t_start = Clock::now();
   Model m;
@@ -502,6 +497,6 @@ int main(int argc, char** argv) {
               "max_dp_m");
   for (const Row& r : diag_rows) print_failures(r);
 
-  std::printf("\ntotal benchmark time %.1f s\n", std::chrono::duration<double>(Clock::now() - t_start).count());
+  bench::print_total(t_start);
   return 0;
 }

@@ -20,12 +20,13 @@
 #include "pinvik/skeleton.hpp"
 #include "pinvik/solver.hpp"
 #include "pinvik/target.hpp"
+#include "bench_common.hpp"
 
 using pinvik::Mat3;
 using pinvik::Mat4;
 using pinvik::Mat4List;
 using pinvik::Vec3;
-using Clock = std::chrono::steady_clock;
+using bench::Clock;
 
 namespace {
 
@@ -295,16 +296,9 @@ void row(const std::string& first, const char* method, const Measure& m) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc > 1 && (std::string(argv[1]) == "-h" || std::string(argv[1]) == "--help")) {
-    std::printf("usage: %s [frames=480] [max_runs=7]\n", argv[0]);
-    return 0;
-  }
-  const int frames = argc > 1 ? std::atoi(argv[1]) : 480;
-  const int max_runs = argc > 2 ? std::atoi(argv[2]) : 7;
-  if (frames <= 0 || max_runs <= 0) {
-    std::fprintf(stderr, "bench_humanoid_sequence: frames and max_runs must be > 0\n");
-    return 1;
-  }
+  if (bench::help_asked(argc, argv, "[frames=480] [max_runs=7]")) return 0;
+  const int frames = bench::positive_arg(argc, argv, 1, 480, "bench_humanoid_sequence", "frames");
+  const int max_runs = bench::positive_arg(argc, argv, 2, 7, "bench_humanoid_sequence", "max_runs");
   const auto t_start = Clock::now();
   const std::uint64_t seed = 7;
   const int ramp = std::max(1, frames / 6);
@@ -372,6 +366,6 @@ int main(int argc, char** argv) {
     for (int k = 1; k <= 5; ++k)
       row(std::to_string(k), meth, measure(base, base_skel, base_goals, k, frames, pinvik::parse_method(meth), max_runs));
 
-  std::printf("\ntotal benchmark time %.1f s\n", std::chrono::duration<double>(Clock::now() - t_start).count());
+  bench::print_total(t_start);
   return 0;
 }

@@ -41,6 +41,27 @@ Snapshot snapshot(Problem& P, const Skeleton& s, const VecX& theta) {
   return out;
 }
 
+// Central difference of the effectors in DOF j, in the residual's row layout and scaling: what column j
+// of J (plus the coupling C) must equal.
+VecX fd_column(Problem& P, const Skeleton& s, const VecX& theta, int j, double h = 1e-6) {
+  VecX tp = theta, tm = theta;
+  tp[j] += h;
+  tm[j] -= h;
+  const Snapshot sp = snapshot(P, s, tp), sm = snapshot(P, s, tm);
+  VecX col(P.row_count());
+  int r = 0;
+  for (size_t t = 0; t < P.targets().size(); ++t) {
+    const Target& tg = P.targets()[t];
+    col.segment<3>(r) = (sp.eff[t] - sm.eff[t]) / (2 * h) * (tg.weight / P.length_scale());
+    r += 3;
+    if (tg.use_rotation) {
+      col.segment<3>(r) = pinvik::so3_log(sp.rot[t] * sm.rot[t].transpose()) / (2 * h) * (tg.weight * tg.rotation_weight);
+      r += 3;
+    }
+  }
+  return col;
+}
+
 // Checks J at theta column by column; returns the number of compared columns.
 int check_jacobian(const Skeleton& s, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt,
                    Rng& g, double tol = 1e-6) {
@@ -79,13 +100,9 @@ int check_jacobian(const Skeleton& s, const Mat4List& basis, const std::vector<T
     }
   }
 
-  const double h = 1e-6;
   int compared = 0;
   for (int j = 0; j < P.dof_count(); ++j) {
-    VecX tp = theta, tm = theta;
-    tp[j] += h;
-    tm[j] -= h;
-    const Snapshot sp = snapshot(P, s, tp), sm = snapshot(P, s, tm);
+    const VecX fd = fd_column(P, s, theta, j);
     const int bone = P.dofs()[j].bone;
     for (size_t t = 0, r = 0; t < targets.size(); ++t) {
       const Target& tg = targets[t];
@@ -98,14 +115,13 @@ int check_jacobian(const Skeleton& s, const Mat4List& basis, const std::vector<T
         continue;
       }
       ++compared;
-      const Vec3 fd_pos = (sp.eff[t] - sm.eff[t]) / (2 * h) * (tg.weight / P.length_scale());
+      const Vec3 fd_pos = fd.segment<3>(r);
       const Vec3 jp = J.block<3, 1>(r, j);
       EXPECT_LE((jp - fd_pos).norm(), tol * std::max(1.0, fd_pos.norm()))
           << "position rows, target " << t << " column " << j << " (bone " << bone << ", kind "
           << static_cast<int>(P.dofs()[j].kind) << "): J " << jp.transpose() << " fd " << fd_pos.transpose();
       if (tg.use_rotation) {
-        const Vec3 fd_rot =
-            pinvik::so3_log(sp.rot[t] * sm.rot[t].transpose()) / (2 * h) * (tg.weight * tg.rotation_weight);
+        const Vec3 fd_rot = fd.segment<3>(r + 3);
         const Vec3 jr = J.block<3, 1>(r + 3, j);
         EXPECT_LE((jr - fd_rot).norm(), tol * std::max(1.0, fd_rot.norm()))
             << "rotation rows, target " << t << " column " << j << " (bone " << bone << ", kind "
@@ -316,12 +332,8 @@ TEST(Jacobian, CouplingColumnsCompleteTheDerivative) {
     EXPECT_TRUE(J == J_only);
     ASSERT_EQ(C.rows(), J.rows());
     ASSERT_EQ(C.cols(), J.cols());
-    const double h = 1e-6;
     for (int j = 0; j < P.dof_count(); ++j) {
-      VecX tp = theta, tm = theta;
-      tp[j] += h;
-      tm[j] -= h;
-      const Snapshot sp = snapshot(P, s, tp), sm = snapshot(P, s, tm);
+      const VecX fd = fd_column(P, s, theta, j);
       const int bone = P.dofs()[j].bone;
       for (size_t t = 0, r = 0; t < targets.size(); ++t) {
         const Target& tg = targets[t];
@@ -338,12 +350,11 @@ TEST(Jacobian, CouplingColumnsCompleteTheDerivative) {
         if (!ancestor) {
           EXPECT_TRUE((c_col.array() == 0.0).all()) << "C off the effector's path, target " << t;
         }
-        const Vec3 fd_pos = (sp.eff[t] - sm.eff[t]) / (2 * h) * (tg.weight / P.length_scale());
+        const Vec3 fd_pos = fd.segment<3>(r);
         const Vec3 full = J.block<3, 1>(r, j) + C.block<3, 1>(r, j);
         EXPECT_LE((full - fd_pos).norm(), 1e-6 * std::max(1.0, fd_pos.norm())) << "target " << t << " column " << j;
         if (tg.use_rotation) {
-          const Vec3 fd_rot =
-              pinvik::so3_log(sp.rot[t] * sm.rot[t].transpose()) / (2 * h) * (tg.weight * tg.rotation_weight);
+          const Vec3 fd_rot = fd.segment<3>(r + 3);
           const Vec3 fr = J.block<3, 1>(r + 3, j) + C.block<3, 1>(r + 3, j);
           EXPECT_LE((fr - fd_rot).norm(), 1e-6 * std::max(1.0, fd_rot.norm())) << "target " << t << " column " << j;
         }
