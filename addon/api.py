@@ -58,18 +58,8 @@ def native_targets(depsgraph, obj, rig, targets):
                              chain=t.chain_count, use_tail=t.use_tail))
         poles.append(goals.armature_space(depsgraph, obj, t.pole, t.pole_bone, f"{what} pole")[:3, 3]
                      if t.pole is not None else None)
+    check_inheritance(rig, [b for t in out for b in rig.ancestors(t.bone)])
     return out, poles
-
-
-def chain_bones(rig, target):
-    """The bones a target moves, effector first, up to what its chain count reaches."""
-    path = rig.ancestors(target.bone)
-    return path[:min(len(path), target.chain or len(path))]
-
-
-def chain_root(rig, target):
-    """The topmost bone a target moves."""
-    return chain_bones(rig, target)[-1]
 
 
 def solve(armature_object, targets=None, options=None, insert_keyframes=None):
@@ -87,7 +77,6 @@ def solve(armature_object, targets=None, options=None, insert_keyframes=None):
     rig = read_rig(obj)
     depsgraph = bpy.context.evaluated_depsgraph_get()
     core_targets, poles = native_targets(depsgraph, obj, rig, targets)
-    check_inheritance(rig, [b for t in core_targets for b in rig.ancestors(t.bone)])
     opt = options if options is not None else options_from_settings(settings)
     try:
         skel = build_skeleton(rig)
@@ -97,7 +86,7 @@ def solve(armature_object, targets=None, options=None, insert_keyframes=None):
     basis = result.basis
     for t, p, item in zip(core_targets, poles, targets):
         if p is not None:
-            basis = pole.apply_pole(skel, rig.rest, basis, chain_root(rig, t), t.position, p, item.pole_angle)
+            basis = pole.apply_pole(skel, rig.rest, basis, rig.chain_bones(t)[-1], t.position, p, item.pole_angle)
 
     changed = np.flatnonzero(np.any(basis != rig.basis, axis=(1, 2)))
     pose_bones = obj.pose.bones

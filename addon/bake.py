@@ -9,10 +9,10 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from . import api, goals, key_reduction, keyframes, native, pole, rotation_keys, sampling
+from . import api, goals, key_reduction, keyframes, native, pole, pose_write, rotation_keys, sampling
 from . import targets as targets_mod
 from .errors import PinvikError
-from .rig_model import basis_from_pose, build_skeleton, check_inheritance
+from .rig_model import basis_from_pose, build_skeleton
 from .rig_read import check_armature, read_rig
 
 
@@ -89,9 +89,7 @@ class _Job:
     pole_world: np.ndarray = None
     first: int = 0  # index of its armature among the sampled sources, then its goals, then its poles
     moving: list = None  # rig bones the targets move
-    still: list = None   # rig bones they do not move (ancestors of the chains)
     posed: bool = False  # whether the pose is sampled (see _prepare)
-    full_index: list = None  # rig bone -> bone index in the armature
     poses: np.ndarray = None  # (F, n, 4, 4) basis whose still bones follow the sampled pose, or None
 
     def take(self, world):
@@ -117,16 +115,13 @@ def _prepare(job, depsgraph):
     full = read_rig(job.obj)  # only the effectors' bones and their ancestors are solved
     job.rig = full.subset([full.names.index(t.bone) for t in job.targets if t.bone in full.names])
     job.core_targets, _ = api.native_targets(depsgraph, job.obj, job.rig, job.targets)  # checks names
-    check_inheritance(job.rig, [b for t in job.core_targets for b in job.rig.ancestors(t.bone)])
-    job.moving = sorted({b for t in job.core_targets for b in api.chain_bones(job.rig, t)})
-    job.still = [b for b in range(len(job.rig.names)) if b not in job.moving]
+    job.moving = sorted({b for t in job.core_targets for b in job.rig.chain_bones(t)})
+    still = [b for b in range(len(job.rig.names)) if b not in job.moving]
     # Sampled on every frame when keys, drivers or constraints move the bones above the chains, or
     # locate or scale the chain bones: the solve follows them (it turns the chains only).
     names = job.rig.names
-    job.posed = (bool(job.still) and not sampling.fixed_bones(job.obj, [names[b] for b in job.still])) or \
+    job.posed = (bool(still) and not sampling.fixed_bones(job.obj, [names[b] for b in still])) or \
         not sampling.fixed_bones(job.obj, [names[b] for b in job.moving], ("location", "scale"))
-    if job.posed:
-        job.full_index = [full.names.index(name) for name in job.rig.names]
 
 
 def _sources(jobs):
@@ -189,7 +184,7 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
         sources = _sources(jobs)
         posed_jobs = [job for job in jobs if job.posed]
         world, poses = yield from sampling.sample(scene, frames, sources, [job.obj for job in jobs],
-                                                  [(job.obj, job.full_index) for job in posed_jobs])
+                                                  [(job.obj, job.rig.source) for job in posed_jobs])
     finally:
         for job, mutes in zip(jobs, muted_before):
             for (_, c), m in zip(job.replaced, mutes):
@@ -250,7 +245,7 @@ def _solve(pk, job, frames, options):
     if poles:
         pole_positions = np.linalg.solve(job.arm_world[:, None], job.pole_world)[:, :, :3, 3]
         for i in poles:  # all frames in one batch
-            basis = pole.apply_pole(skel, rig.rest, basis, api.chain_root(rig, job.core_targets[i]),
+            basis = pole.apply_pole(skel, rig.rest, basis, rig.chain_bones(job.core_targets[i])[-1],
                                     positions[:, i], pole_positions[:, i], job.targets[i].pole_angle)
     return skel, stats, basis
 
@@ -274,7 +269,7 @@ def _write(obj, rig, frames, basis, changed, new_action, reduction=None, rotatio
         if rotation_mode is not None and pb.rotation_mode != rotation_mode:
             pb.rotation_mode = rotation_mode  # the keys below drive this mode
         channels += keyframes.rotation_channels(pb.name, pb.rotation_mode)
-        values = rotation_keys.channel_values(basis[:, b], pb.rotation_mode, _current_rotation(pb))
+        values = rotation_keys.channel_values(basis[:, b], pb.rotation_mode, np.array(pose_write.rotation_values(pb)))
         columns.append(values)
         per_bone.append((pb.rotation_mode, values))
         _, scale = rotation_keys.rotations(basis[:, b])
@@ -291,11 +286,3 @@ def _write(obj, rig, frames, basis, changed, new_action, reduction=None, rotatio
                              interpolation='LINEAR' if reduction is not None else None)
     return action, frames[keep]
 
-
-def _current_rotation(pb):
-    mode = pb.rotation_mode
-    if mode == 'QUATERNION':
-        return np.array(pb.rotation_quaternion)
-    if mode == 'AXIS_ANGLE':
-        return None
-    return np.array(pb.rotation_euler)

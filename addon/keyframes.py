@@ -16,6 +16,8 @@ Public API:
 import bpy
 import numpy as np
 
+from .rotation_keys import EULER_ORDERS
+
 # `hasattr(bpy.types.Action, "slots")` is False even on 4.5 (RNA properties are not class
 # attributes), so ask RNA.
 SLOTTED = "slots" in bpy.types.Action.bl_rna.properties
@@ -26,7 +28,6 @@ SLOTTED = "slots" in bpy.types.Action.bl_rna.properties
 # with a new boundary key.
 FRAME_EPS = 0.01
 
-EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 
 # Written on new keys as keyframe_insert does (keyframe_points.add leaves them 0); they only
 # matter if the user later switches the keys to BACK or ELASTIC interpolation.

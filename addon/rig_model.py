@@ -21,6 +21,7 @@ class Rig:
     ik: dict = field(default_factory=dict)  # name -> (n, ...) arrays of the pose bones' IK settings
     # Bones whose inheritance FK does not model: name -> reason.
     unsupported: dict = field(default_factory=dict)
+    source: list = None  # for a subset: each bone's index in the armature
 
     def index(self, bone_name, what="bone"):
         try:
@@ -36,6 +37,11 @@ class Rig:
             bone = int(self.parents[bone])
         return out
 
+    def chain_bones(self, target):
+        """The bones a target moves, effector first, up to what its chain count reaches."""
+        path = self.ancestors(target.bone)
+        return path[:min(len(path), target.chain or len(path))]
+
     def subset(self, bones):
         """The Rig of `bones` and all their ancestors, in the same order. A bone's pose depends only on
         its ancestors, so solving the subset gives the same numbers as solving the whole rig, for a
@@ -46,7 +52,7 @@ class Rig:
         parents = self.parents[keep]
         return Rig(names=[self.names[i] for i in keep], parents=np.where(parents >= 0, where[parents], -1),
                    rest=self.rest[keep], lengths=self.lengths[keep], basis=self.basis[keep],
-                   ik={k: v[keep] for k, v in self.ik.items()}, unsupported=self.unsupported)
+                   ik={k: v[keep] for k, v in self.ik.items()}, unsupported=self.unsupported, source=keep)
 
 
 def basis_from_pose(rig, pose, bones):

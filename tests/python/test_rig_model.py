@@ -39,7 +39,7 @@ def test_subset_keeps_the_ancestors_in_order_and_their_poses(rng):
     full_pose = numpy_fk(rig.parents, rig.rest, rig.basis)
     np.testing.assert_array_equal(numpy_fk(sub.parents, sub.rest, sub.basis), full_pose[:5])
     leg = rig.subset([5])
-    assert leg.names == ["root", "leg"] and leg.parents.tolist() == [-1, 0]
+    assert leg.names == ["root", "leg"] and leg.parents.tolist() == [-1, 0] and leg.source == [0, 5]
     head = rig.subset([4])
     assert head.names == ["root", "spine", "head"] and head.parents.tolist() == [-1, 0, 1]
     np.testing.assert_array_equal(numpy_fk(head.parents, head.rest, head.basis), full_pose[[0, 1, 4]])
