@@ -86,7 +86,7 @@ class _Job:
     core_targets: list = None
     arm_world: np.ndarray = None
     goal_world: np.ndarray = None
-    pole_world: np.ndarray = None
+    pole_world: np.ndarray = None  # (F, p, 4, 4) for the p targets with a pole, in target order
     first: int = 0  # index of its armature among the sampled sources, then its goals, then its poles
     moving: list = None  # rig bones the targets move
     posed: bool = False  # whether the pose is sampled (see _prepare)
@@ -96,9 +96,7 @@ class _Job:
         """Its armature, goal and pole matrices out of the sampled (F, sources, 4, 4)."""
         k, at = len(self.targets), self.first
         self.arm_world, self.goal_world = world[:, at], world[:, at + 1:at + 1 + k]
-        self.pole_world = np.full((len(world), k, 4, 4), np.nan)
-        poles = [i for i, t in enumerate(self.targets) if t.pole is not None]
-        self.pole_world[:, poles] = world[:, at + 1 + k:at + 1 + k + len(poles)]
+        self.pole_world = world[:, at + 1 + k:at + 1 + k + sum(t.pole is not None for t in self.targets)]
 
     def hold(self, pose):
         """The solve's per-frame basis from the sampled `pose` (F, n, 4, 4) (the solve takes the still
@@ -244,9 +242,9 @@ def _solve(pk, job, frames, options):
     poles = [i for i, item in enumerate(job.targets) if item.pole is not None]
     if poles:
         pole_positions = np.linalg.solve(job.arm_world[:, None], job.pole_world)[:, :, :3, 3]
-        for i in poles:  # all frames in one batch
+        for j, i in enumerate(poles):  # all frames in one batch
             basis = pole.apply_pole(skel, rig.rest, basis, rig.chain_bones(job.core_targets[i])[-1],
-                                    positions[:, i], pole_positions[:, i], job.targets[i].pole_angle)
+                                    positions[:, i], pole_positions[:, j], job.targets[i].pole_angle)
     return skel, stats, basis
 
 

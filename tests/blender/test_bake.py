@@ -210,3 +210,21 @@ def test_bake_honours_the_pole_on_every_frame():
         pole_rule_holds(obj, "B1", np.array(goal.matrix_world.translation), np.array(pole.matrix_world.translation),
                         0.4)
         assert np.linalg.norm(tail_world(obj, "B2") - np.array(goal.matrix_world.translation)) <= 1e-5
+
+
+def test_a_pole_on_the_second_target_only_is_honoured():
+    from test_solve import pole_rule_holds
+    obj = rigs.chain("Arm", n=3)
+    bpy.ops.object.mode_set(mode='EDIT')
+    side = obj.data.edit_bones.new("Side")  # a first target without a pole
+    side.head, side.tail, side.parent = (0.0, 0.05, 1.0), (0.8, 0.05, 1.3), obj.data.edit_bones["B0"]
+    bpy.ops.object.mode_set(mode='POSE')
+    add_target(obj, "Side", rigs.empty("SideGoal", (0.7, 0.4, 1.2)), chain=1)
+    goal = animated_goal()
+    pole = rigs.empty("Pole", (1.5, -1.0, 1.0))
+    add_target(obj, "B2", goal, chain=2, pole=pole, pole_angle=0.4)
+    pinvik.api.bake(obj, 1, 21)
+    for f in (1, 11, 21):
+        bpy.context.scene.frame_set(f)
+        pole_rule_holds(obj, "B1", np.array(goal.matrix_world.translation), np.array(pole.matrix_world.translation),
+                        0.4)
