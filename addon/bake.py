@@ -201,7 +201,8 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
         moving = np.array(job.moving, dtype=np.int64)
         changed = moving[np.any(basis[:, moving] != job.rig.basis[None, moving], axis=(0, 2, 3))]
         reduction = None if max_error is None else (skel, job.core_targets, max_error)
-        action, keyed = _write(job.obj, job.rig, frames, basis, changed, new_action, reduction, rotation_mode)
+        given = job.poses if job.poses is not None else job.rig.basis[None]  # the scale the user keyed
+        action, keyed = _write(job.obj, job.rig, frames, basis, given, changed, new_action, reduction, rotation_mode)
         for pb, c in job.replaced:
             if after == "mute":
                 c.mute = True
@@ -248,8 +249,9 @@ def _solve(pk, job, frames, options):
     return skel, stats, basis
 
 
-def _write(obj, rig, frames, basis, changed, new_action, reduction=None, rotation_mode=None):
-    """One bulk write per F-curve for every `changed` bone; returns the action and keyed frames."""
+def _write(obj, rig, frames, basis, given, changed, new_action, reduction=None, rotation_mode=None):
+    """One bulk write per F-curve for every `changed` bone; returns the action and keyed frames. Scale
+    is keyed only where the solve (stretch) changed it from `given`, the bases it started from."""
     ad = obj.animation_data
     current = ad.action if ad is not None else None
     if new_action and current is not None:
@@ -271,7 +273,7 @@ def _write(obj, rig, frames, basis, changed, new_action, reduction=None, rotatio
         columns.append(values)
         per_bone.append((pb.rotation_mode, values))
         _, scale = rotation_keys.rotations(basis[:, b])
-        if np.abs(scale - np.array(pb.scale)[None]).max() > 1e-6:  # stretch moved the scale
+        if np.abs(scale - rotation_keys.rotations(np.broadcast_to(given[:, b], basis[:, b].shape))[1]).max() > 1e-6:
             channels += keyframes.pose_bone_channels(pb.name, "scale", 3)
             columns.append(scale)
     keep = np.arange(len(frames))

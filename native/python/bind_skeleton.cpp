@@ -32,8 +32,6 @@ Skeleton make_skeleton(const py::handle& parents, const py::handle& rest, const 
   return Skeleton(std::move(par), std::move(r), std::vector<double>(l.data(), l.data() + n));
 }
 
-std::array<bool, 3> to_bool3(const std::array<bool, 3>& v) { return v; }
-
 }  // namespace
 
 void bind_skeleton(py::module_& m) {
@@ -47,8 +45,8 @@ void bind_skeleton(py::module_& m) {
           [](Skeleton& s, int bone, std::array<bool, 3> lock, std::array<bool, 3> use_limit, const py::handle& min,
              const py::handle& max, const py::handle& stiffness, double stretch) {
             JointSettings j;
-            j.lock = to_bool3(lock);
-            j.use_limit = to_bool3(use_limit);
+            j.lock = lock;
+            j.use_limit = use_limit;
             j.min = to_vec3(min, "min");
             j.max = to_vec3(max, "max");
             j.stiffness = to_vec3(stiffness, "stiffness");

@@ -92,6 +92,12 @@ double rest_gain(const Problem& P, const Options& opt) {
   return opt.rest_weight / std::max(1.0, opt.rest_weight * beta_max);
 }
 
+// The rest objective's descent direction at theta (zero with gamma = 0).
+void rest_descent(const Problem& P, const VecX& theta, double gamma, VecX& z) {
+  z.resize(P.dof_count());
+  for (int j = 0; j < P.dof_count(); ++j) z[j] = -gamma * P.dofs()[j].beta * (theta[j] - P.dofs()[j].rest);
+}
+
 }  // namespace
 
 int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iterations) {
@@ -114,7 +120,7 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
     const bool rest_on = secondary && (reached || pull);
     P.residual(e);
     P.jacobian(J, coupled ? &C : nullptr);
-    for (int j = 0; j < d; ++j) z[j] = rest_on ? -gamma * P.dofs()[j].beta * (theta[j] - P.dofs()[j].rest) : 0.0;
+    rest_descent(P, theta, rest_on ? gamma : 0.0, z);
 
     // The lecture's rule: theta += alpha * step, alpha halved while the error does not drop (once the
     // goals are met: while they would not stay met or H would not drop). pinv's undamped step is
@@ -177,6 +183,7 @@ int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max
       P.jacobian(J, coupled ? &C : nullptr);
       fresh = true;
     }
+    if (pull) rest_descent(P, theta, gamma, z);
     for (int j = 0; j < d; ++j) w[j] = P.dofs()[j].weight;
     for (int pass = 0; pass <= d; ++pass) {
       Jw = J * w.asDiagonal();
@@ -190,10 +197,8 @@ int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max
       }
       if (!dx.allFinite()) dx.setZero(d);
       step = w.cwiseProduct(dx);
-      if (pull) {  // the rest objective in the null space, as in jacobian_step
-        for (int j = 0; j < d; ++j) z[j] = -gamma * P.dofs()[j].beta * (theta[j] - P.dofs()[j].rest);
+      if (pull)  // the rest objective in the null space, as in jacobian_step
         step += w.cwiseProduct(null_space_project(coupled ? MatX(Jw + Cw) : Jw, w.cwiseProduct(z)));
-      }
       bool changed = false;
       for (int j = 0; j < d; ++j)
         if (w[j] != 0 && pushes_out(P.dofs()[j], theta[j], step[j])) w[j] = 0, changed = true;

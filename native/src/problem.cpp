@@ -14,12 +14,6 @@ using detail::require;
 
 namespace {
 
-Mat3 skew(const Vec3& w) {
-  Mat3 W;
-  W << 0, -w.z(), w.y(), w.z(), 0, -w.x(), -w.y(), w.x(), 0;
-  return W;
-}
-
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kSwingCap = M_PI - 1e-9;  // swings beyond pi would decompose to other angles
 
@@ -331,7 +325,7 @@ void Problem::jacobian(MatX& J, MatX* coupling) const {
     const bool invertible = std::isfinite(det) && std::abs(det) > 1e-300;
     const Mat3 A_inv = invertible ? Mat3(A.inverse()) : Mat3::Zero();
     const Vec3 head = pose_[b].block<3, 1>(0, 3);
-    const Mat3 W = skew(Vec3(angles_[b].x(), 0.0, angles_[b].z()));
+    const Mat3 W = hat(Vec3(angles_[b].x(), 0.0, angles_[b].z()));
     const Mat3 Jl = Mat3::Identity() + jl_[b][0] * W + jl_[b][1] * W * W;  // so3_left_jacobian(swing)
     const Mat3& R = rotation_[b];
     // A rotation times a uniform scale turns angular velocities into angular velocities unchanged.
@@ -359,7 +353,7 @@ void Problem::jacobian(MatX& J, MatX* coupling) const {
           out->block<3, 1>(row_of[t] + 3, j) = (A * v_local) * (tg.weight * tg.rotation_weight / std::sqrt(c2));
         } else if (tg.use_rotation && static_cast<int>(kind) < 4) {
           // dM = K M with K = A [v]x A^-1 (rotation) or A R e_y e_y^T R^T A^-1 / stretch.
-          const Mat3 K = rot ? Mat3(A * skew(v_local) * A_inv)
+          const Mat3 K = rot ? Mat3(A * hat(v_local) * A_inv)
                              : Mat3(A * R.col(1) * R.col(1).transpose() * A_inv / stretch_[b]);
           const Mat3 dM = K * M_eff[t];
           const Mat3 S = R_eff[t].transpose() * dM - dM.transpose() * R_eff[t];

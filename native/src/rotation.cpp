@@ -5,13 +5,13 @@
 #include <Eigen/SVD>
 
 namespace pinvik {
-namespace {
-
 Mat3 hat(const Vec3& w) {
   Mat3 W;
   W << 0, -w.z(), w.y(), w.z(), 0, -w.x(), -w.y(), w.x(), 0;
   return W;
 }
+
+namespace {
 
 // 2 * atan2(|v|, w) / |v|, the factor that turns a unit quaternion's vector part into its log.
 double log_factor(double vnorm, double w) {

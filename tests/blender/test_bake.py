@@ -146,6 +146,8 @@ def test_key_reduction_stays_within_the_error():
     obj.animation_data.action = None
     reduced = pinvik.api.bake(obj, 1, 61, max_error=1e-2)
     assert 2 <= len(reduced.keyed_frames) < len(full.keyed_frames) // 2
+    assert {k.interpolation for fc in _fcurves(obj) for k in fc.keyframe_points} == {'LINEAR'}  # what the
+    # error bound assumes
     worst = 0.0
     for f in range(1, 62):
         bpy.context.scene.frame_set(f)
@@ -173,9 +175,11 @@ def test_bake_can_remove_the_baked_constraints():
     obj = rigs.chain("Arm", n=3)
     goal = animated_goal()
     obj.pose.bones["B2"].constraints.new('IK').target = goal
-    other = obj.pose.bones["B1"].constraints.new('COPY_SCALE')
+    obj.pose.bones["B1"].constraints.new('COPY_SCALE')
+    obj.pose.bones["B2"].constraints.new('LIMIT_SCALE')  # beside the baked IK on the same bone: kept
     pinvik.api.bake(obj, 1, 21, source="constraints", after="remove")
-    assert [c.type for pb in obj.pose.bones for c in pb.constraints] == ['COPY_SCALE'] and other.name
+    assert [(pb.name, c.type) for pb in obj.pose.bones for c in pb.constraints] == [
+        ("B1", 'COPY_SCALE'), ("B2", 'LIMIT_SCALE')]
 
 
 def test_several_armatures_in_one_pass_equal_separate_bakes():

@@ -276,7 +276,8 @@ def test_a_chain_bone_keyed_to_stretch_is_solved_with_its_length_on_every_frame(
     reaches_goal_in_world(obj, "B2", goal)
     scale = [fc for fc in pinvik.keyframes.channel_fcurves(obj.animation_data.action, obj).fcurves
              if fc.data_path == 'pose.bones["B1"].scale']
-    assert scale[1].evaluate(11) == pytest.approx(1.15, abs=1e-6)  # the user's keys still drive it
+    assert [tuple(k.co) for k in scale[1].keyframe_points] == [(1.0, 1.0), (21.0, pytest.approx(1.3))]  # the
+    # user's keys still drive it: no stretch solved, so no scale keys baked over them
 
 
 def test_an_armature_disabled_in_the_viewport_starts_from_its_animated_pose_and_stays_disabled():
@@ -300,3 +301,15 @@ def test_an_armature_disabled_in_the_viewport_starts_from_its_animated_pose_and_
     for f in (1, 11, 21):
         np.testing.assert_allclose(pose_at(obj, f), pose_at(twin, f), atol=1e-6)
     assert baked[0].converged.all()
+
+
+def test_a_solved_stretch_is_keyed_on_the_stretchy_bones_only():
+    obj = rigs.chain("Arm", n=3)
+    obj.pose.bones["B2"].ik_stretch = 0.5  # only B2 may stretch
+    goal = rigs.empty("Goal", (0.0, 0.3, 3.6))  # beyond the 3 m chain: only stretch reaches it
+    add_target(obj, "B2", goal)
+    report = pinvik.api.bake(obj, 1, 3)
+    assert report.converged.all()
+    paths = {fc.data_path for fc in pinvik.keyframes.channel_fcurves(obj.animation_data.action, obj).fcurves}
+    assert 'pose.bones["B2"].scale' in paths and 'pose.bones["B1"].scale' not in paths
+    reaches_goal_in_world(obj, "B2", goal, frames=(1, 2, 3))

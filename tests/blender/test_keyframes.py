@@ -152,7 +152,7 @@ def test_write_creates_grouped_curves_with_exact_values():
             assert (k.handle_left_type, k.handle_right_type) == ('AUTO_CLAMPED', 'AUTO_CLAMPED')
             assert (k.interpolation, k.type, k.easing) == ('BEZIER', 'KEYFRAME', 'AUTO')
             assert k.handle_left[0] < k.co[0] < k.handle_right[0]     # handles were computed
-            assert abs(k.back - 1.70158) < 1e-6 and abs(k.period - 4.1) < 1e-6
+            assert abs(k.back - 1.70158) < 1e-6 and abs(k.period - 4.1) < 1e-6 and abs(k.amplitude - 0.8) < 1e-6
     groups = {fc.group.name: fc.group for fc in out}
     assert [fc.data_path for fc in groups["Bone"].channels] == [chans[0][0]] * 4
     assert [fc.data_path for fc in groups["Bone.001"].channels] == [chans[4][0]] * 3

@@ -255,7 +255,9 @@ TEST(Sequence, PosesMoveStillBonesAndScaleMovedOnesFrameByFrame) {
       const Mat4& got = seq.basis[f * n + b];
       const Mat4& pose = poses[f * n + b];
       EXPECT_TRUE(same_bits(got, r.basis[b])) << "frame " << f << " bone " << b;
-      if (!moved[b]) EXPECT_TRUE(same_bits(got, pose)) << "frame " << f << " bone " << b;
+      if (!moved[b]) {
+        EXPECT_TRUE(same_bits(got, pose)) << "frame " << f << " bone " << b;
+      }
       EXPECT_EQ(Vec3(got.block<3, 1>(0, 3)), Vec3(pose.block<3, 1>(0, 3))) << "frame " << f << " bone " << b;
       EXPECT_NEAR((pinvik::split_basis(got).scale - pinvik::split_basis(pose).scale).norm(), 0.0, 1e-12)
           << "frame " << f << " bone " << b;

@@ -16,18 +16,18 @@ rig_model = importlib.import_module("pinvik_nobpy.rig_model")
 
 
 def tree_rig(rng):
-    """root -> spine -> (arm -> hand, head), root -> leg: 6 bones, parents first."""
-    parents = np.array([-1, 0, 1, 2, 1, 0])
-    rest = np.tile(np.eye(4), (6, 1, 1))
-    for i in range(6):
+    """root -> spine -> (arm -> hand, head), root -> leg -> foot: 7 bones, parents first."""
+    parents = np.array([-1, 0, 1, 2, 1, 0, 5])
+    rest = np.tile(np.eye(4), (7, 1, 1))
+    for i in range(7):
         rest[i, :3, :3] = random_rotation(rng)
         rest[i, :3, 3] = rng.normal(size=3)
-    basis = np.tile(np.eye(4), (6, 1, 1))
+    basis = np.tile(np.eye(4), (7, 1, 1))
     for b in basis:
         b[:3, :3] = random_rotation(rng) * rng.uniform(0.8, 1.2)
         b[:3, 3] = rng.normal(size=3) * 0.1
-    return rig_model.Rig(names=["root", "spine", "arm", "hand", "head", "leg"], parents=parents, rest=rest,
-                         lengths=np.ones(6), basis=basis, ik={"ik_stretch": np.arange(6.0)})
+    return rig_model.Rig(names=["root", "spine", "arm", "hand", "head", "leg", "foot"], parents=parents, rest=rest,
+                         lengths=np.ones(7), basis=basis, ik={"ik_stretch": np.arange(7.0)})
 
 
 def test_subset_keeps_the_ancestors_in_order_and_their_poses(rng):
@@ -43,6 +43,10 @@ def test_subset_keeps_the_ancestors_in_order_and_their_poses(rng):
     head = rig.subset([4])
     assert head.names == ["root", "spine", "head"] and head.parents.tolist() == [-1, 0, 1]
     np.testing.assert_array_equal(numpy_fk(head.parents, head.rest, head.basis), full_pose[[0, 1, 4]])
+    foot = rig.subset([6])  # the dropped bones lie between: parents and settings must be re-indexed
+    assert foot.parents.tolist() == [-1, 0, 1] and foot.source == [0, 5, 6]
+    np.testing.assert_array_equal(foot.ik["ik_stretch"], [0, 5, 6])
+    np.testing.assert_array_equal(numpy_fk(foot.parents, foot.rest, foot.basis), full_pose[[0, 5, 6]])
 
 
 def test_basis_from_pose_gives_back_the_pose_under_fk(rng):

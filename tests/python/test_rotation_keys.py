@@ -27,9 +27,10 @@ def quat_matrix(q):
 
 
 @pytest.mark.parametrize("mode", ['QUATERNION', 'AXIS_ANGLE', *rk.EULER_ORDERS])
-def test_channel_values_give_back_the_rotation(mode, rng):
+@pytest.mark.parametrize("scale", [(0.5, 2.0, 1.5), (-0.5, -2.0, -1.5)])  # the second one mirrored
+def test_channel_values_give_back_the_rotation(mode, scale, rng):
     R = np.array([random_rotation(rng) for _ in range(40)])
-    values = rk.channel_values(bases(R, scale=(0.5, 2.0, 1.5)), mode)
+    values = rk.channel_values(bases(R, scale=scale), mode)
     if mode == 'QUATERNION':
         back = np.array([quat_matrix(q) for q in values])
     elif mode == 'AXIS_ANGLE':

@@ -30,7 +30,6 @@ class Problem {
   int row_count() const { return rows_; }
   const std::vector<Dof>& dofs() const { return dofs_; }
   const std::vector<Target>& targets() const { return targets_; }
-  std::vector<Target>& targets() { return targets_; }
   double length_scale() const { return scale_; }
   const Skeleton& skeleton() const { return skel_; }
   const Vec3& angles(int bone) const { return angles_[bone]; }  // swing-twist angles at the last evaluate

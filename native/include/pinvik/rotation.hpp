@@ -9,6 +9,7 @@
 
 namespace pinvik {
 
+Mat3 hat(const Vec3& w);              // [w]x, the cross-product matrix
 Mat3 so3_exp(const Vec3& w);
 Vec3 so3_log(const Mat3& R);          // angle in [0, pi]
 Mat3 so3_left_jacobian(const Vec3& w);  // d exp(w) = [J_l(w) dw]x exp(w)
