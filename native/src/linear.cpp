@@ -4,14 +4,21 @@
 #include <Eigen/QR>
 
 namespace pinvik {
+namespace {
+
+// J J^T is safe to invert: factored, and no pivot below 1e-12 of the largest.
+bool well_conditioned(const Eigen::LDLT<MatX>& ldlt) {
+  const VecX D = ldlt.vectorD().cwiseAbs();
+  const double top = D.size() ? D.maxCoeff() : 0.0;
+  return ldlt.info() == Eigen::Success && top > 0 && D.minCoeff() > 1e-12 * top;
+}
+
+}  // namespace
 
 void pinv_solve(const MatX& J, const VecX& e, VecX& x) {
   if (J.rows() <= J.cols()) {
-    const MatX JJt = J * J.transpose();
-    Eigen::LDLT<MatX> ldlt(JJt);
-    const VecX D = ldlt.vectorD().cwiseAbs();
-    const double top = D.size() ? D.maxCoeff() : 0.0;
-    if (ldlt.info() == Eigen::Success && top > 0 && D.minCoeff() > 1e-12 * top) {
+    const Eigen::LDLT<MatX> ldlt(J * J.transpose());
+    if (well_conditioned(ldlt)) {
       x.noalias() = J.transpose() * ldlt.solve(e);
       if (x.allFinite()) return;
     }
@@ -35,13 +42,15 @@ void dls_solve(const MatX& J, const VecX& e, double lambda2, VecX& x) {
 }
 
 MatX pinv_matrix(const MatX& J) {
-  const MatX I = MatX::Identity(J.rows(), J.rows());
-  MatX G(J.cols(), J.rows());
-  VecX x;
-  for (Eigen::Index c = 0; c < J.rows(); ++c) {
-    pinv_solve(J, I.col(c), x);
-    G.col(c) = x;
+  if (J.rows() <= J.cols()) {  // one factorisation for every column, as pinv_solve does for one
+    const Eigen::LDLT<MatX> ldlt(J * J.transpose());
+    if (well_conditioned(ldlt)) {
+      MatX G = J.transpose() * ldlt.solve(MatX::Identity(J.rows(), J.rows()));
+      if (G.allFinite()) return G;
+    }
   }
+  MatX G = Eigen::CompleteOrthogonalDecomposition<MatX>(J).pseudoInverse();
+  if (!G.allFinite()) G.setZero(J.cols(), J.rows());
   return G;
 }
 

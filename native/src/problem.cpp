@@ -47,11 +47,7 @@ void validate_target(const Target& t, int index, int n) {
           name + ".rotation_weight must be finite and >= 0");
   require(t.chain >= 0, name + ".chain must be >= 0");
   require(t.pole.allFinite() && std::isfinite(t.pole_angle), name + ".pole contains a non-finite number");
-  if (t.use_rotation) {
-    require(t.rotation.allFinite(), name + ".rotation contains a non-finite number");
-    const double err = (t.rotation.transpose() * t.rotation - Mat3::Identity()).cwiseAbs().maxCoeff();
-    require(err < 1e-3 && t.rotation.determinant() > 0, name + ".rotation is not a rotation matrix");
-  }
+  if (t.use_rotation) detail::require_rotation(t.rotation, name + ".rotation");
 }
 
 }  // namespace

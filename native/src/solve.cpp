@@ -139,10 +139,7 @@ SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, cons
     const std::string at = "[" + std::to_string(i / k) + ", " + std::to_string(i % k) + "]";
     detail::require(positions[i].allFinite(), "positions" + at + " contains a non-finite number");
     if (rotations.empty() || !targets[i % k].use_rotation) continue;
-    const Mat3& R = rotations[i];
-    detail::require(R.allFinite(), "rotations" + at + " contains a non-finite number");
-    detail::require((R.transpose() * R - Mat3::Identity()).cwiseAbs().maxCoeff() < 1e-3 && R.determinant() > 0,
-                    "rotations" + at + " is not a rotation matrix");
+    detail::require_rotation(rotations[i], "rotations" + at);
   }
 
   detail::require(poses.empty() || poses.size() == static_cast<size_t>(frames) * n,

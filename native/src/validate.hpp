@@ -18,6 +18,13 @@ void require_finite(const M& m, const std::string& name) {
   require(m.allFinite(), name + " contains a non-finite number");
 }
 
+// A goal rotation: finite, orthonormal to 1e-3 (it is orthonormalised after), not a reflection.
+inline void require_rotation(const Mat3& R, const std::string& name) {
+  require_finite(R, name);
+  const double err = (R.transpose() * R - Mat3::Identity()).cwiseAbs().maxCoeff();
+  require(err < 1e-3 && R.determinant() > 0, name + " is not a rotation matrix");
+}
+
 inline void require_affine(const Mat4& m, const std::string& name) {
   require_finite(m, name);
   const Eigen::RowVector4d bottom = m.row(3);
