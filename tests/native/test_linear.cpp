@@ -7,6 +7,7 @@
 using namespace rigs;
 using pinvik::dls_solve;
 using pinvik::null_space_project;
+using pinvik::pinv_matrix;
 using pinvik::pinv_solve;
 
 namespace {
@@ -132,6 +133,29 @@ TEST(Linear, PinvSolveSingularIsMinNormLeastSquares) {
   pinv_solve(MatX::Zero(3, 4), VecX::Ones(3), x);
   EXPECT_TRUE(x.isZero(0.0));
   ASSERT_EQ(x.size(), 4);
+}
+
+// pinv_matrix is pinv_solve for every column at once: full row rank, rank deficient, tall, all zero.
+TEST(Linear, PinvMatrixEqualsPinvSolvePerColumn) {
+  Rng g(406);
+  for (int trial = 0; trial < 40; ++trial) {
+    const int kind = trial % 4;
+    const MatX J = kind == 0   ? random_matx(g, 3, 7)
+                   : kind == 1 ? with_singular_values(g, 4, 6, {2.0, 1.0, 0.5, 0.0})
+                   : kind == 2 ? with_singular_values(g, 7, 4, {2.0, 1.0, 0.5, 0.3})
+                               : MatX::Zero(3, 5);
+    const MatX G = pinv_matrix(J);
+    ASSERT_EQ(G.rows(), J.cols());
+    ASSERT_EQ(G.cols(), J.rows());
+    for (Eigen::Index c = 0; c < J.rows(); ++c) {
+      VecX x;
+      pinv_solve(J, MatX::Identity(J.rows(), J.rows()).col(c), x);
+      EXPECT_LE((G.col(c) - x).norm(), 1e-9 * (1 + x.norm())) << "kind " << kind << " column " << c;
+    }
+    if (kind == 0) {
+      EXPECT_LE((J * G - MatX::Identity(3, 3)).norm(), 1e-9);
+    }
+  }
 }
 
 TEST(Linear, DlsSolveMatchesExplicitFormula) {
