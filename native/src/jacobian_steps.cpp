@@ -188,7 +188,7 @@ int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max
     for (int pass = 0; pass <= d; ++pass) {
       Jw = J * w.asDiagonal();
       // (Jw^T Jw + mu I)^-1 Jw^T e, solved in the smaller of the row and DOF spaces.
-      if (mu < 0) mu = std::max(opt.damping * opt.damping, 1e-12) * std::max(1.0, Jw.colwise().squaredNorm().maxCoeff());
+      if (mu < 0) mu = std::max(opt.damping * opt.damping, 1e-12) * std::max(1.0, d ? Jw.colwise().squaredNorm().maxCoeff() : 0.0);
       if (coupled) {
         Cw = C * w.asDiagonal();
         dx = coupled_step(Cw, e, dls_matrix(Jw, mu));

@@ -13,9 +13,17 @@ bool well_conditioned(const Eigen::LDLT<MatX>& ldlt) {
   return ldlt.info() == Eigen::Success && top > 0 && D.minCoeff() > 1e-12 * top;
 }
 
+// A system with no unknowns or no equations: the least-squares solution is zero (Eigen's
+// decompositions must not see empty matrices).
+bool empty(const MatX& J) { return J.rows() == 0 || J.cols() == 0; }
+
 }  // namespace
 
 void pinv_solve(const MatX& J, const VecX& e, VecX& x) {
+  if (empty(J)) {
+    x.setZero(J.cols());
+    return;
+  }
   if (J.rows() <= J.cols()) {
     const Eigen::LDLT<MatX> ldlt(J * J.transpose());
     if (well_conditioned(ldlt)) {
@@ -29,6 +37,10 @@ void pinv_solve(const MatX& J, const VecX& e, VecX& x) {
 }
 
 void dls_solve(const MatX& J, const VecX& e, double lambda2, VecX& x) {
+  if (empty(J)) {
+    x.setZero(J.cols());
+    return;
+  }
   if (J.rows() <= J.cols()) {
     MatX A = J * J.transpose();
     A.diagonal().array() += lambda2;
@@ -42,6 +54,7 @@ void dls_solve(const MatX& J, const VecX& e, double lambda2, VecX& x) {
 }
 
 MatX pinv_matrix(const MatX& J) {
+  if (empty(J)) return MatX::Zero(J.cols(), J.rows());
   if (J.rows() <= J.cols()) {  // one factorisation for every column, as pinv_solve does for one
     const Eigen::LDLT<MatX> ldlt(J * J.transpose());
     if (well_conditioned(ldlt)) {
@@ -55,6 +68,7 @@ MatX pinv_matrix(const MatX& J) {
 }
 
 MatX dls_matrix(const MatX& J, double lambda2) {
+  if (empty(J)) return MatX::Zero(J.cols(), J.rows());
   MatX G;
   if (J.rows() <= J.cols()) {
     MatX A = J * J.transpose();

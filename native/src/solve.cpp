@@ -53,7 +53,9 @@ VecX random_start(const Problem& P, const VecX& theta, Random& rng) {
 void solve_problem(Problem& P, const Options& opt, Result& r) {
   VecX theta = P.initial_theta();
   int iterations = 0;
-  if (opt.method == Method::Analytic) {
+  if (P.dof_count() == 0) {
+    // Every chain bone locked (or no chain at all): nothing can move, so the start is the answer.
+  } else if (opt.method == Method::Analytic) {
     Options polish = opt;
     polish.method = Method::Dls;
     detail::run_two_bone(P, theta);
@@ -64,7 +66,7 @@ void solve_problem(Problem& P, const Options& opt, Result& r) {
     iterations = run_method(P, theta, opt, opt.max_iterations);
   }
   P.evaluate(theta);
-  if (!P.within_tolerance() && opt.restarts > 0) {
+  if (!P.within_tolerance() && opt.restarts > 0 && P.dof_count() > 0) {
     Options again = opt;
     if (again.method == Method::Analytic) again.method = Method::Dls;
     VecX best = theta;

@@ -76,6 +76,20 @@ def test_unreachable_is_finite_and_not_converged():
         assert r.residuals[0] == pytest.approx(np.linalg.norm([100.0, 0, 0] - root) - lengths.sum(), rel=1e-3)
 
 
+@pytest.mark.parametrize("settings", ["head_of_root", "all_locked", "all_locked_rest"])
+@pytest.mark.parametrize("method", METHODS)
+def test_nothing_to_move_returns_the_start(method, settings):
+    """The fuzz sweep's segfault: targets that leave no degree of freedom (Use Tail off on a root
+    bone; every chain bone IK-locked, with or without the rest term)."""
+    s = pk.Skeleton([-1], np.eye(4)[None], [1.0])
+    if settings != "head_of_root":
+        s.set_ik(0, lock=(True, True, True))
+    t = pk.Target(0, [1, 2, 3], use_tail=settings != "head_of_root")
+    r = pk.solve(s, np.eye(4)[None], [t], pk.Options(method=method, restarts=2,
+                                                       rest_weight=0.5 if settings.endswith("rest") else 0.0))
+    assert not r.converged and r.iterations == 0
+    assert np.array_equal(r.basis, np.eye(4)[None]) and np.isfinite(r.residuals).all()
+
 def test_limits_hold(rng):
     parents, rest, lengths = chain_rig(4, seed=6)
     skel = pk.Skeleton(parents, rest, lengths)
