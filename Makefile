@@ -10,26 +10,25 @@ CONFIG  = $(CMAKE) -S . -G Ninja -DCMAKE_MAKE_PROGRAM=$(NINJA) -Wno-dev --log-le
 
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-# Installed-module stamp: reinstall when a module source (or a file list) changes.
-MODULE_STAMP := $(VENV)/.pinvik_core.stamp
-MODULE_DEPS  := CMakeLists.txt pyproject.toml $(VENV)/.requirements.stamp \
+# Every source of the module: a change rebuilds its wheels (tools/build_module.sh keeps its own hash too).
+MODULE_STAMP := $(VENV)/.pinvik_core.built
+MODULE_DEPS  := CMakeLists.txt pyproject.toml $(wildcard .venv*/.requirements.stamp) \
                 $(wildcard native/src native/python native/include/pinvik \
                            native/src/* native/python/* native/include/pinvik/*)
 
-.PHONY: setup build test test-native test-sanitize test-python test-blender test-gui test-cli bench demo demo-native package clean distclean
-.NOTPARALLEL:
+# The Blenders as Python modules: VERSION -> environment (tools/bpy.sh runs them).
+BPY_VERSIONS := 4.5 5.0 5.3
 
 setup:
 	@tools/setup.sh
 
-# Build the extension with scikit-build-core (incremental in build/py) and
-# install it into .venv, so `.venv/bin/python -c "import pinvik_core"` works.
+# One pinvik_core wheel per Python (cp311, cp313) in build/wheels, installed into .venv, .venv-5.0 and
+# .venv-5.3, so `.venv/bin/python -c "import pinvik_core"` works; incremental in build/py-cp3XX.
 build: setup
 	@$(MAKE) --no-print-directory -s $(MODULE_STAMP)
 
 $(MODULE_STAMP): $(MODULE_DEPS)
-	@echo "build: pinvik_core (build/py) -> $(VENV)"
-	@$(PY) -m pip install -q --no-build-isolation --no-deps --config-settings=build-dir=build/py .
+	@tools/build_module.sh
 	@touch $@
 
 test: test-native test-sanitize test-blender test-gui test-cli test-python
@@ -62,11 +61,18 @@ test-cli: build
 	@tools/blender_path.sh >/dev/null
 	$(PY) -m pytest tests/cli
 
-# The add-on's Blender-side tests, the same files under bpy 4.5 (slotted actions) and under
-# Debian's Blender 3.4 (legacy actions, pytest from python3-pytest).
+# The add-on's Blender-side tests, the same files under bpy 4.5, 5.0 and 5.3 (tools/bpy.sh; slotted
+# actions, bone selection on pose bones from 5.0, Python 3.13 in 5.3) and under Debian's Blender 3.4
+# (legacy actions, pytest from python3-pytest); each prints its own summary line. Without a Python 3.13
+# (tools/setup.sh said so) 5.3 is skipped with that reason, except in CI, which must run it.
 test-blender: build
 	@tools/blender_path.sh >/dev/null
-	$(PY) -m pytest tests/blender
+	@set -e; for v in $(BPY_VERSIONS); do \
+	    if tools/bpy.sh $$v -c "" 2>/dev/null; then echo "== tests/blender under bpy $$v"; \
+	        tools/bpy.sh $$v -m pytest -p no:cacheprovider tests/blender; \
+	    elif [ -n "$$CI" ]; then echo "== bpy $$v: its environment is missing, and CI must run it" >&2; exit 1; \
+	    else echo "== tests/blender under bpy $$v: SKIPPED, its environment is missing (see tools/setup.sh)"; fi; done
+	@echo "== tests/blender under Blender 3.4 (blender -b)"
 	blender -b --factory-startup --python-exit-code 1 \
 	    --python tests/blender/run_in_blender34.py -- tests/blender
 
@@ -77,6 +83,10 @@ bench: build
 	@set -e; n=0; for b in build/bench/bin/*; do [ -x "$$b" ] || continue; \
 	    echo "== $$b"; "$$b"; n=$$((n+1)); done; echo "bench: ran $$n native benchmark(s)"
 	@tools/blender_path.sh >/dev/null
+	@if tools/bpy.sh 5.3 -c "" 2>/dev/null; then \
+	    echo "== bench/bake_vs_blender.py (Blender 5.3 as a module: nla.bake against pinvik.api.bake)"; \
+	    tools/bpy.sh 5.3 bench/bake_vs_blender.py; \
+	else echo "== bench/bake_vs_blender.py under Blender 5.3: SKIPPED, no .venv-5.3 (see tools/setup.sh)"; fi
 	@echo "== bench/bake_vs_blender.py (Blender 3.4: nla.bake against pinvik.api.bake)"
 	@tools/blender.sh -b --factory-startup --python-exit-code 1 --python bench/bake_vs_blender.py
 
@@ -99,7 +109,7 @@ package: build
 	@tools/package_extension.sh
 
 clean:
-	rm -rf build $(MODULE_STAMP)
+	rm -rf build .venv*/.pinvik_core.*
 
 distclean: clean
-	rm -rf $(VENV)
+	rm -rf $(VENV) .venv-5.0 .venv-5.3

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import bpy
 import numpy as np
 
-from . import goals, keyframes, native, pole, pose_write
+from . import compat, goals, keyframes, native, pole, pose_write
 from .errors import PinvikError
 from .rig_model import build_skeleton, check_inheritance
 from .rig_read import check_armature, read_rig
@@ -31,9 +31,9 @@ def enabled_targets(obj, selected_only=False):
     (all enabled ones when no bone is selected)."""
     items = [t for t in obj.pinvik.targets if t.enabled]
     if selected_only:
-        chosen = [t for t in items if t.bone in obj.data.bones and obj.data.bones[t.bone].select]
-        if any(b.select for b in obj.data.bones):
-            return chosen
+        selected = set(compat.selected_bone_names(obj))
+        if selected:
+            return [t for t in items if t.bone in selected]
     return items
 
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from . import api, goals, key_reduction, keyframes, native, pole, pose_write, rotation_keys, sampling
+from . import api, compat, goals, key_reduction, keyframes, native, pole, pose_write, rotation_keys, sampling
 from . import targets as targets_mod
 from .errors import PinvikError
 from .rig_model import basis_from_pose, build_skeleton
@@ -256,12 +256,10 @@ def _write(obj, rig, frames, basis, given, changed, new_action, reduction=None, 
     current = ad.action if ad is not None else None
     if new_action and current is not None:
         current.use_fake_user = True  # the original stays in the file, unchanged
-        slot = getattr(ad, "action_slot", None)
+        slot = compat.action_slot(ad)
         copy = current.copy()
         copy.name = f"{current.name}_baked"
-        ad.action = copy
-        if slot is not None and keyframes.SLOTTED:
-            ad.action_slot = copy.slots[slot.identifier]
+        compat.assign_action(ad, copy, slot.identifier if slot is not None else None)
     action = keyframes.ensure_action(obj, f"{obj.name}_baked" if new_action else None)
     channels, columns, per_bone = [], [], []
     for b in changed:

@@ -1,10 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Keyframe writer shared by solving and baking: bulk F-curve writes on legacy and slotted actions.
 
-Blender 3.x-4.3 keep F-curves in ``action.fcurves``; 4.4 added slotted (layered) actions, where an
-object's curves live in ``action.layers[0].strips[0].channelbag(slot)``; 5.0 removed
-``Action.fcurves`` and ``Action.groups``. On 4.4+ this module uses only the channelbag path, so it
-also runs on 5.x.
+Legacy actions keep F-curves in ``action.fcurves``, slotted ones (4.4+) in a slot's channelbag;
+``compat`` says which this Blender has (5.0 removed ``Action.fcurves``). On 4.4+ this module uses
+only the channelbag path, so it also runs on 5.x.
 
 Public API:
     ensure_action(obj, name=None) -> Action
@@ -16,11 +15,8 @@ Public API:
 import bpy
 import numpy as np
 
+from . import compat
 from .rotation_keys import EULER_ORDERS
-
-# `hasattr(bpy.types.Action, "slots")` is False even on 4.5 (RNA properties are not class
-# attributes), so ask RNA.
-SLOTTED = "slots" in bpy.types.Action.bl_rna.properties
 
 # Keys whose frame lies within this many frames of [frames.min(), frames.max()] are replaced,
 # and new frames must be further apart than this. 4.x's fcurve.update() merges keys closer than
@@ -46,9 +42,8 @@ def ensure_action(obj, name=None):
     if action is None:
         action = bpy.data.actions.new(name or obj.name + "Action")
         ad.action = action
-    if SLOTTED and ad.action_slot is None:
-        id_type = getattr(obj, "id_type", "OBJECT")
-        ad.action_slot = action.slots.new(id_type=id_type, name=obj.name)
+    if compat.SLOTTED and compat.action_slot(ad) is None:
+        compat.new_slot(ad, action, getattr(obj, "id_type", "OBJECT"), obj.name)
     return action
 
 
@@ -110,20 +105,21 @@ def channel_fcurves(action, obj, api=None):
     channelbag. The slotted path needs `action` assigned to `obj` with a slot (see ensure_action).
     """
     if api is None:
-        api = "slotted" if SLOTTED else "legacy"
+        api = "slotted" if compat.SLOTTED else "legacy"
     if api == "legacy":
-        if "fcurves" not in bpy.types.Action.bl_rna.properties:
+        if not compat.ACTION_FCURVES:
             raise ValueError(f"Action.fcurves is gone in Blender {bpy.app.version_string}")
         return LegacyChannels(action)
     if api != "slotted":
         raise ValueError(f"api must be None, 'legacy' or 'slotted', not {api!r}")
-    if not SLOTTED:
+    if not compat.SLOTTED:
         raise ValueError(f"slotted actions need Blender 4.4+, this is {bpy.app.version_string}")
     ad = obj.animation_data
-    if ad is None or ad.action != action or ad.action_slot is None:
+    slot = compat.action_slot(ad) if ad is not None and ad.action == action else None
+    if slot is None:
         raise ValueError(f"object {obj.name!r} does not use a slot of action {action.name!r}; "
                          "call ensure_action first")
-    return SlottedChannels(action, ad.action_slot)
+    return SlottedChannels(action, slot)
 
 
 def _interpolation_value(name):
@@ -242,9 +238,7 @@ def animated_paths(obj):
     action = ad.action if ad is not None else None
     if action is None:
         return []
-    if not SLOTTED:
+    if not compat.SLOTTED:
         return [fc.data_path for fc in action.fcurves]
-    if ad.action_slot is None:
-        return []
-    return [fc.data_path for layer in action.layers for strip in layer.strips
-            for bag in [strip.channelbag(ad.action_slot)] if bag is not None for fc in bag.fcurves]
+    slot = compat.action_slot(ad)
+    return [] if slot is None else [fc.data_path for bag in compat.channelbags(action, slot) for fc in bag.fcurves]

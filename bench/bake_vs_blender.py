@@ -1,6 +1,10 @@
 """Blender's own IK bake against PinvIK's bake of the same IK constraints, in one Blender process.
 
+    tools/bpy.sh 5.3 bench/bake_vs_blender.py -- [--quick]          (also 4.5, 5.0: Blender as a module)
     tools/blender.sh -b --factory-startup --python-exit-code 1 --python bench/bake_vs_blender.py -- [--quick]
+
+The scenes are built with version-independent code (keys through pinvik.keyframes, bone selection
+through pinvik.compat), so the same script runs on Blender 3.4 (legacy actions) and 4.4+ (slotted).
 
 Every row builds a fresh scene twice from the same data (Rigify human metarig(s), goal empties keyed on
 every frame, IK constraints) and bakes it once with each tool:
@@ -26,11 +30,12 @@ import resource
 import sys
 import time
 
-import addon_utils
 import bpy
+import addon_utils  # noqa: E402 (bpy as a module puts it on the path)
 import numpy as np
 
 import pinvik
+from pinvik import compat, keyframes
 
 ARGS = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
 QUICK = "--quick" in ARGS
@@ -94,21 +99,17 @@ def chain_bones(obj, effectors):
     return out
 
 
-def fcurve_keys(action, data_path, index, group, frames, values):
-    fc = action.fcurves.new(data_path, index=index, action_group=group)
-    kp = fc.keyframe_points
-    kp.add(len(frames))
-    kp.foreach_set("co", np.column_stack([frames, values]).ravel().astype(np.float32))
-    kp.foreach_set("interpolation", np.full(len(frames), 1, dtype=np.int32))  # 'LINEAR'
-    fc.update()
+def key_linear(obj, action, channels, frames, values):
+    """Linear keys on (data_path, index, group) `channels`, values (F, C), in `action` assigned to obj."""
+    keyframes.write_keys(obj, action, channels, frames, values, interpolation='LINEAR')
 
 
 def key_fk(obj, bones, frames, phase):
     """Smooth FK motion on `bones`: sinusoidal rotation vectors about each bone's rest, knees/elbows bent."""
     t = frames / FPS
-    action = bpy.data.actions.new(obj.name + "_FK")
-    obj.animation_data_create().action = action
+    action = keyframes.ensure_action(obj, obj.name + "_FK")
     rng = np.random.default_rng(1234)  # frequencies and phases per bone and axis; the same for every call
+    channels, columns = [], []
     for name in bones:
         pb = obj.pose.bones[name]
         freq = 2 * math.pi / rng.uniform(2.0, 5.0, 3)
@@ -123,12 +124,11 @@ def key_fk(obj, bones, frames, phase):
         if pb.rotation_mode == 'QUATERNION':
             angle = np.linalg.norm(w, axis=1)
             axis = w / np.maximum(angle, 1e-12)[:, None]
-            q = np.column_stack([np.cos(angle / 2), np.sin(angle / 2)[:, None] * axis])
-            for i in range(4):
-                fcurve_keys(action, f'pose.bones["{name}"].rotation_quaternion', i, name, frames, q[:, i])
+            columns.append(np.column_stack([np.cos(angle / 2), np.sin(angle / 2)[:, None] * axis]))
         else:  # Euler bones (shoulders): the same angles as Euler angles
-            for i in range(3):
-                fcurve_keys(action, f'pose.bones["{name}"].rotation_euler', i, name, frames, w[:, i])
+            columns.append(w)
+        channels += keyframes.rotation_channels(name, pb.rotation_mode)
+    key_linear(obj, action, channels, frames, np.concatenate(columns, axis=1))
 
 
 _GOAL_CACHE = {}
@@ -170,8 +170,8 @@ def add_skin(obj):
     skin.data.vertices.foreach_set("co", co.ravel())
     skin.location = obj.location
     bones = [b for b in obj.data.bones if b.use_deform]
-    heads = np.array([b.head_local for b in bones])
-    tails = np.array([b.tail_local for b in bones])
+    heads = np.array([b.head_local for b in bones], dtype=np.float64)
+    tails = np.array([b.tail_local for b in bones], dtype=np.float64)
     seg = tails - heads
     t = np.clip(np.einsum("vbi,bi->vb", co[:, None] - heads[None], seg) / np.einsum("bi,bi->b", seg, seg), 0, 1)
     nearest = np.argmin(np.linalg.norm(co[:, None] - (heads[None] + t[..., None] * seg[None]), axis=2), axis=1)
@@ -202,10 +202,9 @@ def build(effectors, n_frames, n_armatures, skin=False):
         for i, (bone, count) in enumerate(effectors):
             goal = bpy.data.objects.new(f"goal{j}_{bone}", None)
             scene.collection.objects.link(goal)
-            action = bpy.data.actions.new(goal.name + "_path")
-            goal.animation_data_create().action = action
-            for axis in range(3):
-                fcurve_keys(action, "location", axis, "Object Transforms", frames, paths[:, i, axis] + offset[axis])
+            action = keyframes.ensure_action(goal, goal.name + "_path")
+            key_linear(goal, action, [("location", axis, "Object Transforms") for axis in range(3)], frames,
+                       paths[:, i] + offset)
             con = obj.pose.bones[bone].constraints.new('IK')
             con.target = goal
             con.chain_count = count
@@ -225,7 +224,7 @@ def reach_fractions(effectors, n_frames):
         names = chain_bones(obj, [(bone, count)])
         root = obj.data.bones[names[-1]]
         length = sum(obj.data.bones[n].length for n in names)
-        fr.append(np.linalg.norm(paths[:, i] - np.array(root.head_local), axis=1) / length)
+        fr.append(np.linalg.norm(paths[:, i] - np.array(root.head_local, dtype=np.float64), axis=1) / length)
         log(f"[bench] reach {bone}: {fr[-1].min():.3f}..{fr[-1].max():.3f}")
     clear_scene()
     fr = np.concatenate(fr)
@@ -301,7 +300,7 @@ def bake_blender(effectors, n_frames, n_armatures, skin=False, measure=True):
     for obj, _ in rigs:
         chosen = set(chain_bones(obj, effectors))
         for b in obj.data.bones:
-            b.select = b.select_head = b.select_tail = b.name in chosen
+            compat.select_bone(obj, b.name, b.name in chosen)
         n_keyed += len(chosen)
     assert len(bpy.context.selected_pose_bones) == n_keyed
     with Peak() as peak:
@@ -420,6 +419,8 @@ def pinvik_detail(rows):
 
 
 def main():
+    if not hasattr(bpy.types.Object, "pinvik"):  # Blender as a module: nothing enabled the add-on
+        pinvik.register()
     addon_utils.enable("rigify", default_set=True)
     wall = time.perf_counter()
     print(f"PinvIK bake vs Blender {bpy.app.version_string} nla.bake (Standard/LEGACY solver)"
@@ -484,3 +485,8 @@ def main():
 
 if __name__ == "__main__":
     main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    if not bpy.app.binary_path:  # bpy as a module can hang in its exit handlers (blender-notes.md)
+        import os
+        os._exit(0)

@@ -4,6 +4,11 @@ import bpy
 import numpy as np
 
 
+def f64(value):
+    """A mathutils value as float64 numpy (from 5.0 mathutils buffers are float32, see addon/compat.py)."""
+    return np.array(value, dtype=np.float64)
+
+
 def metarig():
     """The Rigify human metarig (159 bones) in Pose Mode."""
     addon_utils.enable("rigify")
@@ -57,4 +62,4 @@ def random_pose(obj, rng, angle=0.6, location=0.0):
 
 
 def pose_matrices(obj):
-    return np.array([np.array(pb.matrix) for pb in obj.pose.bones])
+    return np.array([f64(pb.matrix) for pb in obj.pose.bones])

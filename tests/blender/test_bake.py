@@ -39,7 +39,7 @@ def test_bake_reaches_goals_and_equals_frame_by_frame(mode):
         bpy.context.scene.frame_set(f)
         pinvik.api.solve(twin)  # no animation: each frame starts from the previous solution
         baked = pose_at(obj, f)
-        assert np.linalg.norm(tail_world(obj, "B2") - np.array(goal.matrix_world.translation)) <= 1e-5
+        assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.matrix_world.translation)) <= 1e-5
         np.testing.assert_allclose(baked, rigs.pose_matrices(twin), atol=1e-5)
 
 
@@ -83,7 +83,7 @@ def test_new_action_keeps_the_original_and_current_action_keeps_other_keys():
     assert obj.animation_data.action != original and obj.animation_data.action.name == report.action
     assert original.use_fake_user
     obj.animation_data.action = original  # the original is unchanged
-    if pinvik.keyframes.SLOTTED:
+    if pinvik.compat.SLOTTED:
         obj.animation_data.action_slot = original.slots[0]
     after = {(fc.data_path, fc.array_index): [tuple(k.co) for k in fc.keyframe_points] for fc in _fcurves(obj)}
     assert after == before
@@ -103,7 +103,7 @@ def test_bake_from_constraints_mutes_them_after():
     assert con.mute and report.converged.all()
     for f in (1, 7, 21):
         bpy.context.scene.frame_set(f)
-        assert np.linalg.norm(tail_world(obj, "B2") - np.array(goal.matrix_world.translation)) <= 1e-5
+        assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.matrix_world.translation)) <= 1e-5
 
 
 def test_cancel_writes_nothing():
@@ -131,7 +131,7 @@ def test_bake_operator_bakes_every_selected_armature():
     for a in arms:
         assert a.animation_data.action is not None
         bpy.context.scene.frame_set(6)
-        assert np.linalg.norm(tail_world(a, "B2") - np.array(goal.matrix_world.translation)) <= 1e-5
+        assert np.linalg.norm(tail_world(a, "B2") - rigs.f64(goal.matrix_world.translation)) <= 1e-5
 
 
 def test_key_reduction_stays_within_the_error():
@@ -166,7 +166,7 @@ def test_rotation_mode_of_the_keys_can_be_chosen():
     paths = {fc.data_path for fc in _fcurves(obj)}
     assert paths == {f'pose.bones["B{i}"].rotation_euler' for i in range(3)}
     bpy.context.scene.frame_set(11)
-    assert np.linalg.norm(tail_world(obj, "B2") - np.array(goal.matrix_world.translation)) <= 1e-5
+    assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.matrix_world.translation)) <= 1e-5
     with pytest.raises(PinvikError, match="rotation_mode"):
         pinvik.api.bake(obj, 1, 21, rotation_mode='XXY')
 
@@ -211,9 +211,9 @@ def test_bake_honours_the_pole_on_every_frame():
     pinvik.api.bake(obj, 1, 21, source="constraints", after="mute")
     for f in (1, 8, 15, 21):
         bpy.context.scene.frame_set(f)
-        pole_rule_holds(obj, "B1", np.array(goal.matrix_world.translation), np.array(pole.matrix_world.translation),
+        pole_rule_holds(obj, "B1", rigs.f64(goal.matrix_world.translation), rigs.f64(pole.matrix_world.translation),
                         0.4)
-        assert np.linalg.norm(tail_world(obj, "B2") - np.array(goal.matrix_world.translation)) <= 1e-5
+        assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.matrix_world.translation)) <= 1e-5
 
 
 def test_a_pole_on_the_second_target_only_is_honoured():
@@ -230,5 +230,5 @@ def test_a_pole_on_the_second_target_only_is_honoured():
     pinvik.api.bake(obj, 1, 21)
     for f in (1, 11, 21):
         bpy.context.scene.frame_set(f)
-        pole_rule_holds(obj, "B1", np.array(goal.matrix_world.translation), np.array(pole.matrix_world.translation),
+        pole_rule_holds(obj, "B1", rigs.f64(goal.matrix_world.translation), rigs.f64(pole.matrix_world.translation),
                         0.4)

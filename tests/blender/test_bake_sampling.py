@@ -22,7 +22,7 @@ def deformed_mesh(arm):
 def reaches_goal_in_world(obj, bone, goal, frames=FRAMES):
     for f in frames:
         bpy.context.scene.frame_set(f)
-        assert np.linalg.norm(tail_world(obj, bone) - np.array(goal.matrix_world.translation)) <= 1e-5, f
+        assert np.linalg.norm(tail_world(obj, bone) - rigs.f64(goal.matrix_world.translation)) <= 1e-5, f
 
 
 def visibility_while_sampling(steps, objects):
@@ -213,7 +213,7 @@ def test_a_goal_bone_of_the_same_armature_keeps_it_evaluated():
     assert seen == [False]
     for f in FRAMES:
         bpy.context.scene.frame_set(f)
-        head = np.array(obj.matrix_world @ obj.pose.bones["B3"].head)
+        head = rigs.f64(obj.matrix_world @ obj.pose.bones["B3"].head)
         assert np.linalg.norm(tail_world(obj, "B2") - head) <= 1e-5, f
 
 

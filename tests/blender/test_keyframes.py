@@ -8,10 +8,13 @@ import bpy
 import numpy as np
 import pytest
 
+from pinvik import compat
 from pinvik import keyframes as kf
 
-slotted_only = pytest.mark.skipif(not kf.SLOTTED, reason="slotted actions need Blender 4.4+")
-legacy_only = pytest.mark.skipif(kf.SLOTTED, reason="Blender 4.4+ has slotted actions")
+slotted_only = pytest.mark.skipif(not compat.SLOTTED, reason="slotted actions need Blender 4.4+")
+legacy_only = pytest.mark.skipif(compat.SLOTTED, reason="Blender 4.4+ has slotted actions")
+both_apis_only = pytest.mark.skipif(not (compat.SLOTTED and compat.ACTION_FCURVES),
+                                    reason="only 4.4 and 4.5 have slotted actions and Action.fcurves both")
 
 KEY_FIELDS = ("co", "handle_left", "handle_right", "handle_left_type", "handle_right_type",
               "interpolation", "easing", "type", "back", "amplitude", "period",
@@ -35,7 +38,7 @@ def armature(name="Rig", bones=("Bone",)):
 def all_fcurves(obj):
     """Every F-curve of the object's action, through the API this Blender has."""
     ad = obj.animation_data
-    if kf.SLOTTED:
+    if compat.SLOTTED:
         return list(ad.action.layers[0].strips[0].channelbag(ad.action_slot).fcurves)
     return list(ad.action.fcurves)
 
@@ -116,7 +119,7 @@ def test_ensure_action_creates_then_reuses():
     assert obj.animation_data is None
     action = kf.ensure_action(obj, name="Baked")
     assert action.name == "Baked" and obj.animation_data.action == action
-    if kf.SLOTTED:
+    if compat.SLOTTED:
         slot = obj.animation_data.action_slot
         assert slot is not None and slot.target_id_type == 'OBJECT'
         assert list(action.slots) == [slot]
@@ -127,7 +130,7 @@ def test_ensure_action_creates_then_reuses():
     keyed.pose.bones["Bone"].keyframe_insert("location", frame=1)
     user_action = keyed.animation_data.action
     assert kf.ensure_action(keyed) == user_action
-    if kf.SLOTTED:
+    if compat.SLOTTED:
         assert len(user_action.slots) == 1
 
 
@@ -287,7 +290,7 @@ def test_slotted_curves_live_in_the_objects_channelbag():
         kf.channel_fcurves(action, obj, api="layered")
 
 
-@slotted_only
+@both_apis_only
 def test_forced_legacy_path_matches_slotted_path():
     def describe(obj):
         return sorted((fc.data_path, fc.array_index, fc.group.name, co_array(fc).tobytes())
@@ -309,6 +312,16 @@ def test_forced_legacy_path_matches_slotted_path():
         assert len(all_fcurves(obj)) == 7
         results.append(describe(obj))
     assert results[0] == results[1]
+
+
+@pytest.mark.skipif(compat.ACTION_FCURVES, reason="Action.fcurves exists up to 4.5")
+def test_legacy_path_is_refused_where_action_fcurves_is_gone():
+    obj = armature()
+    action = kf.ensure_action(obj)
+    assert "fcurves" not in bpy.types.Action.bl_rna.properties
+    with pytest.raises(ValueError, match="Action.fcurves is gone"):
+        kf.channel_fcurves(action, obj, api="legacy")
+    assert isinstance(kf.channel_fcurves(action, obj), kf.SlottedChannels)
 
 
 @legacy_only

@@ -14,7 +14,7 @@ from pinvik.errors import PinvikError
 
 def tail_world(obj, bone):
     bpy.context.view_layer.update()
-    return np.array(obj.matrix_world @ obj.pose.bones[bone].tail)
+    return rigs.f64(obj.matrix_world @ obj.pose.bones[bone].tail)
 
 
 def add_target(obj, bone, goal, chain=0, **kw):
@@ -37,7 +37,7 @@ def test_solve_reaches_goal_in_world_space_with_armature_transform():
     add_target(obj, "B2", goal)
     report = pinvik.api.solve(obj)
     assert report.converged
-    world_err = np.linalg.norm(tail_world(obj, "B2") - np.array(goal.location))
+    world_err = np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.location))
     assert world_err <= 2e-5 * 2  # residual is in armature units; the armature is scaled by 2
     assert report.residuals[0] <= 1e-5 and obj.pinvik.targets[0].residual == pytest.approx(report.residuals[0])
     assert set(report.bones) == {"B0", "B1", "B2"}
@@ -51,7 +51,7 @@ def test_every_rotation_mode_is_written(mode):
     goal = rigs.empty("Goal", (0.8, 0.5, 2.2))
     add_target(obj, "B2", goal)
     pinvik.api.solve(obj)
-    assert np.linalg.norm(tail_world(obj, "B2") - np.array(goal.location)) <= 1e-5
+    assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.location)) <= 1e-5
     for pb in obj.pose.bones:
         assert pb.location.length == 0 and (pb.scale - Vector((1, 1, 1))).length < 1e-6
 
@@ -77,7 +77,7 @@ def test_operator_solves_and_reports():
     before = snapshot(obj)
     assert bpy.ops.pinvik.solve() == {'FINISHED'}  # undo needs a window: tests/gui checks it
     assert snapshot(obj) != before
-    assert np.linalg.norm(tail_world(obj, "B2") - np.array(goal.location)) <= 1e-5
+    assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.location)) <= 1e-5
 
 
 def test_selected_bones_choose_targets():
@@ -86,12 +86,36 @@ def test_selected_bones_choose_targets():
     add_target(obj, "B2", a)
     add_target(obj, "B1", b, chain=1)
     for bone in obj.data.bones:
-        bone.select = bone.name == "B1"
+        pinvik.compat.select_bone(obj, bone.name, bone.name == "B1")
     chosen = pinvik.api.enabled_targets(obj, selected_only=True)
     assert [t.bone for t in chosen] == ["B1"]
     for bone in obj.data.bones:
-        bone.select = False
+        pinvik.compat.select_bone(obj, bone.name, False)
     assert len(pinvik.api.enabled_targets(obj, selected_only=True)) == 2
+
+
+def test_solve_button_moves_only_the_selected_bones_targets():
+    """Two targets on one chain: with one effector selected, Solve moves that target's chain only; with
+    none selected, both (bone selection lives on Bone up to 4.5 and on PoseBone from 5.0)."""
+    obj = rigs.chain("Rig", n=4)
+    a, b = rigs.empty("A", (0.6, 0.4, 3.2)), rigs.empty("B", (0.3, 0.2, 1.7))
+    add_target(obj, "B3", a, chain=2)
+    add_target(obj, "B1", b, chain=2)
+    bpy.context.view_layer.objects.active = obj
+    for bone in obj.data.bones:
+        pinvik.compat.select_bone(obj, bone.name, bone.name == "B3")
+    assert pinvik.compat.selected_bone_names(obj) == ["B3"]
+    before = snapshot(obj)
+    assert bpy.ops.pinvik.solve() == {'FINISHED'}
+    after = snapshot(obj)
+    assert [i for i in range(4) if after[i] != before[i]] == [2, 3]  # the B3 target's chain only
+    assert np.linalg.norm(tail_world(obj, "B3") - rigs.f64(a.location)) <= 1e-5
+    assert obj.pinvik.targets[1].residual == -1.0  # not solved
+    for bone in obj.data.bones:
+        pinvik.compat.select_bone(obj, bone.name, False)
+    assert bpy.ops.pinvik.solve() == {'FINISHED'}
+    assert np.linalg.norm(tail_world(obj, "B1") - rigs.f64(b.location)) <= 1e-5
+    assert np.linalg.norm(tail_world(obj, "B3") - rigs.f64(a.location)) <= 1e-5
 
 
 def ik_limb_scene():
@@ -110,7 +134,7 @@ def ik_limb_scene():
 
 def test_targets_from_constraints_match_or_beat_blender_standard_solver():
     obj, goals = ik_limb_scene()
-    blender_err = {b: np.linalg.norm(tail_world(obj, b) - np.array(g.location)) for b, g in goals.items()}
+    blender_err = {b: np.linalg.norm(tail_world(obj, b) - rigs.f64(g.location)) for b, g in goals.items()}
     assert bpy.ops.pinvik.targets_from_constraints() == {'FINISHED'}
     assert sorted(t.bone for t in obj.pinvik.targets) == sorted(goals)
     assert all(t.chain_count == 2 and t.goal == goals[t.bone] for t in obj.pinvik.targets)
@@ -120,7 +144,7 @@ def test_targets_from_constraints_match_or_beat_blender_standard_solver():
     report = pinvik.api.solve(obj)
     assert report.converged
     for bone, goal in goals.items():
-        ours = np.linalg.norm(tail_world(obj, bone) - np.array(goal.location))
+        ours = np.linalg.norm(tail_world(obj, bone) - rigs.f64(goal.location))
         assert ours <= max(blender_err[bone], 1e-5), (bone, ours, blender_err[bone])
 
 
@@ -207,16 +231,16 @@ def test_pole_target_bends_like_blender(pole_angle):
     con.target, con.pole_target, con.pole_angle, con.chain_count = goal, pole, pole_angle, 2
     bpy.context.view_layer.update()
     blender_elbow = tail_world(obj, "B0")
-    blender_err = np.linalg.norm(tail_world(obj, "B1") - np.array(goal.location))
+    blender_err = np.linalg.norm(tail_world(obj, "B1") - rigs.f64(goal.location))
     bpy.ops.pinvik.targets_from_constraints()
     t = obj.pinvik.targets[0]
     assert t.pole == pole and t.pole_angle == pytest.approx(pole_angle)
     con.mute = True
     pinvik.api.solve(obj)
-    assert np.linalg.norm(tail_world(obj, "B1") - np.array(goal.location)) <= max(blender_err, 1e-5)
-    flat = pole_rule_holds(obj, "B0", np.array(goal.location), np.array(pole.location), pole_angle)
+    assert np.linalg.norm(tail_world(obj, "B1") - rigs.f64(goal.location)) <= max(blender_err, 1e-5)
+    flat = pole_rule_holds(obj, "B0", rigs.f64(goal.location), rigs.f64(pole.location), pole_angle)
     # Ball joints leave the twist free, so the elbow may sit elsewhere than Blender's, but on its side.
-    head = np.array(obj.pose.bones["B0"].head)
+    head = rigs.f64(obj.pose.bones["B0"].head)
     assert flat(tail_world(obj, "B0") - head).dot(flat(blender_elbow - head)) > 0.9
 
 
@@ -224,10 +248,10 @@ def pole_rule_holds(obj, root_bone, goal, pole, pole_angle):
     """Blender's rule, exactly: the root's X cos(a) + Z sin(a), seen along root->goal, points at the pole
     (armature at the origin). Returns the projection onto the plane across that axis."""
     root = obj.pose.bones[root_bone].matrix
-    head = np.array(root.translation)
+    head = rigs.f64(root.translation)
     axis = (goal - head) / np.linalg.norm(goal - head)
     flat = lambda v: (v - axis * axis.dot(v)) / np.linalg.norm(v - axis * axis.dot(v))  # noqa: E731
-    up = np.array(root.col[0][:3]) * math.cos(pole_angle) + np.array(root.col[2][:3]) * math.sin(pole_angle)
+    up = rigs.f64(root.col[0][:3]) * math.cos(pole_angle) + rigs.f64(root.col[2][:3]) * math.sin(pole_angle)
     assert flat(up).dot(flat(pole - head)) > 1 - 1e-9
     return flat
 
@@ -244,11 +268,11 @@ def test_target_add_uses_active_bone_and_selected_goal():
     t = obj.pinvik.targets[0]
     assert (t.bone, t.goal, t.goal_bone, t.chain_count) == ("B2", goal, "", 2)
     goal.select_set(False)
-    obj.data.bones["B0"].select = True  # no other object: another selected bone is the goal
+    pinvik.compat.select_bone(obj, "B0")  # no other object: another selected bone is the goal
     assert bpy.ops.pinvik.target_add() == {'FINISHED'}
     t = obj.pinvik.targets[1]
     assert (t.bone, t.goal, t.goal_bone) == ("B2", obj, "B0")
-    obj.data.bones["B0"].select = False
+    pinvik.compat.select_bone(obj, "B0", False)
     with pytest.raises(RuntimeError, match="Select a goal too"):
         bpy.ops.pinvik.target_add()
     assert len(obj.pinvik.targets) == 2

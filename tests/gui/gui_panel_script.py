@@ -141,8 +141,9 @@ def build_scene(win, area, region):
             eb.parent, eb.use_connect = parent, parent is not None
             parent = eb
         bpy.ops.object.mode_set(mode='POSE')
+    from pinvik import compat
     for b in data.bones:
-        b.select = b.select_head = b.select_tail = b.name == "Lower"
+        compat.select_bone(obj, b.name, b.name == "Lower")
     data.bones.active = data.bones["Lower"]
     t = obj.pinvik.targets.add()
     t.bone, t.goal, t.chain_count = "Lower", goal, 2
