@@ -186,16 +186,25 @@ void Problem::project(VecX& theta) const {
     // another value (and the next frame of a sequence starts from that).
     const bool one_locked = (jx < 0) != (jz < 0);
     if (!one_locked && !limited(jx) && !limited(jz)) continue;
-    double x = jx >= 0 ? theta[jx] : angles_[b].x();
-    double z = jz >= 0 ? theta[jz] : angles_[b].z();
-    const double norm = std::hypot(x, z);
-    if (norm <= kSwingCap) continue;
-    const double cap2 = kSwingCap * kSwingCap;
-    if (jx < 0) z = std::copysign(std::sqrt(std::max(0.0, cap2 - x * x)), z);       // x locked
-    else if (jz < 0) x = std::copysign(std::sqrt(std::max(0.0, cap2 - z * z)), x);  // z locked
-    else x *= kSwingCap / norm, z *= kSwingCap / norm;
-    if (jx >= 0) theta[jx] = std::clamp(x, dofs_[jx].lower, dofs_[jx].upper);
-    if (jz >= 0) theta[jz] = std::clamp(z, dofs_[jz].lower, dofs_[jz].upper);
+    // The swing's box: a DOF's bounds, or a locked axis's fixed value.
+    const double x0 = jx >= 0 ? theta[jx] : angles_[b].x(), z0 = jz >= 0 ? theta[jz] : angles_[b].z();
+    const double xlo = jx >= 0 ? dofs_[jx].lower : x0, xhi = jx >= 0 ? dofs_[jx].upper : x0;
+    const double zlo = jz >= 0 ? dofs_[jz].lower : z0, zhi = jz >= 0 ? dofs_[jz].upper : z0;
+    const Eigen::Vector2d p(x0, z0);  // already inside the box (clamped above)
+    if (p.norm() <= kSwingCap) continue;
+    // Shrinking both angles and clamping again would push the swing past pi once more. Instead move
+    // along the segment from p to the box's shortest swing c (the box is convex, so the segment stays
+    // in it) to where the swing is pi: |p + t (c - p)| = cap, the smaller root, t in (0, 1].
+    const Eigen::Vector2d c(std::clamp(0.0, xlo, xhi), std::clamp(0.0, zlo, zhi));
+    Eigen::Vector2d q = c;  // when no swing in the box is below pi (limits far from zero): the shortest
+    const Eigen::Vector2d dir = c - p;
+    const double a = dir.squaredNorm(), half_b = p.dot(dir), cc = p.squaredNorm() - kSwingCap * kSwingCap;
+    if (c.norm() <= kSwingCap && a > 0) {
+      const double t = std::min(1.0, (-half_b - std::sqrt(std::max(0.0, half_b * half_b - a * cc))) / a);
+      q = p + std::max(0.0, t) * dir;
+    }
+    if (jx >= 0) theta[jx] = std::clamp(q.x(), xlo, xhi);
+    if (jz >= 0) theta[jz] = std::clamp(q.y(), zlo, zhi);
   }
 }
 

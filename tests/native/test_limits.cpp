@@ -199,3 +199,39 @@ TEST(Limits, LockedSwingAxisKeepsItsValue) {
   const pinvik::SequenceResult seq = pinvik::solve_sequence(s, b, {t}, goals, {}, options_for(Method::Dls));
   for (int f = 0; f < seq.frames; ++f) EXPECT_NEAR(basis_angles(seq.basis[f * 2 + 1]).x(), 0.4, 1e-9) << "frame " << f;
 }
+
+// The fuzz sweep's case: a swing limit away from zero (x in [1.8, 2.3], z free) and goals all over the
+// unit sphere, so many solves end with a swing near pi. Capping the swing at pi and then clamping x
+// pushed it past pi again, and the rotation read back with x outside its limit (81 dls, 293 pinv, 265
+// lm of 2000 goals). A locked x beside a limited z reads back unchanged too.
+TEST(Limits, HoldNearAHalfTurnSwing) {
+  Skeleton limited({-1}, Mat4List{Mat4::Identity()}, {1.0});
+  JointSettings j;
+  j.use_limit[0] = true;
+  j.min[0] = 1.8;
+  j.max[0] = 2.3;
+  limited.set_ik(0, j);
+  Skeleton locked({-1}, Mat4List{Mat4::Identity()}, {1.0});
+  JointSettings k;
+  k.lock[0] = true;
+  k.use_limit[2] = true;
+  k.min[2] = -3.0;
+  k.max[2] = 3.0;
+  locked.set_ik(0, k);
+  const Mat4List locked_basis{affine(joint_rotation(Vec3(1.2, 0.0, 0.0)), Vec3::Zero())};
+  for (Method m : {Method::Pinv, Method::Dls, Method::Lm}) {
+    Rng g(805);
+    int outside = 0, moved = 0;
+    for (int i = 0; i < 2000; ++i) {
+      Target t;
+      t.bone = 0;
+      t.position = random_unit(g);
+      const Vec3 a = basis_angles(pinvik::solve(limited, identity_basis(1), {t}, options_for(m)).basis[0]);
+      outside += a.x() < 1.8 - 1e-9 || a.x() > 2.3 + 1e-9;
+      const Vec3 b = basis_angles(pinvik::solve(locked, locked_basis, {t}, options_for(m)).basis[0]);
+      moved += std::abs(b.x() - 1.2) > 1e-9 || std::abs(b.z()) > 3.0 + 1e-9;
+    }
+    EXPECT_EQ(outside, 0) << pinvik::method_name(m) << ": x outside [1.8, 2.3]";
+    EXPECT_EQ(moved, 0) << pinvik::method_name(m) << ": locked x or limited z changed";
+  }
+}
