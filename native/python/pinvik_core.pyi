@@ -1,7 +1,9 @@
 """PinvIK native IK solver: Blender-convention skeletons, Jacobian and closed-form IK.
 
 All arrays are float64 numpy arrays; matrices are row-major (n, 4, 4) as numpy prints them.
-Bad input raises ValueError naming the argument.
+Bad input raises ValueError naming the argument: non-finite numbers, coordinates, lengths or scales
+beyond 1e12 in magnitude, and a start pose beyond 1e15 (scales multiplied down a chain), since those
+would overflow. Any other input gives finite results and never crashes.
 """
 from typing import Optional, Sequence
 

@@ -41,12 +41,13 @@ void validate_target(const Target& t, int index, int n) {
   const std::string name = at("targets", index);
   require(t.bone >= 0 && t.bone < n,
           name + ".bone = " + std::to_string(t.bone) + " is out of range [0, " + std::to_string(n) + ")");
-  require(t.position.allFinite(), name + ".position contains a non-finite number");
+  detail::require_magnitude(t.position, name + ".position");
   require(std::isfinite(t.weight) && t.weight >= 0, name + ".weight must be finite and >= 0");
   require(std::isfinite(t.rotation_weight) && t.rotation_weight >= 0,
           name + ".rotation_weight must be finite and >= 0");
   require(t.chain >= 0, name + ".chain must be >= 0");
-  require(t.pole.allFinite() && std::isfinite(t.pole_angle), name + ".pole contains a non-finite number");
+  detail::require_magnitude(t.pole, name + ".pole");
+  require(std::isfinite(t.pole_angle), name + ".pole_angle must be finite");
   if (t.use_rotation) detail::require_rotation(t.rotation, name + ".rotation");
 }
 

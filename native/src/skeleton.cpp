@@ -24,8 +24,8 @@ Skeleton::Skeleton(std::vector<int> parents, Mat4List rest, std::vector<double> 
     detail::require_affine(rest_[i], at("rest", i));
     const double det = rest_[i].topLeftCorner<3, 3>().determinant();
     require(std::isfinite(det) && std::abs(det) > 1e-12, at("rest", i) + " is singular");
-    require(std::isfinite(lengths_[i]) && lengths_[i] >= 0.0,
-            at("lengths", i) + " = " + std::to_string(lengths_[i]) + ": must be finite and >= 0");
+    require(std::isfinite(lengths_[i]) && lengths_[i] >= 0.0 && lengths_[i] <= detail::kMaxMagnitude,
+            at("lengths", i) + " = " + std::to_string(lengths_[i]) + ": must be finite, >= 0 and at most 1e12");
     offset_[i] = p < 0 ? rest_[i] : Mat4(rest_[p].inverse() * rest_[i]);
   }
   ik_.assign(n, JointSettings{});

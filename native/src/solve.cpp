@@ -50,6 +50,15 @@ VecX random_start(const Problem& P, const VecX& theta, Random& rng) {
   return out;
 }
 
+// The start's pose must stay in range: scales within bounds still multiply down a chain.
+void require_pose_in_range(Problem& P, const std::string& name) {
+  P.evaluate(P.initial_theta());
+  double top = 0.0;
+  for (const Mat4& m : P.pose()) top = std::max(top, m.cwiseAbs().maxCoeff());
+  detail::require(top <= detail::kMaxPose, name + " gives a pose beyond 1e15 in magnitude (the bones' scales "
+                                                  "multiply down the chain); PinvIK refuses it rather than overflow");
+}
+
 void solve_problem(Problem& P, const Options& opt, Result& r) {
   VecX theta = P.initial_theta();
   int iterations = 0;
@@ -121,6 +130,7 @@ const char* method_name(Method m) {
 Result solve(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt) {
   Problem P(skel, basis, targets, opt);
   if (opt.method == Method::Analytic) detail::check_two_bone(P);
+  require_pose_in_range(P, "basis");
   Result r;
   solve_problem(P, opt, r);
   return r;
@@ -129,8 +139,10 @@ Result solve(const Skeleton& skel, const Mat4List& basis, const std::vector<Targ
 SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, const std::vector<Target>& targets,
                               const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
                               const Options& opt, const Mat4List& poses) {
+  check_basis(skel, basis0, "basis0");
   Problem P(skel, basis0, targets, opt);
   if (opt.method == Method::Analytic) detail::check_two_bone(P);
+  if (poses.empty()) require_pose_in_range(P, "basis0");
   const int k = static_cast<int>(targets.size());
   const int n = skel.bone_count();
   detail::require(positions.size() % k == 0, "positions must hold frames x targets goals");
@@ -139,7 +151,7 @@ SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, cons
                   "rotations must be empty or hold frames x targets matrices");
   for (size_t i = 0; i < positions.size(); ++i) {
     const std::string at = "[" + std::to_string(i / k) + ", " + std::to_string(i % k) + "]";
-    detail::require(positions[i].allFinite(), "positions" + at + " contains a non-finite number");
+    detail::require_magnitude(positions[i], "positions" + at);
     if (rotations.empty() || !targets[i % k].use_rotation) continue;
     detail::require_rotation(rotations[i], "rotations" + at);
   }
@@ -149,7 +161,10 @@ SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, cons
   for (int f = 0; f < static_cast<int>(poses.size()) / std::max(n, 1); ++f) {
     const Mat4List frame(poses.begin() + static_cast<long>(f) * n, poses.begin() + static_cast<long>(f + 1) * n);
     check_basis(skel, frame, ("poses[" + std::to_string(f) + "]").c_str());
+    P.reset(frame);
+    require_pose_in_range(P, "poses[" + std::to_string(f) + "]");
   }
+  P.reset(basis0);
   SequenceResult s;
   s.frames = frames, s.bones = n, s.targets = k;
   s.basis.resize(static_cast<size_t>(frames) * n);

@@ -100,7 +100,7 @@ TEST(Validation, BasisAndForwardKinematics) {
   b = identity_basis(3);
   b[2](3, 3) = 2.0;
   expect_invalid([&] { pinvik::solve(s, b, {tip()}, Options{}); }, "basis[2]");
-  expect_invalid([&] { pinvik::solve_sequence(s, b, {tip()}, {Vec3::Zero()}, {}, Options{}); }, "basis[2]");
+  expect_invalid([&] { pinvik::solve_sequence(s, b, {tip()}, {Vec3::Zero()}, {}, Options{}); }, "basis0[2]");
 }
 
 TEST(Validation, Targets) {
@@ -199,4 +199,36 @@ TEST(Validation, SolveSequence) {
   R[3] = 5.0 * Mat3::Identity();
   EXPECT_NO_THROW(pinvik::solve_sequence(s, b, rot, pos, R, Options{}));
   expect_invalid([&] { pinvik::solve_sequence(s, b, {}, pos, {}, Options{}); }, "targets");
+}
+
+// Finite input that would overflow is refused, naming it (the fuzz sweep: a goal at 1e300 gave
+// residuals of inf, a basis scaled by 1e200 a NaN in the result).
+TEST(Validation, MagnitudesThatWouldOverflow) {
+  const Skeleton s = three();
+  Target far = tip();
+  far.position = Vec3(1e300, 0, 0);
+  expect_invalid([&] { pinvik::solve(s, identity_basis(3), {far}, Options{}); }, "targets[0].position holds a number beyond 1e12");
+  expect_invalid([&] { pinvik::solve_sequence(s, identity_basis(3), {tip()}, {Vec3(0, 0, 2e12)}, {}, Options{}); },
+                 "positions[0, 0] holds a number beyond 1e12");
+  Mat4List huge = identity_basis(3);
+  huge[0].topLeftCorner<3, 3>() *= 1e200;
+  expect_invalid([&] { pinvik::solve(s, huge, {tip()}, Options{}); }, "basis[0] holds a number beyond 1e12");
+  expect_invalid([&] { Skeleton({-1}, Mat4List{Mat4::Identity()}, {1e13}); }, "lengths[0]");
+  // Scales within bounds that multiply down a chain past 1e15: the pose is refused, not overflowed.
+  const Skeleton long_chain = straight_chain(std::vector<double>(6, 1.0));
+  Mat4List scaled = identity_basis(6);
+  for (Mat4& m : scaled) m.topLeftCorner<3, 3>() *= 1e4;
+  Target t;
+  t.bone = 5;
+  expect_invalid([&] { pinvik::solve(long_chain, scaled, {t}, Options{}); }, "basis gives a pose beyond 1e15");
+  expect_invalid([&] { pinvik::solve_sequence(long_chain, scaled, {t}, {Vec3::Zero()}, {}, Options{}); },
+                 "basis0 gives a pose beyond 1e15");
+  expect_invalid([&] { pinvik::solve_sequence(long_chain, identity_basis(6), {t}, {Vec3::Zero()}, {}, Options{}, scaled); },
+                 "poses[0] gives a pose beyond 1e15");
+  // Up to the bounds, results stay finite.
+  Target edge = tip();
+  edge.position = Vec3(1e12, -1e12, 1e12);
+  const pinvik::Result r = pinvik::solve(s, identity_basis(3), {edge}, Options{});
+  EXPECT_TRUE(all_finite(r));
+  for (double v : r.residuals) EXPECT_TRUE(std::isfinite(v));
 }
