@@ -162,6 +162,17 @@ void Problem::reset(const Mat4List& basis) {
     const Dof& dof = dofs_[j];
     const int k = static_cast<int>(dof.kind);
     theta0_[j] = k < 3 ? angles_[dof.bone][k] : dof.kind == DofKind::Stretch ? 1.0 : location_[dof.bone][k - 4];
+    // One swing axis locked, the other limited: together they must allow a swing below pi, or no pose
+    // reads back with the locked value kept (Blender's limits include 0, so this is the core API's case).
+    if ((dof.kind == DofKind::RotX || dof.kind == DofKind::RotZ) && std::isfinite(dof.lower)) {
+      const int other = dof.kind == DofKind::RotX ? 2 : 0;
+      if (skel_.ik(dof.bone).lock[other]) {
+        const double fixed = angles_[dof.bone][other], free = std::clamp(0.0, dof.lower, dof.upper);
+        require(std::hypot(fixed, free) < kSwingCap, "basis[" + std::to_string(dof.bone) + "]: its locked " +
+                std::string(1, "xyz"[other]) + " angle and the " + std::string(1, "xyz"[k]) + " limits of the bone "
+                "allow no swing below pi; widen the limits towards 0");
+      }
+    }
   }
   project(theta0_);
 }

@@ -1,5 +1,6 @@
 #include "pinvik/skeleton.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "validate.hpp"
@@ -47,6 +48,11 @@ void Skeleton::set_ik(int bone, const JointSettings& s) {
             b + "stiffness " + ax + " must lie in [0, 1)");
   }
   require(std::isfinite(s.stretch) && s.stretch >= 0.0 && s.stretch <= 1.0, b + "stretch must lie in [0, 1]");
+  if (s.use_limit[0] && s.use_limit[2]) {  // both swing axes limited: some swing in the box must be below pi
+    const double x = std::clamp(0.0, s.min[0], s.max[0]), z = std::clamp(0.0, s.min[2], s.max[2]);
+    require(std::hypot(x, z) < M_PI - 1e-6, b + "the x and z limits allow no swing below pi (every rotation "
+                                                "they allow reads back as other angles); widen them towards 0");
+  }
   ik_[bone] = s;
   ik_[bone].min = s.min.cwiseMax(-M_PI);
   ik_[bone].max = s.max.cwiseMin(M_PI);

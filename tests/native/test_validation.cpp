@@ -89,6 +89,31 @@ TEST(Validation, SetIk) {
   EXPECT_DOUBLE_EQ(s.ik(2).stiffness[1], 0.0);
 }
 
+// Swing limits whose box holds no swing below pi (both axes away from zero): no rotation they allow
+// reads back inside them, so they are refused (Blender's own limits always include zero).
+TEST(Validation, SwingLimitsWithNoSwingBelowPi) {
+  Skeleton s = three();
+  JointSettings j;
+  j.use_limit = {true, false, true};
+  j.min = Vec3(2.4, 0, 2.2);
+  j.max = Vec3(3.0, 0, 2.5);
+  expect_invalid([&] { s.set_ik(1, j); }, "bone 1: the x and z limits allow no swing below pi");
+  j.min = Vec3(1.8, 0, 1.0);  // hypot(1.8, 1.0) < pi: allowed
+  EXPECT_NO_THROW(s.set_ik(1, j));
+  // A locked x of 2.4 beside z limits [2.2, 2.5]: known only with the basis, refused by the solve.
+  JointSettings k;
+  k.lock[0] = true;
+  k.use_limit[2] = true;
+  k.min[2] = 2.2;
+  k.max[2] = 2.5;
+  s.set_ik(1, k);
+  Mat4List b = identity_basis(3);
+  b[1] = affine(joint_rotation(Vec3(2.4, 0, 0)), Vec3::Zero());
+  expect_invalid([&] { pinvik::solve(s, b, {tip()}, Options{}); }, "basis[1]: its locked x angle and the z limits");
+  b[1] = affine(joint_rotation(Vec3(0.5, 0, 0)), Vec3::Zero());
+  EXPECT_NO_THROW(pinvik::solve(s, b, {tip()}, Options{}));
+}
+
 TEST(Validation, BasisAndForwardKinematics) {
   const Skeleton s = three();
   Mat4List b = identity_basis(3);
