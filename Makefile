@@ -19,6 +19,9 @@ MODULE_DEPS  := CMakeLists.txt pyproject.toml $(wildcard .venv*/.requirements.st
 # The Blenders as Python modules: VERSION -> environment (tools/bpy.sh runs them).
 BPY_VERSIONS := 4.5 5.0 5.3
 
+.PHONY: setup build fuzz test test-native test-sanitize test-python test-blender test-gui test-cli bench demo demo-native package clean distclean
+.NOTPARALLEL:
+
 setup:
 	@tools/setup.sh
 
@@ -89,6 +92,11 @@ bench: build
 	else echo "== bench/bake_vs_blender.py under Blender 5.3: SKIPPED, no .venv-5.3 (see tools/setup.sh)"; fi
 	@echo "== bench/bake_vs_blender.py (Blender 3.4: nla.bake against pinvik.api.bake)"
 	@tools/blender.sh -b --factory-startup --python-exit-code 1 --python bench/bake_vs_blender.py
+
+# The fuzz harness at length (tests/python/test_fuzz.py runs 2,000 of these cases in make test):
+# 200,000 seeded random cases in subprocesses; FUZZ_SEED=N starts elsewhere.
+fuzz: build
+	$(PY) tests/fuzz/fuzz_core.py --batches 200 --cases 1000 --seed $${FUZZ_SEED:-1000}
 
 # The main job: build the bundled scene (a body whose feet walk and hands reach), bake it headless
 # through the command line, leave out/demo_baked.blend, out/report.json, out/report.png.

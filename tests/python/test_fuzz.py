@@ -1,0 +1,22 @@
+"""A short seeded run of the fuzz harness (tests/fuzz/fuzz_core.py; `make fuzz` runs a long one): every
+promise of pinvik_core on 2,000 random cases in four subprocesses, so a crash fails the test."""
+import pathlib
+import sys
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "fuzz"))
+import fuzz_core  # noqa: E402
+
+
+def test_every_promise_holds_on_seeded_random_cases():
+    passed, failed, lines = fuzz_core.run(batches=4, cases=500, seed=0)
+    assert failed == 0, "\n".join(lines[:20])
+    assert passed == 2000
+
+
+def test_a_crashing_batch_is_counted_not_lost(monkeypatch, tmp_path):
+    """The harness itself: a batch whose process dies counts all its cases as failed and names its seed."""
+    crash = tmp_path / "crash.py"
+    crash.write_text("import os\nos.abort()\n")
+    monkeypatch.setattr(fuzz_core.os.path, "abspath", lambda _: str(crash))
+    passed, failed, lines = fuzz_core.run(batches=1, cases=10, seed=7)
+    assert (passed, failed) == (0, 10) and "seed=7" in lines[-1] and "died" in lines[-1]
