@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import bpy
 import numpy as np
 
-from . import compat, goals, keyframes, native, pole, pose_write
+from . import compat, dependencies, goals, keyframes, native, pole, pose_write
 from .errors import PinvikError
 from .rig_model import build_skeleton, check_inheritance
 from .rig_read import check_armature, read_rig
@@ -59,6 +59,14 @@ def native_targets(depsgraph, obj, rig, targets):
         poles.append(goals.armature_space(depsgraph, obj, t.pole, t.pole_bone, f"{what} pole")[:3, 3]
                      if t.pole is not None else None)
     check_inheritance(rig, [b for t in out for b in rig.ancestors(t.bone)])
+    moving = {rig.names[b] for t in out for b in rig.chain_bones(t)}
+    replaced = {(t.bone, t.constraint) for t in targets if getattr(t, "constraint", "")}
+    dependencies.check_chains(obj, moving | {rig.names[t.bone] for t in out}, replaced)
+    for i, t in enumerate(targets):
+        what = f"Target {i + 1} ('{t.bone}')"
+        dependencies.check_goal(obj, t.goal, t.goal_bone, moving, what)
+        if t.pole is not None:
+            dependencies.check_goal(obj, t.pole, t.pole_bone, moving, f"{what} pole")
     return out, poles
 
 
@@ -90,9 +98,13 @@ def solve(armature_object, targets=None, options=None, insert_keyframes=None):
 
     changed = np.flatnonzero(np.any(basis != rig.basis, axis=(1, 2)))
     pose_bones = obj.pose.bones
+    key = insert_keyframes if insert_keyframes is not None else settings.insert_keyframes
+    if key:  # refusals first: nothing is written when the keys cannot be
+        keyframes.check_writable(obj, [c for b in changed for c in keyframes.rotation_channels(
+            rig.names[b], pose_bones[int(b)].rotation_mode)])
     for b in changed:
         pose_write.write_rotation(pose_bones[int(b)], basis[b])
-    if insert_keyframes if insert_keyframes is not None else settings.insert_keyframes:
+    if key:
         _key_current_frame(obj, [pose_bones[int(b)] for b in changed])
     for t, r, rr in zip(targets, result.residuals, result.rotation_residuals):
         t.residual, t.rotation_residual = float(r), float(rr)

@@ -141,6 +141,10 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
     many = isinstance(armature_objects, (list, tuple))
     objects = list(armature_objects) if many else [armature_objects]
     pk = native.require()
+    for name, value in (("frame_start", frame_start), ("frame_end", frame_end), ("step", step)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                or not np.isfinite(value):
+            raise PinvikError(f"{name} must be a finite number of frames, not {value!r}")
     if step < 1 or frame_end < frame_start:
         raise PinvikError(f"Frame range {frame_start}-{frame_end} step {step} is empty")
     if source not in ("targets", "constraints"):
@@ -196,13 +200,20 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
     for job, pose in zip(posed_jobs, poses):
         job.hold(pose)
     solved = [_solve(pk, job, frames, options) for job in jobs]  # everything checked before anything is written
+    plans = [_plan(job, frames, skel, basis, max_error, rotation_mode) for job, (skel, _, basis) in zip(jobs, solved)]
+    for job, plan in zip(jobs, plans):
+        keyframes.check_writable(job.obj, plan.channels)
+    undo, cleanup = [], []  # what puts the file back should a write still fail; what to drop after
+    try:
+        actions = [_write(job.obj, plan, frames, new_action, undo, cleanup) for job, plan in zip(jobs, plans)]
+    except Exception:
+        for restore in reversed(undo):
+            restore()
+        raise
+    for drop in cleanup:
+        drop()
     reports = []
-    for job, (skel, stats, basis) in zip(jobs, solved):
-        moving = np.array(job.moving, dtype=np.int64)
-        changed = moving[np.any(basis[:, moving] != job.rig.basis[None, moving], axis=(0, 2, 3))]
-        reduction = None if max_error is None else (skel, job.core_targets, max_error)
-        given = job.poses if job.poses is not None else job.rig.basis[None]  # the scale the user keyed
-        action, keyed = _write(job.obj, job.rig, frames, basis, given, changed, new_action, reduction, rotation_mode)
+    for job, (_, stats, _), plan, action in zip(jobs, solved, plans, actions):
         for pb, c in job.replaced:
             if after == "mute":
                 c.mute = True
@@ -211,7 +222,7 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
         reports.append(BakeReport(job.obj.name, frames, [t.bone for t in job.targets], stats["residuals"],
                                   stats["rotation_residuals"], stats["iterations"], stats["converged"],
                                   time.perf_counter() - started, action.name,
-                                  [job.rig.names[b] for b in changed], keyed))
+                                  [job.rig.names[b] for b in plan.changed], frames[plan.keep]))
     return reports if many else reports[0]
 
 
@@ -249,38 +260,98 @@ def _solve(pk, job, frames, options):
     return skel, stats, basis
 
 
-def _write(obj, rig, frames, basis, given, changed, new_action, reduction=None, rotation_mode=None):
-    """One bulk write per F-curve for every `changed` bone; returns the action and keyed frames. Scale
-    is keyed only where the solve (stretch) changed it from `given`, the bases it started from."""
-    ad = obj.animation_data
-    current = ad.action if ad is not None else None
-    if new_action and current is not None:
-        current.use_fake_user = True  # the original stays in the file, unchanged
-        slot = compat.action_slot(ad)
-        copy = current.copy()
-        copy.name = f"{current.name}_baked"
-        compat.assign_action(ad, copy, slot.identifier if slot is not None else None)
-    action = keyframes.ensure_action(obj, f"{obj.name}_baked" if new_action else None)
-    channels, columns, per_bone = [], [], []
+@dataclass
+class _Plan:
+    """The keys one armature gets, worked out before anything is written."""
+    changed: np.ndarray   # rig indices of the bones keyed
+    modes: list           # (pose bone, rotation mode to switch it to) where that changes
+    channels: list        # (data_path, index, group)
+    values: np.ndarray    # (F, channels)
+    keep: np.ndarray      # indices of the frames keyed
+    reduced: bool         # keys reduced to what linear interpolation needs
+
+
+def _plan(job, frames, skel, basis, max_error, rotation_mode):
+    """The channels and values of every bone the solve changed, each in its own rotation mode (or
+    `rotation_mode`), continuous with its current value. Scale is keyed only where the solve (stretch)
+    changed it from the bases it started from."""
+    obj, rig = job.obj, job.rig
+    moving = np.array(job.moving, dtype=np.int64)
+    changed = moving[np.any(basis[:, moving] != rig.basis[None, moving], axis=(0, 2, 3))]
+    given = job.poses if job.poses is not None else rig.basis[None]  # the scale the user keyed
+    modes, channels, columns, per_bone = [], [], [], []
     for b in changed:
         pb = obj.pose.bones[rig.names[b]]
-        if rotation_mode is not None and pb.rotation_mode != rotation_mode:
-            pb.rotation_mode = rotation_mode  # the keys below drive this mode
-        channels += keyframes.rotation_channels(pb.name, pb.rotation_mode)
-        values = rotation_keys.channel_values(basis[:, b], pb.rotation_mode, np.array(pose_write.rotation_values(pb)))
+        mode = rotation_mode or pb.rotation_mode
+        if mode != pb.rotation_mode:  # switched when written; continuity from the current pose in that mode
+            modes.append((pb, mode))
+            current = rotation_keys.channel_values(rig.basis[b][None], mode)[0]
+        else:
+            current = np.array(pose_write.rotation_values(pb), dtype=np.float64)
+        channels += keyframes.rotation_channels(pb.name, mode)
+        values = rotation_keys.channel_values(basis[:, b], mode, current)
         columns.append(values)
-        per_bone.append((pb.rotation_mode, values))
+        per_bone.append((mode, values))
         _, scale = rotation_keys.rotations(basis[:, b])
         if np.abs(scale - rotation_keys.rotations(np.broadcast_to(given[:, b], basis[:, b].shape))[1]).max() > 1e-6:
             channels += keyframes.pose_bone_channels(pb.name, "scale", 3)
             columns.append(scale)
     keep = np.arange(len(frames))
-    if reduction is not None and channels:
-        skel, targets, max_error = reduction
-        keep = key_reduction.reduce(skel, basis, targets, rig.lengths, [int(b) for b in changed], per_bone,
+    if max_error is not None and channels:
+        keep = key_reduction.reduce(skel, basis, job.core_targets, rig.lengths, [int(b) for b in changed], per_bone,
                                     max_error)
-    if channels:
-        keyframes.write_keys(obj, action, channels, frames[keep], np.concatenate(columns, axis=1)[keep],
-                             interpolation='LINEAR' if reduction is not None else None)
-    return action, frames[keep]
+    values = np.concatenate(columns, axis=1)[keep] if channels else np.empty((len(keep), 0))
+    return _Plan(changed, modes, channels, values, keep, max_error is not None)
 
+
+def _write(obj, plan, frames, new_action, undo, cleanup):
+    """Keys the plan into the object's action (a copy of it with `new_action`), one bulk write per
+    F-curve. Appends to `undo` what puts the file back as it was should any write fail, and to
+    `cleanup` what to drop once every write succeeded. Returns the action keyed."""
+    ad = obj.animation_data
+    current = ad.action if ad is not None else None
+    slot = compat.action_slot(ad) if current is not None else None
+    identifier = slot.identifier if slot is not None else None
+    if current is not None and (new_action or plan.channels):
+        copy = current.copy()
+        if new_action:  # key the copy; the original stays in the file, unchanged, with a fake user
+            copy.name = f"{current.name}_baked"
+            fake_user = current.use_fake_user
+
+            def back_to_original():
+                compat.assign_action(ad, current, identifier)
+                current.use_fake_user = fake_user
+                bpy.data.actions.remove(copy)
+            undo.append(back_to_original)
+            current.use_fake_user = True
+            compat.assign_action(ad, copy, identifier)
+        else:  # keyed in place: the copy is a backup, put back (for every user) should a write fail
+
+            def from_backup():
+                name = current.name
+                current.user_remap(copy)
+                bpy.data.actions.remove(current)
+                copy.name = name
+                compat.assign_action(ad, copy, identifier)
+            undo.append(from_backup)
+            cleanup.append(lambda: bpy.data.actions.remove(copy))
+    elif current is None:
+        had_data = ad is not None
+
+        def no_action():
+            made = obj.animation_data.action if obj.animation_data is not None else None
+            if made is not None:
+                obj.animation_data.action = None
+                if made.users == 0:
+                    bpy.data.actions.remove(made)
+            if not had_data and obj.animation_data is not None:
+                obj.animation_data_clear()
+        undo.append(no_action)
+    for pb, mode in plan.modes:
+        undo.append(lambda pb=pb, before=pb.rotation_mode: setattr(pb, "rotation_mode", before))
+        pb.rotation_mode = mode  # the keys below drive this mode
+    action = keyframes.ensure_action(obj, f"{obj.name}_baked" if new_action else None)
+    if plan.channels:
+        keyframes.write_keys(obj, action, plan.channels, frames[plan.keep], plan.values,
+                             interpolation='LINEAR' if plan.reduced else None)
+    return action

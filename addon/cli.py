@@ -10,9 +10,11 @@
 Exit codes: 0 done, 2 bad arguments (named), 1 any other error (one line on stderr).
 """
 import argparse
+import contextlib
 import json
 import os
 import sys
+import tempfile
 import time
 
 
@@ -105,17 +107,46 @@ def bake_open_file(args, output, report_path, plot_path):
     for key, value in summary.items():
         print(f"{key:>22}: {value:.6g}" if isinstance(value, float) else f"{key:>22}: {value}")
     if report_path:
-        with open(report_path, "w") as fh:
-            json.dump({"summary": summary, "frames": report.frames.tolist(), "targets": report.targets,
-                       "residuals": report.residuals.tolist(),
-                       "rotation_residuals": report.rotation_residuals.tolist(),
-                       "iterations": report.iterations.tolist(), "converged": report.converged.tolist()},
-                      fh, indent=1)
+        data = {"summary": summary, "frames": report.frames.tolist(), "targets": report.targets,
+                "residuals": report.residuals.tolist(), "rotation_residuals": report.rotation_residuals.tolist(),
+                "iterations": report.iterations.tolist(), "converged": report.converged.tolist()}
+        with replacing(report_path) as tmp:
+            with open(tmp, "w") as fh:
+                json.dump(data, fh, indent=1)
     if plot_path:
-        write_png(pinvik.report_plot.plot(report.residuals), plot_path)
+        with replacing(plot_path) as tmp:
+            write_png(pinvik.report_plot.plot(report.residuals), tmp)
     if output:
         bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(output), copy=True)
     return report
+
+
+@contextlib.contextmanager
+def replacing(path):
+    """A temporary path beside `path`, renamed over it once written: a failed write leaves what was
+    there, and nobody sees a half-written file."""
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".pinvik-", suffix=os.path.splitext(path)[1], dir=folder)
+    os.close(fd)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def check_paths(inputs, outputs):
+    """Refuses (exit 2, naming both) an output that is an input or another output: the bake would
+    overwrite what it reads, or one output another. `outputs`: (argument, path) pairs."""
+    seen = {os.path.realpath(p): f"input file '{p}'" for p in inputs}
+    for arg, path in outputs:
+        if not path:
+            continue
+        key = os.path.realpath(path)
+        if key in seen:
+            parser().error(f"argument {arg}: '{path}' is the same file as the {seen[key]}")
+        seen[key] = f"{arg} '{path}'"
 
 
 def write_png(rgba, path):
@@ -144,16 +175,20 @@ def main(argv):
         pinvik.register()
     try:
         if not args.files:
+            check_paths([bpy.data.filepath] if bpy.data.filepath else [],
+                        [("--output", args.output), ("--report", args.report), ("--plot", args.plot)])
             bake_open_file(args, args.output, args.report, args.plot)
             return 0
-        os.makedirs(args.output_dir, exist_ok=True)
         for path in args.files:
             if not os.path.isfile(path):
                 parser().error(f"argument --files: no such file '{path}'")
+        stems = [os.path.join(args.output_dir, os.path.splitext(os.path.basename(p))[0]) for p in args.files]
+        check_paths(args.files, [("--output-dir", f"{stem}{ext}") for stem in stems
+                                 for ext in (".baked.blend", ".report.json", ".report.png")])
+        os.makedirs(args.output_dir, exist_ok=True)
         started = time.perf_counter()
-        for path in args.files:
+        for path, stem in zip(args.files, stems):
             bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path))
-            stem = os.path.join(args.output_dir, os.path.splitext(os.path.basename(path))[0])
             print(f"pinvik: {path}")
             bake_open_file(args, f"{stem}.baked.blend", f"{stem}.report.json", f"{stem}.report.png")
         print(f"pinvik: baked {len(args.files)} file(s) in {time.perf_counter() - started:.2f} s")

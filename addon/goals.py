@@ -20,7 +20,11 @@ def armature_space(depsgraph, armature, obj, bone_name, what):
     if obj is None:
         raise PinvikError(f"{what} has no goal object (was it deleted?)")
     arm = np.array(armature.evaluated_get(depsgraph).matrix_world, dtype=np.float64)
-    m = np.linalg.solve(arm, world_matrix(depsgraph, obj, bone_name, what))
+    try:
+        m = np.linalg.solve(arm, world_matrix(depsgraph, obj, bone_name, what))
+    except np.linalg.LinAlgError:
+        raise PinvikError(f"Armature '{armature.name}' has a singular object transform (a scale of 0 on "
+                          "some axis?), so no goal can be put in its space") from None
     if not np.isfinite(m).all():
         raise PinvikError(f"{what}: the goal '{obj.name}' has a non-finite transform")
     return m

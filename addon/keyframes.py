@@ -16,6 +16,7 @@ import bpy
 import numpy as np
 
 from . import compat
+from .errors import PinvikError
 from .rotation_keys import EULER_ORDERS
 
 # Keys whose frame lies within this many frames of [frames.min(), frames.max()] are replaced,
@@ -120,6 +121,34 @@ def channel_fcurves(action, obj, api=None):
         raise ValueError(f"object {obj.name!r} does not use a slot of action {action.name!r}; "
                          "call ensure_action first")
     return SlottedChannels(action, slot)
+
+
+def _existing_fcurves(obj, action):
+    """The F-curves `obj` animates with `action`, read only (nothing is created)."""
+    if not compat.SLOTTED:
+        return list(action.fcurves)
+    slot = compat.action_slot(obj.animation_data)
+    return [] if slot is None else [fc for bag in compat.channelbags(action, slot) for fc in bag.fcurves]
+
+
+def check_writable(obj, channels):
+    """Refuses, naming the object and the channel, what write_keys could not write as the user sees it;
+    run before the first write. NLA tweak mode: keys would land at scene frames in the tweaked strip's
+    action, whose frames differ. An F-curve holding baked samples (Keys to Samples) takes no keys."""
+    ad = obj.animation_data
+    if ad is None:
+        return
+    if ad.use_tweak_mode:
+        raise PinvikError(f"'{obj.name}' is in NLA tweak mode (editing a strip's action); leave tweak mode "
+                          "(Tab in the NLA editor) before PinvIK writes keys")
+    if ad.action is None:
+        return
+    wanted = {(path, index) for path, index, _ in channels}
+    for fc in _existing_fcurves(obj, ad.action):
+        if (fc.data_path, fc.array_index) in wanted and len(fc.sampled_points):
+            raise PinvikError(f"'{obj.name}': the F-curve {fc.data_path}[{fc.array_index}] of action "
+                              f"'{ad.action.name}' holds baked samples, not keys; convert it with "
+                              "Channel > Samples to Keys first")
 
 
 def _interpolation_value(name):
@@ -238,7 +267,4 @@ def animated_paths(obj):
     action = ad.action if ad is not None else None
     if action is None:
         return []
-    if not compat.SLOTTED:
-        return [fc.data_path for fc in action.fcurves]
-    slot = compat.action_slot(ad)
-    return [] if slot is None else [fc.data_path for bag in compat.channelbags(action, slot) for fc in bag.fcurves]
+    return [fc.data_path for fc in _existing_fcurves(obj, action)]

@@ -65,3 +65,22 @@ def test_missing_armature_exits_one_with_one_line(scene, capsys):
     assert cli.main(["--armature", "Nobody"]) == 1
     err = capsys.readouterr().err
     assert "pinvik: error: No object named 'Nobody'" in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("flags", [("--report", "{scene}"), ("--plot", "{scene}"), ("--output", "{scene}"),
+                                   ("--report", "{out}", "--plot", "{out}")])
+def test_an_output_that_is_an_input_or_another_output_is_refused(scene, tmp_path, flags, capsys):
+    before = scene.read_bytes()
+    args = [f.format(scene=scene, out=tmp_path / "same.out") for f in flags]
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["--armature", "Body", "--frames", "1-5", *args])
+    assert exit_.value.code == 2 and "is the same file as the" in capsys.readouterr().err
+    assert scene.read_bytes() == before and not (tmp_path / "same.out").exists()
+
+
+def test_a_report_replaces_an_old_one_whole(scene, tmp_path):
+    report = tmp_path / "report.json"
+    report.write_text("old")
+    assert cli.main(["--armature", "Body", "--frames", "1-5", "--report", str(report)]) == 0
+    assert json.loads(report.read_text())["summary"]["frames"] == 5
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".pinvik-")] == []  # no temporary left

@@ -47,6 +47,13 @@ def test_bad_arguments_exit_two_and_name_the_argument(scene, args, text):
     assert text in r.stderr and "Traceback" not in r.stderr
 
 
+def test_output_over_the_input_is_refused_and_the_input_kept(scene):
+    before = scene.read_bytes()
+    r = run("--armature", "Body", "--frames", "1-5", "--report", scene, blend=scene)
+    assert r.returncode == 2 and "argument --report" in r.stderr and "is the same file as the input" in r.stderr
+    assert scene.read_bytes() == before
+
+
 def test_missing_armature_is_one_line_and_exit_one(scene):
     r = run("--armature", "Nobody", blend=scene)
     assert r.returncode == 1

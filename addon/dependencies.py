@@ -1,0 +1,131 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""What else moves the bones PinvIK solves, or makes a goal follow them: refused by name.
+
+PinvIK writes rotations into the chain bones' channels; Blender then evaluates the armature. Anything
+that acts on a chain bone after those channels (a constraint, a driver on its rotation, another IK
+whose chain crosses it) would change what Blender shows, and a goal that follows a chain bone moves
+as the chain moves (a cycle). Either way the residual PinvIK reports would not be what Blender shows,
+so such setups are refused before anything is written, with the bone and what acts on it.
+"""
+import re
+
+from .errors import PinvikError
+
+_ROTATION = ("rotation_quaternion", "rotation_euler", "rotation_axis_angle", "rotation_mode")
+_BONE_PATH = re.compile(r'^pose\.bones\["((?:[^"\\]|\\.)*)"\]\.(.+)$')
+
+
+def _unescape(name):
+    return re.sub(r'\\(.)', r'\1', name)
+
+
+_LIMIT_FLAGS = {
+    'LIMIT_ROTATION': [f"use_limit_{a}" for a in "xyz"],
+    'LIMIT_LOCATION': [f"use_{m}_{a}" for m in ("min", "max") for a in "xyz"],
+    'LIMIT_SCALE': [f"use_{m}_{a}" for m in ("min", "max") for a in "xyz"],
+}
+
+
+def _acts(con):
+    """Whether Blender applies the constraint: not muted, some influence, valid (a Copy Rotation
+    without a target is not), and for a Limit constraint at least one limit switched on."""
+    if con.mute or not con.influence > 0 or not con.is_valid:
+        return False
+    flags = _LIMIT_FLAGS.get(con.type)
+    return flags is None or any(getattr(con, f) for f in flags)
+
+
+def _ik_chain(pb, con):
+    """Names of the bones an IK or Spline IK constraint on `pb` moves."""
+    count = con.chain_count
+    if con.type == 'IK' and not con.use_tail:
+        pb = pb.parent  # without the tail the bone itself is not part of the chain
+    out = []
+    while pb is not None and (count == 0 or len(out) < count):
+        out.append(pb.name)
+        pb = pb.parent
+    return out
+
+
+def _driven(obj):
+    """(bone name, property path) of every driver on the armature object's pose bones."""
+    ad = obj.animation_data
+    out = []
+    for fc in (ad.drivers if ad is not None else ()):
+        m = _BONE_PATH.match(fc.data_path)
+        if m:
+            out.append((_unescape(m.group(1)), m.group(2)))
+    return out
+
+
+def check_chains(obj, solved, replaced):
+    """Refuses when something besides PinvIK acts on a bone in `solved` (names of the chain bones and
+    effector bones). `replaced`: (bone name, constraint name) of the IK constraints the targets stand
+    in for; they are muted while PinvIK samples and are not counted."""
+    solved = set(solved)
+    pose_bones = obj.pose.bones
+    for name in sorted(solved):
+        for con in pose_bones[name].constraints:  # IK and Spline IK: by the chains they cross, below
+            if con.type not in ('IK', 'SPLINE_IK') and (name, con.name) not in replaced and _acts(con):
+                raise PinvikError(f"Bone '{name}' of '{obj.name}' has the constraint '{con.name}' ({con.type}), "
+                                  "which would override PinvIK's pose; mute it or take the bone out of the chain")
+    for name, prop in _driven(obj):
+        if name not in solved:
+            continue
+        if prop.startswith(_ROTATION):
+            raise PinvikError(f"Bone '{name}' of '{obj.name}' has a driver on {prop}, which would override "
+                              "PinvIK's rotation; remove the driver or take the bone out of the chain")
+        con = re.match(r'constraints\["((?:[^"\\]|\\.)*)"\]\.(mute|influence|enabled)', prop)
+        if con and (name, _unescape(con.group(1))) not in replaced:
+            raise PinvikError(f"Bone '{name}' of '{obj.name}': a driver switches its constraint "
+                              f"'{_unescape(con.group(1))}' ({con.group(2)}), which would then override PinvIK's pose")
+    for pb in pose_bones:
+        for con in pb.constraints:
+            if con.type not in ('IK', 'SPLINE_IK') or (pb.name, con.name) in replaced or not _acts(con):
+                continue
+            crossed = solved.intersection(_ik_chain(pb, con))
+            if crossed:
+                raise PinvikError(f"Bone '{sorted(crossed)[0]}' of '{obj.name}' is in the chain of the active "
+                                  f"{con.type} constraint '{con.name}' on '{pb.name}', which would solve it again; "
+                                  "mute that constraint or shorten one of the chains")
+
+
+def _follows(obj, bone_name, moving, seen=None):
+    """The bone in `moving` that the bone follows (itself, an ancestor, or what a constraint of either
+    points at in the same armature), or None."""
+    seen = set() if seen is None else seen
+    pb = obj.pose.bones.get(bone_name)
+    while pb is not None and pb.name not in seen:
+        seen.add(pb.name)
+        if pb.name in moving:
+            return pb.name
+        for con in pb.constraints:
+            sub = getattr(con, "subtarget", "")
+            if _acts(con) and getattr(con, "target", None) == obj and sub:
+                hit = _follows(obj, sub, moving, seen)
+                if hit:
+                    return hit
+        pb = pb.parent
+    return None
+
+
+def check_goal(obj, goal, goal_bone, moving, what):
+    """Refuses a goal (or pole) that follows a bone in `moving` (names) of the armature `obj`: the goal
+    would move with the chain it pulls. Follows the goal's parents and constraint targets."""
+    seen = set()
+    item, bone = goal, goal_bone
+    while item is not None and item.as_pointer() not in seen:
+        seen.add(item.as_pointer())
+        hit = None
+        if item == obj and bone:
+            hit = _follows(obj, bone, moving)
+        for con in item.constraints if item != obj else ():
+            if _acts(con) and getattr(con, "target", None) == obj and getattr(con, "subtarget", ""):
+                hit = hit or _follows(obj, con.subtarget, moving)
+        if hit:
+            raise PinvikError(f"{what}: the goal '{goal.name}'{f' bone {goal_bone!r}' if goal_bone else ''} "
+                              f"follows the bone '{hit}' that PinvIK moves for it (a dependency cycle); give it "
+                              "a goal that does not move with the chain")
+        parent = item.parent
+        bone = item.parent_bone if parent == obj and item.parent_type == 'BONE' else ""
+        item = parent
