@@ -77,6 +77,7 @@ class Options:
     root_translation: bool
     restarts: int
     seed: int
+    iteration_budget: int  # most iterations of one solve (one frame) over its first run and all restarts
     @property
     def preferred(self) -> Optional[FloatArray]: ...
     def __init__(
@@ -96,6 +97,7 @@ class Options:
         root_translation: bool = False,
         restarts: int = 0,
         seed: int = 0,
+        iteration_budget: int = 10000,
     ) -> None: ...
 
 class Result:

@@ -7,10 +7,20 @@ namespace pinvik {
 namespace {
 
 // J J^T is safe to invert: factored, and no pivot below 1e-12 of the largest.
-bool well_conditioned(const Eigen::LDLT<MatX>& ldlt) {
+bool well_conditioned(const Eigen::LDLT<MatX, Eigen::Lower>& ldlt) {
   const VecX D = ldlt.vectorD().cwiseAbs();
   const double top = D.size() ? D.maxCoeff() : 0.0;
   return ldlt.info() == Eigen::Success && top > 0 && D.minCoeff() > 1e-12 * top;
+}
+
+// J J^T (or J^T J with `transpose`), only its lower triangle filled: what LDLT and LLT read, for half
+// the products of a full J * J^T (the bulk of a step on a large tree).
+MatX gram(const MatX& J, bool transpose = false) {
+  const Eigen::Index k = transpose ? J.cols() : J.rows();
+  MatX A = MatX::Zero(k, k);
+  if (transpose) A.selfadjointView<Eigen::Lower>().rankUpdate(J.transpose());
+  else A.selfadjointView<Eigen::Lower>().rankUpdate(J);
+  return A;
 }
 
 // A system with no unknowns or no equations: the least-squares solution is zero (Eigen's
@@ -25,14 +35,13 @@ void pinv_solve(const MatX& J, const VecX& e, VecX& x) {
     return;
   }
   if (J.rows() <= J.cols()) {
-    const Eigen::LDLT<MatX> ldlt(J * J.transpose());
+    const Eigen::LDLT<MatX, Eigen::Lower> ldlt(gram(J));
     if (well_conditioned(ldlt)) {
       x.noalias() = J.transpose() * ldlt.solve(e);
       if (x.allFinite()) return;
     }
   }
-  Eigen::CompleteOrthogonalDecomposition<MatX> cod(J);
-  x = cod.solve(e);
+  x = Eigen::CompleteOrthogonalDecomposition<MatX>(J).solve(e);
   if (!x.allFinite()) x.setZero(J.cols());
 }
 
@@ -42,11 +51,11 @@ void dls_solve(const MatX& J, const VecX& e, double lambda2, VecX& x) {
     return;
   }
   if (J.rows() <= J.cols()) {
-    MatX A = J * J.transpose();
+    MatX A = gram(J);
     A.diagonal().array() += lambda2;
     x.noalias() = J.transpose() * A.llt().solve(e);
   } else {
-    MatX A = J.transpose() * J;
+    MatX A = gram(J, true);
     A.diagonal().array() += lambda2;
     x = A.llt().solve(J.transpose() * e);
   }
@@ -56,7 +65,7 @@ void dls_solve(const MatX& J, const VecX& e, double lambda2, VecX& x) {
 MatX pinv_matrix(const MatX& J) {
   if (empty(J)) return MatX::Zero(J.cols(), J.rows());
   if (J.rows() <= J.cols()) {  // one factorisation for every column, as pinv_solve does for one
-    const Eigen::LDLT<MatX> ldlt(J * J.transpose());
+    const Eigen::LDLT<MatX, Eigen::Lower> ldlt(gram(J));
     if (well_conditioned(ldlt)) {
       MatX G = J.transpose() * ldlt.solve(MatX::Identity(J.rows(), J.rows()));
       if (G.allFinite()) return G;
@@ -71,11 +80,11 @@ MatX dls_matrix(const MatX& J, double lambda2) {
   if (empty(J)) return MatX::Zero(J.cols(), J.rows());
   MatX G;
   if (J.rows() <= J.cols()) {
-    MatX A = J * J.transpose();
+    MatX A = gram(J);
     A.diagonal().array() += lambda2;
     G = J.transpose() * A.llt().solve(MatX::Identity(J.rows(), J.rows()));
   } else {
-    MatX A = J.transpose() * J;
+    MatX A = gram(J, true);
     A.diagonal().array() += lambda2;
     G = A.llt().solve(J.transpose());
   }

@@ -27,7 +27,9 @@ void validate_options(const Options& o, int n) {
   require(o.max_halvings >= 0 && o.max_halvings <= 60, "options.max_halvings must lie in [0, 60]");
   require(std::isfinite(o.max_step) && o.max_step > 0, "options.max_step must be finite and > 0");
   require(std::isfinite(o.rest_weight) && o.rest_weight >= 0, "options.rest_weight must be finite and >= 0");
-  require(o.restarts >= 0 && o.restarts <= 1000000, "options.restarts must be >= 0");
+  require(o.restarts >= 0 && o.restarts <= 1000000, "options.restarts must lie in [0, 1000000]");
+  require(o.iteration_budget >= 1 && o.iteration_budget <= 100000000,
+          "options.iteration_budget must lie in [1, 100000000]");
   require(o.preferred.empty() || static_cast<int>(o.preferred.size()) == n,
           "options.preferred must be empty or hold one basis per bone");
   for (size_t i = 0; i < o.preferred.size(); ++i) detail::require_affine(o.preferred[i], at("options.preferred", i));

@@ -69,21 +69,22 @@ void solve_problem(Problem& P, const Options& opt, Result& r) {
     polish.method = Method::Dls;
     detail::run_two_bone(P, theta);
     iterations = 1;
-    if (!P.within_tolerance() && opt.max_iterations > 1)  // limits, locks or a rotation goal: refine
-      iterations += run_method(P, theta, polish, opt.max_iterations - 1);
+    const int more = std::min(opt.max_iterations, opt.iteration_budget) - 1;
+    if (!P.within_tolerance() && more > 0)  // limits, locks or a rotation goal: refine
+      iterations += run_method(P, theta, polish, more);
   } else {
-    iterations = run_method(P, theta, opt, opt.max_iterations);
+    iterations = run_method(P, theta, opt, std::min(opt.max_iterations, opt.iteration_budget));
   }
   P.evaluate(theta);
-  if (!P.within_tolerance() && opt.restarts > 0 && P.dof_count() > 0) {
+  if (!P.within_tolerance() && opt.restarts > 0 && P.dof_count() > 0 && iterations < opt.iteration_budget) {
     Options again = opt;
     if (again.method == Method::Analytic) again.method = Method::Dls;
     VecX best = theta;
     double best_error = P.weighted_error();
     Random rng{opt.seed};
-    for (int k = 0; k < opt.restarts; ++k) {
+    for (int k = 0; k < opt.restarts && iterations < opt.iteration_budget; ++k) {
       VecX start = random_start(P, best, rng);
-      iterations += run_method(P, start, again, opt.max_iterations);
+      iterations += run_method(P, start, again, std::min(opt.max_iterations, opt.iteration_budget - iterations));
       P.evaluate(start);
       const double err = P.weighted_error();
       const bool done = P.within_tolerance();

@@ -160,3 +160,21 @@ TEST_P(Unreachable, TreeAllTargetsFar) {
 
 INSTANTIATE_TEST_SUITE_P(Methods, Unreachable, ::testing::Values(Method::Pinv, Method::Dls, Method::Lm),
                          [](const ::testing::TestParamInfo<Method>& i) { return std::string(pinvik::method_name(i.param)); });
+
+// The fuzz sweep's hang: a 60-bone rig, an unreachable goal and restarts = 10000 ran for 25 s. The
+// iteration budget bounds the first run and all restarts together, and the result is still the best.
+TEST(Unreachable, RestartsStayWithinTheIterationBudget) {
+  const Skeleton s = straight_chain(std::vector<double>(60, 0.1));
+  Target t;
+  t.bone = 59;
+  t.position = Vec3(100, 0, 0);
+  pinvik::Options opt;
+  opt.restarts = 10000;
+  const pinvik::Result r = pinvik::solve(s, identity_basis(60), {t}, opt);
+  EXPECT_LE(r.iterations, opt.iteration_budget);
+  EXPECT_GT(r.iterations, opt.max_iterations);  // it did restart
+  EXPECT_FALSE(r.converged);
+  EXPECT_LT(r.residuals[0], 100.0 - 6.0 + 0.1);  // near the straight chain aimed at the goal (94)
+  opt.iteration_budget = 250;
+  EXPECT_LE(pinvik::solve(s, identity_basis(60), {t}, opt).iterations, 250);
+}

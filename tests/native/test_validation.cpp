@@ -195,6 +195,7 @@ TEST(Validation, Options) {
   EXPECT_EQ(pinvik::parse_method("lm"), Method::Lm);
   for (Method m : {Method::Pinv, Method::Dls, Method::Analytic, Method::Lm})
     EXPECT_EQ(pinvik::parse_method(pinvik::method_name(m)), m);
+  bad([](Options& o) { o.iteration_budget = 0; }, "options.iteration_budget");
 }
 
 TEST(Validation, SolveSequence) {

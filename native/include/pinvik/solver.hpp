@@ -32,6 +32,9 @@ struct Options {
   bool root_translation = false;     // a root bone in a chain may also translate
   int restarts = 0;                  // random restarts (seeded, deterministic) when a solve fails
   std::uint64_t seed = 0;
+  // Most iterations one solve (one frame of a sequence) spends over its first run and all restarts:
+  // what bounds a call's cost, however many restarts are asked for.
+  int iteration_budget = 10000;
 };
 
 struct Result {
