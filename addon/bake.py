@@ -16,6 +16,10 @@ from .rig_model import basis_from_pose, build_skeleton
 from .rig_read import check_armature, read_rig
 
 
+SOLVE_CHUNK = 256      # frames per solve_sequence call: cancel and progress checks between them
+SAMPLING_SHARE = 0.8   # of the progress fraction: sampling the frames, then solving them
+
+
 @dataclass
 class BakeReport:
     armature: str
@@ -55,7 +59,8 @@ def bake(armature_object, frame_start, frame_end, step=1, targets=None, source="
     new_action: key a copy of the current action (the original keeps a fake user and stays as it was);
     False replaces only the baked channels within the range of the current action.
     after: "keep", "mute" or "remove" the IK constraints that were baked.
-    progress(fraction) is called while sampling; should_cancel() returning True stops with nothing written.
+    progress(fraction) is called as the bake samples the frames (fractions up to SAMPLING_SHARE), then as it
+    solves them; should_cancel() returning True at any of those points stops with nothing written.
     max_error: key only the frames needed so that linear interpolation keeps every effector within this
     distance (armature units) of the full bake; None keys every frame.
     rotation_mode: key the rotations in this mode ('QUATERNION', an Euler order, 'AXIS_ANGLE') and switch
@@ -135,9 +140,10 @@ def _sources(jobs):
 
 def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, source="targets", new_action=True,
                after="keep", options=None, max_error=None, rotation_mode=None):
-    """bake() one frame at a time: yields the fraction sampled after each frame (a modal operator runs it
-    between events); returns the BakeReport, or a list of them when given a list of armatures. Several
-    armatures share one frame_set sweep. Closing it early writes nothing."""
+    """bake() a step at a time: yields the fraction done after each frame sampled and each chunk of frames
+    solved (a modal operator runs it between events); returns the BakeReport, or a list of them when
+    given a list of armatures. Several armatures share one frame_set sweep. Closing it early writes
+    nothing."""
     many = isinstance(armature_objects, (list, tuple))
     objects = list(armature_objects) if many else [armature_objects]
     pk = native.require()
@@ -185,8 +191,9 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
             _prepare(job, depsgraph)
         sources = _sources(jobs)
         posed_jobs = [job for job in jobs if job.posed]
-        world, poses = yield from sampling.sample(scene, frames, sources, [job.obj for job in jobs],
-                                                  [(job.obj, job.rig.source) for job in posed_jobs])
+        world, poses = yield from _scaled(sampling.sample(scene, frames, sources, [job.obj for job in jobs],
+                                                          [(job.obj, job.rig.source) for job in posed_jobs]),
+                                          0.0, SAMPLING_SHARE)
     finally:
         for job, mutes in zip(jobs, muted_before):
             for (_, c), m in zip(job.replaced, mutes):
@@ -199,7 +206,10 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
         job.take(world)
     for job, pose in zip(posed_jobs, poses):
         job.hold(pose)
-    solved = [_solve(pk, job, frames, options) for job in jobs]  # everything checked before anything is written
+    solved, share = [], (1.0 - SAMPLING_SHARE) / len(jobs)  # everything checked before anything is written
+    for j, job in enumerate(jobs):
+        low = SAMPLING_SHARE + j * share
+        solved.append((yield from _scaled(_solve(pk, job, frames, options), low, low + share)))
     plans = [_plan(job, frames, skel, basis, max_error, rotation_mode) for job, (skel, _, basis) in zip(jobs, solved)]
     for job, plan in zip(jobs, plans):
         keyframes.check_writable(job.obj, plan.channels)
@@ -226,8 +236,23 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
     return reports if many else reports[0]
 
 
+def _scaled(steps, low, high):
+    """Runs the generator `steps`, yielding its fractions mapped onto [low, high], and returns its value;
+    closing this closes `steps` (sampling restores what it hid)."""
+    try:
+        while True:
+            try:
+                fraction = next(steps)
+            except StopIteration as done:
+                return done.value
+            yield low + (high - low) * fraction
+    finally:
+        steps.close()
+
+
 def _solve(pk, job, frames, options):
-    """Armature-space goals for all frames at once, one solve_sequence, poles applied."""
+    """Generator: armature-space goals for all frames at once, solve_sequence over chunks of frames
+    (yields the fraction of frames solved after each), poles applied; returns (skeleton, stats, basis)."""
     obj, rig = job.obj, job.rig
     try:
         local = np.linalg.solve(job.arm_world[:, None], job.goal_world)
@@ -241,16 +266,28 @@ def _solve(pk, job, frames, options):
     positions = local[:, :, :3, 3]
     rotations = goals.rotation_of(local) if any(t.rotation is not None for t in job.core_targets) else None
     opt = options if options is not None else api.options_from_settings(obj.pinvik)
+    n_frames, k = len(frames), len(job.core_targets)
+    basis = np.empty((n_frames, len(rig.names), 4, 4))
+    stats = {"residuals": np.empty((n_frames, k)), "rotation_residuals": np.empty((n_frames, k)),
+             "iterations": np.empty(n_frames, dtype=np.int32), "converged": np.empty(n_frames, dtype=bool)}
+    start = rig.basis
     try:
         skel = build_skeleton(rig)
-        seq = pk.solve_sequence(skel, rig.basis, job.core_targets, positions, rotations, opt, job.poses)
+        # In chunks, each starting from the last frame before it (what one call does between its frames,
+        # bit for bit), so a long bake can be cancelled and shows progress while it solves.
+        for a in range(0, n_frames, SOLVE_CHUNK):
+            b = min(a + SOLVE_CHUNK, n_frames)
+            seq = pk.solve_sequence(skel, start, job.core_targets, positions[a:b],
+                                    None if rotations is None else rotations[a:b], opt,
+                                    None if job.poses is None else job.poses[a:b])
+            basis[a:b] = seq.basis
+            for name, out in stats.items():
+                out[a:b] = getattr(seq, name)
+            start = basis[b - 1]
+            del seq  # the native copy of every bone's pose goes before the next chunk
+            yield b / n_frames
     except ValueError as exc:
         raise PinvikError(f"Armature '{obj.name}': {exc}") from None
-    basis = seq.basis
-    # Keep the small arrays and let the native copy of every bone's pose go before the next armature.
-    stats = {"residuals": seq.residuals, "rotation_residuals": seq.rotation_residuals,
-             "iterations": seq.iterations, "converged": seq.converged}
-    del seq
     poles = [i for i, item in enumerate(job.targets) if item.pole is not None]
     if poles:
         pole_positions = np.linalg.solve(job.arm_world[:, None], job.pole_world)[:, :, :3, 3]

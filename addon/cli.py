@@ -76,7 +76,7 @@ def _argv():
 
 
 def progress_line(name):
-    """Prints each new tenth of the sampling to stderr."""
+    """Prints each new tenth of the bake (sampling, then solving) to stderr."""
     shown = [-1]
 
     def show(fraction):
@@ -84,7 +84,7 @@ def progress_line(name):
         if tenth != shown[0]:
             shown[0] = tenth
             end = "\n" if fraction >= 1.0 else ""
-            sys.stderr.write(f"\rpinvik: {name}: sampling goals {10 * tenth:3d}%{end}")
+            sys.stderr.write(f"\rpinvik: {name}: baking {10 * tenth:3d}%{end}")
             sys.stderr.flush()
     return show
 

@@ -114,6 +114,37 @@ def test_cancel_writes_nothing():
     assert obj.animation_data is None or obj.animation_data.action is None
 
 
+def test_the_solve_is_cancellable_and_its_chunks_change_nothing(monkeypatch):
+    """The solve runs in chunks of frames, each starting from the frame before it: bit-identical to
+    one solve of the whole range, and a cancel between chunks writes nothing."""
+    obj = rigs.chain("Arm", n=3)
+    add_target(obj, "B2", animated_goal())
+    monkeypatch.setattr(pinvik.bake, "SOLVE_CHUNK", 4)
+    seen = []
+
+    def cancel_while_solving():
+        return bool(seen) and seen[-1] > pinvik.bake.SAMPLING_SHARE
+    with pytest.raises(PinvikError, match="cancelled"):
+        pinvik.api.bake(obj, 1, 21, should_cancel=cancel_while_solving, progress=seen.append)
+    assert pinvik.bake.SAMPLING_SHARE < seen[-1] < 1 and obj.animation_data is None
+    monkeypatch.setattr(pinvik.bake, "SOLVE_CHUNK", 1000)
+    whole = pinvik.api.bake(obj, 1, 21, new_action=False)
+    keys = [list(fc.keyframe_points) for fc in pinvik.keyframes.channel_fcurves(obj.animation_data.action, obj).fcurves]
+    whole_keys = [[tuple(k.co) for k in fcs] for fcs in keys]
+    monkeypatch.setattr(pinvik.bake, "SOLVE_CHUNK", 4)
+    obj.animation_data.action = None
+    for pb in obj.pose.bones:  # the same start as the first bake
+        pb.rotation_quaternion = (1, 0, 0, 0)
+    progress = []
+    chunked = pinvik.api.bake(obj, 1, 21, new_action=False, progress=progress.append)
+    np.testing.assert_array_equal(chunked.residuals, whole.residuals)
+    np.testing.assert_array_equal(chunked.iterations, whole.iterations)
+    assert len([f for f in progress if f > pinvik.bake.SAMPLING_SHARE]) == 6  # 21 frames in chunks of 4
+    assert progress == sorted(progress) and progress[-1] == pytest.approx(1.0)
+    keys = [list(fc.keyframe_points) for fc in pinvik.keyframes.channel_fcurves(obj.animation_data.action, obj).fcurves]
+    assert [[tuple(k.co) for k in fcs] for fcs in keys] == whole_keys
+
+
 def test_bad_range_is_refused():
     obj = rigs.chain("Arm", n=3)
     add_target(obj, "B2", animated_goal())

@@ -41,7 +41,7 @@ def test_bake_writes_what_the_report_says(scene, tmp_path, capsys):
                      "--plot", str(plot)])
     assert code == 0
     captured = capsys.readouterr()
-    assert "sampling goals 100%" in captured.err and "frames_not_converged: 0" in captured.out
+    assert "baking 100%" in captured.err and "frames_not_converged: 0" in captured.out
     data = json.loads(report.read_text())
     residuals = np.array(data["residuals"])
     assert data["summary"]["frames"] == FRAMES and residuals.shape == (FRAMES, 5) and residuals.max() <= 1e-5

@@ -65,7 +65,7 @@ def test_bake_writes_blend_report_and_plot_that_agree(scene, tmp_path):
     r = run("--armature", "Body", "--frames", "1-60", "--output", out, "--report", report, "--plot", plot,
             blend=scene)
     assert r.returncode == 0, r.stderr
-    assert "sampling goals 100%" in r.stderr
+    assert "baking 100%" in r.stderr
     data = json.loads(report.read_text())
     assert data["summary"]["frames"] == 60 and data["summary"]["frames_not_converged"] == 0
     residuals = np.array(data["residuals"])
