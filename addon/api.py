@@ -22,8 +22,9 @@ class SolveReport:
     residuals: np.ndarray       # (k,) effector-to-goal distance, armature units
     rotation_residuals: np.ndarray  # (k,) radians; 0 for position-only targets
     iterations: int
-    converged: bool
+    converged: bool             # every target
     bones: list                 # names of the bones whose pose changed
+    target_converged: np.ndarray = None  # (k,) each target within tolerance (groups solve apart)
 
 
 def enabled_targets(obj, selected_only=False):
@@ -109,7 +110,7 @@ def solve(armature_object, targets=None, options=None, insert_keyframes=None):
     for t, r, rr in zip(targets, result.residuals, result.rotation_residuals):
         t.residual, t.rotation_residual = float(r), float(rr)
     return SolveReport(targets, result.residuals, result.rotation_residuals, result.iterations, result.converged,
-                       [rig.names[b] for b in changed])
+                       [rig.names[b] for b in changed], result.target_converged)
 
 
 def _key_current_frame(obj, pose_bones):

@@ -33,6 +33,7 @@ class BakeReport:
     action: str
     bones: list = field(default_factory=list)
     keyed_frames: np.ndarray = None  # the frames that got keys (all of them without reduction)
+    target_converged: np.ndarray = None  # (F, k) each target within tolerance on each frame
 
     def summary(self):
         r = self.residuals
@@ -40,7 +41,10 @@ class BakeReport:
                 "frames_per_second": len(self.frames) / self.seconds if self.seconds > 0 else float("inf"),
                 "median_residual": float(np.median(r)) if r.size else 0.0,
                 "max_residual": float(r.max()) if r.size else 0.0,
-                "frames_not_converged": int((~self.converged).sum()), "action": self.action,
+                "frames_not_converged": int((~self.converged).sum()),
+                "frames_not_converged_per_target": {t: int(n) for t, n in zip(
+                    self.targets, (~self.target_converged).sum(axis=0))} if self.target_converged is not None else {},
+                "action": self.action,
                 "keys_per_channel": int(len(self.keyed_frames)) if self.keyed_frames is not None else 0}
 
 
@@ -232,7 +236,8 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
         reports.append(BakeReport(job.obj.name, frames, [t.bone for t in job.targets], stats["residuals"],
                                   stats["rotation_residuals"], stats["iterations"], stats["converged"],
                                   time.perf_counter() - started, action.name,
-                                  [job.rig.names[b] for b in plan.changed], frames[plan.keep]))
+                                  [job.rig.names[b] for b in plan.changed], frames[plan.keep],
+                                  stats["target_converged"]))
     return reports if many else reports[0]
 
 
@@ -269,7 +274,8 @@ def _solve(pk, job, frames, options):
     n_frames, k = len(frames), len(job.core_targets)
     basis = np.empty((n_frames, len(rig.names), 4, 4))
     stats = {"residuals": np.empty((n_frames, k)), "rotation_residuals": np.empty((n_frames, k)),
-             "iterations": np.empty(n_frames, dtype=np.int32), "converged": np.empty(n_frames, dtype=bool)}
+             "iterations": np.empty(n_frames, dtype=np.int32), "converged": np.empty(n_frames, dtype=bool),
+             "target_converged": np.empty((n_frames, k), dtype=bool)}
     start = rig.basis
     try:
         skel = build_skeleton(rig)

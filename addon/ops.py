@@ -38,9 +38,10 @@ class PINVIK_OT_solve(_ArmatureOperator):
     def run(self, context, obj):
         report = api.solve(obj, api.enabled_targets(obj, selected_only=True))
         worst = max(report.residuals) if len(report.residuals) else 0.0
+        missed = [t.bone for t, ok in zip(report.targets, report.target_converged) if not ok]
         level = {'INFO'} if report.converged else {'WARNING'}
         self.report(level, f"PinvIK: {len(report.targets)} target(s), {report.iterations} iterations, "
-                           f"largest residual {worst:.3g}{'' if report.converged else ' (not reached)'}")
+                           f"largest residual {worst:.3g}" + (f"; not reached: {', '.join(missed)}" if missed else ""))
         return {'FINISHED'}
 
 

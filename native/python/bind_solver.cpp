@@ -155,6 +155,12 @@ void bind_solver(py::module_& m) {
                                return from_vec(r.rotation_residuals,
                                                {static_cast<py::ssize_t>(r.rotation_residuals.size())});
                              })
+      .def_property_readonly("target_converged",
+                             [](const Result& r) {
+                               py::array_t<bool> out(static_cast<py::ssize_t>(r.target_converged.size()));
+                               std::copy(r.target_converged.begin(), r.target_converged.end(), out.mutable_data());
+                               return out;
+                             })
       .def_readonly("iterations", &Result::iterations)
       .def_readonly("converged", &Result::converged);
 
@@ -173,11 +179,26 @@ void bind_solver(py::module_& m) {
                                std::copy(s.iterations.begin(), s.iterations.end(), out.mutable_data());
                                return out;
                              })
-      .def_property_readonly("converged", [](const SequenceResult& s) {
-        py::array_t<bool> out(s.frames);
-        std::copy(s.converged.begin(), s.converged.end(), out.mutable_data());
+      .def_property_readonly("converged",
+                             [](const SequenceResult& s) {
+                               py::array_t<bool> out(s.frames);
+                               std::copy(s.converged.begin(), s.converged.end(), out.mutable_data());
+                               return out;
+                             })
+      .def_property_readonly("target_converged", [](const SequenceResult& s) {
+        py::array_t<bool> out({s.frames, s.targets});
+        std::copy(s.target_converged.begin(), s.target_converged.end(), out.mutable_data());
         return out;
       });
+
+  m.def(
+      "independent_groups",
+      [](const Skeleton& skel, const py::handle& basis, const py::handle& targets, const py::object& options) {
+        const Mat4List b = to_mat4_list(basis, "basis", skel.bone_count());
+        return independent_groups(skel, b, to_targets(targets), to_options(options));
+      },
+      py::arg("skeleton"), py::arg("basis"), py::arg("targets"), py::arg("options") = py::none(),
+      "The targets' indices in groups that cannot affect each other, each solved on its own.");
 
   m.def(
       "solve",

@@ -108,9 +108,11 @@ class Result:
     @property
     def rotation_residuals(self) -> FloatArray: ...  # (k,)
     @property
-    def iterations(self) -> int: ...
+    def target_converged(self) -> npt.NDArray[np.bool_]: ...  # (k,) each target within tolerance
     @property
-    def converged(self) -> bool: ...
+    def iterations(self) -> int: ...  # summed over the independent groups and their restarts
+    @property
+    def converged(self) -> bool: ...  # every target
 
 class SequenceResult:
     @property
@@ -123,7 +125,14 @@ class SequenceResult:
     def iterations(self) -> npt.NDArray[np.int32]: ...  # (F,)
     @property
     def converged(self) -> npt.NDArray[np.bool_]: ...  # (F,)
+    @property
+    def target_converged(self) -> npt.NDArray[np.bool_]: ...  # (F,k)
 
+def independent_groups(skeleton: Skeleton, basis: npt.ArrayLike, targets: Sequence[Target],
+                       options: Optional[Options] = None) -> list[list[int]]:
+    """Target indices in groups that cannot affect each other: two targets share a group when their
+    chains share a bone that can move, or one's chain moves the other's effector. solve and
+    solve_sequence solve each group on its own, bit-identical to solving it alone."""
 def solve(skeleton: Skeleton, basis: npt.ArrayLike, targets: Sequence[Target],
           options: Optional[Options] = None) -> Result: ...
 def solve_sequence(skeleton: Skeleton, basis0: npt.ArrayLike, targets: Sequence[Target],

@@ -296,15 +296,45 @@ double Problem::weighted_error() const {
   return e.squaredNorm();
 }
 
+bool Problem::target_within_tolerance(int t) const {
+  const Target& tg = targets_[t];
+  if (tg.weight == 0) return true;
+  if (!(position_error(t).norm() <= opt_.tolerance)) return false;
+  return !(tg.use_rotation && tg.rotation_weight > 0 && !(rotation_error(t).norm() <= opt_.rotation_tolerance));
+}
+
 bool Problem::within_tolerance() const {
-  for (int t = 0; t < static_cast<int>(targets_.size()); ++t) {
-    const Target& tg = targets_[t];
-    if (tg.weight == 0) continue;
-    if (!(position_error(t).norm() <= opt_.tolerance)) return false;
-    if (tg.use_rotation && tg.rotation_weight > 0 && !(rotation_error(t).norm() <= opt_.rotation_tolerance))
-      return false;
-  }
+  for (int t = 0; t < static_cast<int>(targets_.size()); ++t)
+    if (!target_within_tolerance(t)) return false;
   return true;
+}
+
+std::vector<std::vector<int>> Problem::independent_groups() const {
+  const int k = static_cast<int>(targets_.size());
+  std::vector<int> root(k);
+  for (int t = 0; t < k; ++t) root[t] = t;
+  const auto find = [&](int t) {
+    while (root[t] != t) t = root[t] = root[root[t]];
+    return t;
+  };
+  // A bone that can move joins every target whose chain holds it with every target it moves.
+  for (int b = 0; b < n_; ++b) {
+    if (first_dof_[b] < 0) continue;
+    int first = -1;
+    for (int t = 0; t < k; ++t)
+      if (member_[t * n_ + b]) first = first < 0 ? t : first;
+    if (first < 0) continue;
+    for (int t = 0; t < k; ++t)
+      if (moves_[t * n_ + b]) root[find(t)] = find(first);  // members move their effector too
+  }
+  std::vector<std::vector<int>> groups;
+  std::vector<int> slot(k, -1);
+  for (int t = 0; t < k; ++t) {
+    const int r = find(t);
+    if (slot[r] < 0) slot[r] = static_cast<int>(groups.size()), groups.emplace_back();
+    groups[slot[r]].push_back(t);
+  }
+  return groups;
 }
 
 void Problem::jacobian(MatX& J, MatX* coupling) const {

@@ -1,5 +1,7 @@
 #include <algorithm>
 #include <cmath>
+#include <memory>
+#include <utility>
 
 #include "methods.hpp"
 #include "pinvik/fk.hpp"
@@ -104,9 +106,69 @@ void solve_problem(Problem& P, const Options& opt, Result& r) {
   }
   P.evaluate(theta);
   P.residuals(r.residuals, r.rotation_residuals);
+  r.target_converged.resize(r.residuals.size());
+  for (size_t t = 0; t < r.residuals.size(); ++t) r.target_converged[t] = P.target_within_tolerance(static_cast<int>(t));
   r.iterations = iterations;
   r.converged = P.within_tolerance();
 }
+
+// One Problem per independent group of targets; solving merges their results into one.
+class GroupedProblem {
+ public:
+  GroupedProblem(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt,
+                 const Problem& all)
+      : k_(static_cast<int>(targets.size())), groups_(all.independent_groups()) {
+    for (const std::vector<int>& g : groups_) {
+      std::vector<Target> mine;
+      for (int t : g) mine.push_back(targets[t]);
+      problems_.push_back(std::make_unique<Problem>(skel, basis, mine, opt));
+    }
+  }
+  int size() const { return static_cast<int>(groups_.size()); }
+  void reset(const Mat4List& basis) {
+    for (auto& P : problems_) P->reset(basis);
+  }
+  void set_goal(int t, const Vec3& position, const Mat3* rotation) {
+    const auto& [g, i] = where(t);
+    problems_[g]->set_goal(i, position, rotation);
+  }
+  // Solves every group from the basis it was reset to (`start`) and merges: the bones a group moves
+  // from its result, every other bone from `start`.
+  void solve(const Mat4List& start, const Options& opt, Result& r) {
+    r.basis = start;
+    r.residuals.assign(k_, 0.0);
+    r.rotation_residuals.assign(k_, 0.0);
+    r.target_converged.assign(k_, 0);
+    r.iterations = 0;
+    r.converged = true;
+    for (int g = 0; g < size(); ++g) {
+      Problem& P = *problems_[g];
+      solve_problem(P, opt, part_);
+      for (int b = 0; b < static_cast<int>(start.size()); ++b)
+        if (P.first_dof(b) >= 0) r.basis[b] = part_.basis[b];
+      for (size_t i = 0; i < groups_[g].size(); ++i) {
+        const int t = groups_[g][i];
+        r.residuals[t] = part_.residuals[i];
+        r.rotation_residuals[t] = part_.rotation_residuals[i];
+        r.target_converged[t] = part_.target_converged[i];
+      }
+      r.iterations += part_.iterations;
+      r.converged = r.converged && part_.converged;
+    }
+  }
+
+ private:
+  std::pair<int, int> where(int t) const {
+    for (int g = 0; g < size(); ++g)
+      for (size_t i = 0; i < groups_[g].size(); ++i)
+        if (groups_[g][i] == t) return {g, static_cast<int>(i)};
+    return {0, 0};
+  }
+  int k_;
+  std::vector<std::vector<int>> groups_;
+  std::vector<std::unique_ptr<Problem>> problems_;
+  Result part_;
+};
 
 }  // namespace
 
@@ -128,12 +190,17 @@ const char* method_name(Method m) {
   return "?";
 }
 
+std::vector<std::vector<int>> independent_groups(const Skeleton& skel, const Mat4List& basis,
+                                                 const std::vector<Target>& targets, const Options& opt) {
+  return Problem(skel, basis, targets, opt).independent_groups();
+}
+
 Result solve(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt) {
   Problem P(skel, basis, targets, opt);
   if (opt.method == Method::Analytic) detail::check_two_bone(P);
   require_pose_in_range(P, "basis");
   Result r;
-  solve_problem(P, opt, r);
+  GroupedProblem(skel, basis, targets, opt, P).solve(basis, opt, r);
   return r;
 }
 
@@ -166,15 +233,17 @@ SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, cons
     require_pose_in_range(P, "poses[" + std::to_string(f) + "]");
   }
   P.reset(basis0);
+  GroupedProblem G(skel, basis0, targets, opt, P);
   SequenceResult s;
   s.frames = frames, s.bones = n, s.targets = k;
   s.basis.resize(static_cast<size_t>(frames) * n);
   s.residuals.resize(static_cast<size_t>(frames) * k);
   s.rotation_residuals.resize(s.residuals.size());
+  s.target_converged.resize(s.residuals.size());
   s.iterations.resize(frames);
   s.converged.resize(frames);
   Result r;
-  Mat4List start(n);
+  Mat4List start = basis0;
   for (int f = 0; f < frames; ++f) {
     if (!poses.empty()) {  // frame f's pose, the moved bones turned as the previous solution (basis0 at first)
       const Mat4List& previous = f > 0 ? r.basis : basis0;
@@ -183,17 +252,20 @@ SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, cons
         start[b] = P.first_dof(b) < 0 ? pose
                    : replace_rotation(pose, split_basis(pose), split_basis(previous[b]).rotation.toRotationMatrix(), 1.0);
       }
-      P.reset(start);
+      G.reset(start);
     } else if (f > 0) {
-      P.reset(r.basis);  // warm start: exactly what solve() on the previous result sees
+      start = r.basis;
+      G.reset(start);  // warm start: exactly what solve() on the previous result sees
     }
     for (int t = 0; t < k; ++t)
-      P.set_goal(t, positions[f * k + t], rotations.empty() ? nullptr : &rotations[f * k + t]);
-    solve_problem(P, opt, r);
+      G.set_goal(t, positions[f * k + t], rotations.empty() ? nullptr : &rotations[f * k + t]);
+    G.solve(start, opt, r);
     std::copy(r.basis.begin(), r.basis.end(), s.basis.begin() + static_cast<long>(f) * n);
     std::copy(r.residuals.begin(), r.residuals.end(), s.residuals.begin() + static_cast<long>(f) * k);
     std::copy(r.rotation_residuals.begin(), r.rotation_residuals.end(),
               s.rotation_residuals.begin() + static_cast<long>(f) * k);
+    std::copy(r.target_converged.begin(), r.target_converged.end(),
+              s.target_converged.begin() + static_cast<long>(f) * k);
     s.iterations[f] = r.iterations;
     s.converged[f] = r.converged;
   }

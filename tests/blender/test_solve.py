@@ -276,3 +276,19 @@ def test_target_add_uses_active_bone_and_selected_goal():
     with pytest.raises(RuntimeError, match="Select a goal too"):
         bpy.ops.pinvik.target_add()
     assert len(obj.pinvik.targets) == 2
+
+
+def test_reports_name_the_targets_that_did_not_reach():
+    """Independent targets solve apart: the arm that can reach does, beside one that cannot, and the
+    reports say which is which (per target, API and bake)."""
+    obj = rigs.metarig()
+    tail, shoulder = obj.pose.bones["forearm.L"].tail, obj.pose.bones["upper_arm.L"].head
+    near_goal = rigs.empty("Near", obj.matrix_world @ (tail.lerp(shoulder, 0.3) + Vector((0.0, -0.05, 0.05))))
+    add_target(obj, "forearm.L", near_goal, chain=2)
+    add_target(obj, "forearm.R", rigs.empty("Far", (-9.0, 0.0, 1.0)), chain=2)
+    report = pinvik.api.solve(obj)
+    assert report.target_converged.tolist() == [True, False] and not report.converged
+    assert report.residuals[0] <= 1e-5
+    baked = pinvik.api.bake(obj, 1, 3)
+    assert baked.target_converged.shape == (3, 2) and baked.target_converged[:, 0].all()
+    assert baked.summary()["frames_not_converged_per_target"] == {"forearm.L": 0, "forearm.R": 3}

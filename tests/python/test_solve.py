@@ -198,3 +198,22 @@ def test_target_and_options_properties():
     assert o.method == "lm" and o.max_iterations == 7
     o.method = "pinv"
     assert o.method == "pinv"
+
+
+def test_independent_groups_and_per_target_convergence():
+    """Two chains off one root: an unreachable goal on one leaves the other as it is solved alone."""
+    parents = np.array([-1, 0, 1, 0, 3])
+    rest = np.tile(np.eye(4), (5, 1, 1))
+    rest[1, :3, 3], rest[2, :3, 3] = [0.1, 1, 0], [0.1, 2, 0]
+    rest[3, :3, 3], rest[4, :3, 3] = [-0.1, 1, 0], [-0.1, 2, 0]
+    skel = pk.Skeleton(parents, rest, np.ones(5))
+    near, far = pk.Target(2, [1.0, 2.0, 0.5], chain=2), pk.Target(4, [30.0, 0, 0], chain=2)
+    assert pk.independent_groups(skel, identity(5), [near, far]) == [[0], [1]]
+    assert pk.independent_groups(skel, identity(5), [near, pk.Target(4, [0, 0, 0])]) == [[0, 1]]  # to the root
+    both = pk.solve(skel, identity(5), [near, far])
+    alone = pk.solve(skel, identity(5), [near])
+    assert both.target_converged.tolist() == [True, False] and not both.converged
+    assert both.residuals[0] == alone.residuals[0] and np.array_equal(both.basis[1:3], alone.basis[1:3])
+    seq = pk.solve_sequence(skel, identity(5), [near, far], np.array([[near.position, far.position]] * 3))
+    assert seq.target_converged.shape == (3, 2) and seq.target_converged[:, 0].all()
+    assert not seq.target_converged[:, 1].any()

@@ -55,6 +55,9 @@ class Problem {
   void residual(VecX& e) const;
   double weighted_error() const;  // |residual|^2
   bool within_tolerance() const;
+  bool target_within_tolerance(int t) const;  // a target of weight 0 always is
+  // Targets in groups that cannot affect each other (see solver.hpp), each in target order.
+  std::vector<std::vector<int>> independent_groups() const;
   // d(effector position, rotation) / d theta in the residual's row scaling, so that J dtheta ~ e;
   // column weights are not applied.
   // `coupling`, when given, gets the columns the chain rule leaves out: DOFs outside a target's chain

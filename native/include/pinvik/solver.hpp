@@ -41,8 +41,9 @@ struct Result {
   Mat4List basis;
   std::vector<double> residuals;           // per target, armature units
   std::vector<double> rotation_residuals;  // per target, radians (0 when position only)
-  int iterations = 0;
-  bool converged = false;
+  std::vector<char> target_converged;      // per target: within tolerance (a target of weight 0 always)
+  int iterations = 0;                      // summed over the independent groups and their restarts
+  bool converged = false;                  // every target
 };
 
 struct SequenceResult {
@@ -50,9 +51,17 @@ struct SequenceResult {
   Mat4List basis;                          // frames * bones, frame-major
   std::vector<double> residuals;           // frames * targets
   std::vector<double> rotation_residuals;  // frames * targets
+  std::vector<char> target_converged;      // frames * targets
   std::vector<int> iterations;             // frames
   std::vector<char> converged;             // frames
 };
+
+// Targets are solved in independent groups: two targets share a group when their chains share a
+// bone that can move, or one's chain moves the other's effector. Each group is its own problem (its
+// iterations, convergence, stall test, restarts and budget), bit-identical to solving it alone, so an
+// unreachable target never changes another group's result.
+std::vector<std::vector<int>> independent_groups(const Skeleton& skel, const Mat4List& basis,
+                                                 const std::vector<Target>& targets, const Options& opt);
 
 // Throws std::invalid_argument naming the argument on bad input; never returns non-finite numbers.
 Result solve(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt);

@@ -1,0 +1,113 @@
+// Independent groups: targets that cannot affect each other are solved apart, each bit-identical to
+// solving it alone, so an unreachable or slow target never changes another group's result.
+#include "rigs.hpp"
+
+using namespace rigs;
+using pinvik::Options;
+using pinvik::Result;
+
+namespace {
+
+// Humanoid tree bones: 0 hips, 1 spine, 2 chest, 3 neck, arms 4-6 / 7-9 off the chest, legs 10-12 / 13-15.
+// A random pose of the two-bone limb ends only (what chain-2 targets on bones 6, 9, 12, 15 can reach).
+Mat4List limb_pose(Rng& g, const Tree& tree) {
+  const Mat4List random = random_pose(g, tree.skel, 0.5, 0.5);
+  Mat4List basis = identity_basis(tree.skel.bone_count());
+  for (int b : {5, 6, 8, 9, 11, 12, 14, 15}) basis[b] = random[b];
+  return basis;
+}
+
+Target at(int bone, int chain, const Vec3& position) {
+  Target t;
+  t.bone = bone;
+  t.chain = chain;
+  t.position = position;
+  return t;
+}
+
+std::vector<Target> only(const std::vector<Target>& all, std::initializer_list<int> which) {
+  std::vector<Target> out;
+  for (int i : which) out.push_back(all[i]);
+  return out;
+}
+
+}  // namespace
+
+TEST(Groups, ChainsThatShareOrMoveEachOtherJoin) {
+  const Tree tree = humanoid_tree();
+  const Mat4List b = identity_basis(tree.skel.bone_count());
+  const Options o;
+  // Two forearms (chain 2) and a shin: three groups.
+  EXPECT_EQ(pinvik::independent_groups(tree.skel, b, {at(6, 2, Vec3::Zero()), at(9, 2, Vec3::Zero()),
+                                                      at(12, 2, Vec3::Zero())}, o),
+            (std::vector<std::vector<int>>{{0}, {1}, {2}}));
+  // A chain that holds the chest (the neck with chain 3: neck, chest, spine) moves both hands:
+  // one group, and a shin stays apart.
+  EXPECT_EQ(pinvik::independent_groups(tree.skel, b, {at(6, 2, Vec3::Zero()), at(3, 3, Vec3::Zero()),
+                                                      at(12, 2, Vec3::Zero()), at(9, 3, Vec3::Zero())}, o),
+            (std::vector<std::vector<int>>{{0, 1, 3}, {2}}));
+  // Chains that share a bone: the hand (chain 3) and the forearm (chain 1) of one arm.
+  EXPECT_EQ(pinvik::independent_groups(tree.skel, b, {at(6, 3, Vec3::Zero()), at(5, 1, Vec3::Zero())}, o),
+            (std::vector<std::vector<int>>{{0, 1}}));
+  // A chain bone that cannot move (every axis IK-locked) joins nothing.
+  Skeleton locked = tree.skel;
+  pinvik::JointSettings fixed;
+  fixed.lock = {true, true, true};
+  locked.set_ik(2, fixed);
+  EXPECT_EQ(pinvik::independent_groups(locked, b, {at(6, 3, Vec3::Zero()), at(3, 2, Vec3::Zero())}, o),
+            (std::vector<std::vector<int>>{{0}, {1}}));
+}
+
+// The robustness issue's case: one unreachable target beside reachable ones in other groups. Each
+// group's bones, residuals, convergence and iterations are what solving it alone gives, bit for bit.
+TEST(Groups, AnUnreachableTargetLeavesTheOtherGroupsAsTheyAreAlone) {
+  const Tree tree = humanoid_tree();
+  const int n = tree.skel.bone_count();
+  Rng g(901);
+  const Mat4List goal_pose = reference_fk(tree.skel, limb_pose(g, tree));
+  const auto reach = [&](int bone) { return tail_of(goal_pose[bone], tree.skel.length(bone)); };
+  const std::vector<Target> all{at(6, 2, reach(6)), at(9, 2, Vec3(40, 0, 0)), at(12, 2, reach(12)),
+                                at(15, 2, reach(15))};
+  for (Method m : {Method::Pinv, Method::Dls, Method::Lm, Method::Analytic}) {
+    Options o = options_for(m);
+    o.restarts = 3;
+    const Result r = pinvik::solve(tree.skel, identity_basis(n), all, o);
+    EXPECT_FALSE(r.converged);
+    EXPECT_EQ(r.target_converged, (std::vector<char>{1, 0, 1, 1})) << pinvik::method_name(m);
+    int iterations = 0;
+    for (int i : {0, 1, 2, 3}) {
+      const Result alone = pinvik::solve(tree.skel, identity_basis(n), only(all, {i}), o);
+      EXPECT_EQ(r.residuals[i], alone.residuals[0]) << pinvik::method_name(m) << " target " << i;
+      EXPECT_EQ(r.target_converged[i], alone.target_converged[0]);
+      for (int b : {all[i].bone, tree.skel.parent(all[i].bone)}) EXPECT_EQ(r.basis[b], alone.basis[b]);
+      iterations += alone.iterations;
+    }
+    EXPECT_EQ(r.iterations, iterations);
+    EXPECT_LE(r.residuals[0], 1e-5);
+    EXPECT_LE(r.residuals[2], 1e-5);
+  }
+}
+
+// The same in a sequence: each group's frames are those of a sequence of that group alone.
+TEST(Groups, SequencesSolveEachGroupAlone) {
+  const Tree tree = humanoid_tree();
+  const int n = tree.skel.bone_count();
+  Rng g(902);
+  std::vector<Vec3> both, left;
+  for (int f = 0; f < 12; ++f) {
+    const Mat4List pose = reference_fk(tree.skel, limb_pose(g, tree));
+    left.push_back(tail_of(pose[6], tree.skel.length(6)));
+    both.push_back(left.back());
+    both.push_back(Vec3(0, 50.0 + f, 0));  // the right hand: out of reach on every frame
+  }
+  const std::vector<Target> targets{at(6, 2, Vec3::Zero()), at(9, 2, Vec3::Zero())};
+  const auto s = pinvik::solve_sequence(tree.skel, identity_basis(n), targets, both, {}, Options{});
+  const auto alone = pinvik::solve_sequence(tree.skel, identity_basis(n), only(targets, {0}), left, {}, Options{});
+  for (int f = 0; f < 12; ++f) {
+    EXPECT_EQ(s.residuals[2 * f], alone.residuals[f]) << "frame " << f;
+    EXPECT_EQ(s.target_converged[2 * f], 1);
+    EXPECT_EQ(s.target_converged[2 * f + 1], 0);
+    for (int b : {5, 6}) EXPECT_EQ(s.basis[f * n + b], alone.basis[f * n + b]);
+    for (int b : {0, 1, 2, 3, 4, 10, 11, 12, 13, 14, 15}) EXPECT_EQ(s.basis[f * n + b], Mat4::Identity());
+  }
+}
