@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from . import api, compat, goals, key_reduction, keyframes, native, pole, pose_write, rotation_keys, sampling
+from . import api, compat, flips, goals, key_reduction, keyframes, native, pole, pose_write, rotation_keys, sampling
 from . import targets as targets_mod
 from .errors import PinvikError
 from .rig_model import basis_from_pose, build_skeleton
@@ -34,6 +34,14 @@ class BakeReport:
     bones: list = field(default_factory=list)
     keyed_frames: np.ndarray = None  # the frames that got keys (all of them without reduction)
     target_converged: np.ndarray = None  # (F, k) each target within tolerance on each frame
+    # Where `seconds` went, for the whole bake (armatures baked together share one sweep): "sample"
+    # (the frame_set sweep and matrix reads), "solve" (solve_sequence and poles), "write" (key values
+    # and F-curve writes), "other" (reading rigs, checks). Time spent outside the bake (a modal
+    # operator waiting for events, progress callbacks) counts in none of them.
+    timings: dict = field(default_factory=dict)
+    # Pops: {bone: [frames]} where a baked bone turns by more than flips.ANGLE from the frame before
+    # while its goals moved less than flips.GOAL_MOVE of its chain's length (see addon/flips.py).
+    flips: dict = field(default_factory=dict)
 
     def summary(self):
         r = self.residuals
@@ -45,7 +53,9 @@ class BakeReport:
                 "frames_not_converged_per_target": {t: int(n) for t, n in zip(
                     self.targets, (~self.target_converged).sum(axis=0))} if self.target_converged is not None else {},
                 "action": self.action,
-                "keys_per_channel": int(len(self.keyed_frames)) if self.keyed_frames is not None else 0}
+                "keys_per_channel": int(len(self.keyed_frames)) if self.keyed_frames is not None else 0,
+                **{f"seconds_{k}": v for k, v in self.timings.items()},
+                "flips": sum(len(f) for f in self.flips.values()), "flips_per_bone": self.flips}
 
 
 def _replaced_constraints(obj, targets):
@@ -183,6 +193,7 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
     muted_before = [[c.mute for _, c in job.replaced] for job in jobs]
     disabled = [job.obj for job in jobs if job.obj.hide_viewport]  # not evaluated: show them meanwhile
     started = time.perf_counter()
+    clock = {"sample": 0.0, "solve": 0.0, "write": 0.0, "paused": 0.0}
     try:
         for obj in disabled:
             obj.hide_viewport = False
@@ -197,7 +208,7 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
         posed_jobs = [job for job in jobs if job.posed]
         world, poses = yield from _scaled(sampling.sample(scene, frames, sources, [job.obj for job in jobs],
                                                           [(job.obj, job.rig.source) for job in posed_jobs]),
-                                          0.0, SAMPLING_SHARE)
+                                          0.0, SAMPLING_SHARE, clock, "sample")
     finally:
         for job, mutes in zip(jobs, muted_before):
             for (_, c), m in zip(job.replaced, mutes):
@@ -213,7 +224,8 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
     solved, share = [], (1.0 - SAMPLING_SHARE) / len(jobs)  # everything checked before anything is written
     for j, job in enumerate(jobs):
         low = SAMPLING_SHARE + j * share
-        solved.append((yield from _scaled(_solve(pk, job, frames, options), low, low + share)))
+        solved.append((yield from _scaled(_solve(pk, job, frames, options), low, low + share, clock, "solve")))
+    writing = time.perf_counter()
     plans = [_plan(job, frames, skel, basis, max_error, rotation_mode) for job, (skel, _, basis) in zip(jobs, solved)]
     for job, plan in zip(jobs, plans):
         keyframes.check_writable(job.obj, plan.channels)
@@ -226,6 +238,9 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
         raise
     for drop in cleanup:
         drop()
+    clock["write"] = time.perf_counter() - writing
+    seconds = time.perf_counter() - started - clock.pop("paused")
+    timings = {**clock, "other": max(0.0, seconds - sum(clock.values()))}
     reports = []
     for job, (_, stats, _), plan, action in zip(jobs, solved, plans, actions):
         for pb, c in job.replaced:
@@ -235,22 +250,27 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
                 pb.constraints.remove(c)
         reports.append(BakeReport(job.obj.name, frames, [t.bone for t in job.targets], stats["residuals"],
                                   stats["rotation_residuals"], stats["iterations"], stats["converged"],
-                                  time.perf_counter() - started, action.name,
-                                  [job.rig.names[b] for b in plan.changed], frames[plan.keep],
-                                  stats["target_converged"]))
+                                  seconds, action.name, [job.rig.names[b] for b in plan.changed],
+                                  frames[plan.keep], stats["target_converged"], dict(timings), stats["flips"]))
     return reports if many else reports[0]
 
 
-def _scaled(steps, low, high):
+def _scaled(steps, low, high, clock, key):
     """Runs the generator `steps`, yielding its fractions mapped onto [low, high], and returns its value;
-    closing this closes `steps` (sampling restores what it hid)."""
+    adds the time spent in `steps` to clock[key] and the time suspended at the yields to
+    clock["paused"]. Closing this closes `steps` (sampling restores what it hid)."""
     try:
         while True:
+            begun = time.perf_counter()
             try:
                 fraction = next(steps)
             except StopIteration as done:
+                clock[key] += time.perf_counter() - begun
                 return done.value
+            clock[key] += time.perf_counter() - begun
+            begun = time.perf_counter()
             yield low + (high - low) * fraction
+            clock["paused"] += time.perf_counter() - begun
     finally:
         steps.close()
 
@@ -300,6 +320,8 @@ def _solve(pk, job, frames, options):
         for j, i in enumerate(poles):  # all frames in one batch
             basis = pole.apply_pole(skel, rig.rest, basis, rig.chain_bones(job.core_targets[i])[-1],
                                     positions[:, i], pole_positions[:, j], job.targets[i].pole_angle)
+    stats["flips"] = flips.find(frames, basis, job.moving, rig.names, [rig.chain_bones(t) for t in job.core_targets],
+                                rig.lengths, positions)
     return skel, stats, basis
 
 

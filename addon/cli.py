@@ -110,7 +110,7 @@ def bake_open_file(args, output, report_path, plot_path):
         data = {"summary": summary, "frames": report.frames.tolist(), "targets": report.targets,
                 "residuals": report.residuals.tolist(), "rotation_residuals": report.rotation_residuals.tolist(),
                 "iterations": report.iterations.tolist(), "converged": report.converged.tolist(),
-                "target_converged": report.target_converged.tolist()}
+                "target_converged": report.target_converged.tolist(), "flips": report.flips}
         with replacing(report_path) as tmp:
             with open(tmp, "w") as fh:
                 json.dump(data, fh, indent=1)

@@ -344,7 +344,8 @@ def bake_pinvik(effectors, n_frames, n_armatures, skin=False, measure=True):
     return {"seconds": seconds, "peak_mb": peak.mb, "bones": sum(len(r.bones) for r in reports),
             "res": residuals(rigs, effectors, n_frames) if measure else None, "calls": calls, "sweep": sweep,
             "own_max": float(own.max()), "not_converged": not_conv,
-            "iterations": float(np.mean([r.iterations.mean() for r in reports]))}
+            "iterations": float(np.mean([r.iterations.mean() for r in reports])),
+            "timings": reports[0].timings, "flips": sum(r.summary()["flips"] for r in reports)}
 
 
 # ---------------------------------------------------------------------------------------------- output
@@ -372,7 +373,7 @@ def timed(fn, *args):
             again = fn(*args, measure=False)
             runs.append(again["seconds"])
             if "calls" in again and again["seconds"] < min(runs[:-1]):
-                first["calls"] = again["calls"]
+                first["calls"], first["timings"] = again["calls"], again["timings"]
     first["runs"], first["seconds"] = len(runs), min(runs)
     return first
 
@@ -411,11 +412,13 @@ def pinvik_detail(rows):
     out = []
     for r in rows:
         p = r["p"]
+        t = p["timings"]
         out.append([r["label"], r["frames"], r["armatures"], f"{p['iterations']:.1f}", p["not_converged"],
                     e(p["own_max"]), e(stats(p["res"])[2]), f"{p['sweep']:.3f}",
-                    " ".join(f"{c:.3f}" for c in p["calls"])])
+                    " ".join(f"{c:.3f}" for c in p["calls"]),
+                    " / ".join(f"{1000 * t[k]:.0f}" for k in ("sample", "solve", "write", "other")), p["flips"]])
     return table(["case", "frames", "rigs", "mean iter", "not conv", "reported max m", "measured max m",
-                  "sweep s", "api.bake calls s"], out)
+                  "sweep s", "api.bake calls s", "sample / solve / write / other ms", "flips"], out)
 
 
 def main():
@@ -466,7 +469,7 @@ def main():
 
     print("\nPinvIK detail: mean solver iterations per frame, frames not converged, its reported max residual vs the "
           "measured one,\na bare frame_set sweep of the same scene with all IK muted and nothing hidden (what sampling would cost if it evaluated the armature), "
-          "and each api.bake call's time")
+          "each api.bake call's time, and where the fastest call's time went (BakeReport.timings: sample / solve / write / other)")
     print(pinvik_detail(cases + [r for r in by_frames if r is not limb_row] + [r for r in by_rigs if r is not limb_row]))
 
     lb, lp = limb_row["b"], limb_row["p"]

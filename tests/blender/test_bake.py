@@ -263,3 +263,40 @@ def test_a_pole_on_the_second_target_only_is_honoured():
         bpy.context.scene.frame_set(f)
         pole_rule_holds(obj, "B1", rigs.f64(goal.matrix_world.translation), rigs.f64(pole.matrix_world.translation),
                         0.4)
+
+
+def test_the_report_says_where_the_time_went():
+    """sample + solve + write + other is the bake's own time; a slow progress callback is not in it."""
+    import time
+    obj = rigs.chain("Arm", n=3)
+    add_target(obj, "B2", animated_goal())
+    started = time.perf_counter()
+    report = pinvik.api.bake(obj, 1, 21, progress=lambda f: time.sleep(0.01))
+    wall = time.perf_counter() - started
+    t = report.timings
+    assert sorted(t) == ["other", "sample", "solve", "write"] and min(t.values()) >= 0
+    assert sum(t.values()) == pytest.approx(report.seconds, abs=1e-9)
+    assert report.seconds < wall - 0.2  # 21 sampled frames and a chunk solved, 10 ms asleep each
+    assert t["sample"] > 0 and t["solve"] > 0 and t["write"] > 0
+    summary = report.summary()
+    assert summary["seconds_sample"] == t["sample"] and summary["seconds_write"] == t["write"]
+
+
+def test_a_pole_that_jumps_sides_shows_as_a_flip_and_a_smooth_bake_has_none():
+    obj = rigs.chain("Arm", n=3)
+    goal = rigs.empty("Goal", (0.4, 0.3, 2.2))  # still
+    pole = rigs.empty("Pole", (1.5, -1.0, 1.0))
+    for f, loc in ((1, (1.5, -1.0, 1.0)), (11, (-1.5, 1.0, 1.0))):  # jumps to the other side at frame 11
+        pole.location = loc
+        pole.keyframe_insert("location", frame=f)
+    for fc in pinvik.keyframes._existing_fcurves(pole, pole.animation_data.action):
+        for k in fc.keyframe_points:
+            k.interpolation = 'CONSTANT'
+    con = obj.pose.bones["B2"].constraints.new('IK')
+    con.target, con.pole_target, con.chain_count = goal, pole, 2
+    report = pinvik.api.bake(obj, 1, 21, source="constraints", after="mute")
+    assert report.flips and all(frames == [11.0] for frames in report.flips.values())
+    assert set(report.flips) <= {"B1", "B2"} and report.summary()["flips"] == len(report.flips)
+    smooth = rigs.chain("Smooth", n=3)
+    add_target(smooth, "B2", animated_goal())
+    assert pinvik.api.bake(smooth, 1, 21).flips == {}
