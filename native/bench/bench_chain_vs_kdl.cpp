@@ -374,8 +374,7 @@ int main(int argc, char** argv) {
     opt.tolerance = kPosTol;
     opt.rotation_tolerance = kRotTol;
     opt.max_iterations = max_iter;
-    opt.restarts = restarts;
-    opt.seed = 12345;
+    if (restarts >= 0) opt.restarts = restarts, opt.seed = 12345;  // < 0: the defaults, as a user gets them
     Row row;
     row.name = name;
     row.n = N;
@@ -409,9 +408,10 @@ int main(int argc, char** argv) {
   };
   std::vector<Row> pinvik_rows;
   const char* methods[] = {"pinv", "dls", "lm"};
-  for (int restarts : {0, 20})
+  for (int restarts : {0, -1})
     for (const char* meth : methods)
-      pinvik_rows.push_back(run_pinvik(m, meth, restarts, std::string("pinvik ") + meth + (restarts ? " restarts=20" : "")));
+      pinvik_rows.push_back(run_pinvik(m, meth, restarts, std::string("pinvik ") + meth +
+                                                              (restarts ? " (defaults)" : " restarts=0")));
 
   // --- KDL -------------------------------------------------------------------------------------------------
   {
@@ -479,7 +479,7 @@ int main(int argc, char** argv) {
                 med, mx);
   };
   for (const Row& r : pinvik_rows)
-    if (r.name.find("restarts") == std::string::npos) print_failures(r);
+    if (r.name.find("restarts=0") != std::string::npos) print_failures(r);
 
   // Diagnostic: the same goals with joint 6's upper limit just below pi. Problem::project caps a limited
   // swing at pi - 1e-9 while the DOF's bound stays pi, so a joint pushed to its pi limit sits 1e-9 inside

@@ -121,7 +121,7 @@ void bind_solver(py::module_& m) {
            py::arg("rotation_tolerance") = 1e-5, py::arg("damping") = 1e-3, py::arg("step") = 1.0,
            py::arg("max_halvings") = 12, py::arg("max_step") = 1.0, py::arg("rest_weight") = 0.0,
            py::arg("preferred") = py::none(), py::arg("beta") = py::none(), py::arg("use_stretch") = true,
-           py::arg("root_translation") = false, py::arg("restarts") = 0, py::arg("seed") = 0,
+           py::arg("root_translation") = false, py::arg("restarts") = 20, py::arg("seed") = 0,
            py::arg("iteration_budget") = 10000)
       .def_property(
           "method", [](const Options& o) { return std::string(method_name(o.method)); },

@@ -95,7 +95,7 @@ class Options:
         beta: Optional[npt.ArrayLike] = None,
         use_stretch: bool = True,
         root_translation: bool = False,
-        restarts: int = 0,
+        restarts: int = 20,
         seed: int = 0,
         iteration_budget: int = 10000,
     ) -> None: ...

@@ -8,7 +8,7 @@ void check_basis(const Skeleton& skel, const Mat4List& basis, const char* name) 
   detail::require(static_cast<int>(basis.size()) == skel.bone_count(),
                   std::string(name) + " has " + std::to_string(basis.size()) + " matrices, the skeleton has " +
                       std::to_string(skel.bone_count()) + " bones");
-  for (int i = 0; i < skel.bone_count(); ++i) detail::require_affine(basis[i], detail::at(name, i));
+  for (int i = 0; i < skel.bone_count(); ++i) detail::require_affine(basis[i], [&] { return detail::at(name, i); });
 }
 
 void forward_kinematics(const Skeleton& skel, const Mat4List& basis, Mat4List& pose) {

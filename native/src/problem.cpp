@@ -32,25 +32,28 @@ void validate_options(const Options& o, int n) {
           "options.iteration_budget must lie in [1, 100000000]");
   require(o.preferred.empty() || static_cast<int>(o.preferred.size()) == n,
           "options.preferred must be empty or hold one basis per bone");
-  for (size_t i = 0; i < o.preferred.size(); ++i) detail::require_affine(o.preferred[i], at("options.preferred", i));
+  for (size_t i = 0; i < o.preferred.size(); ++i)
+    detail::require_affine(o.preferred[i], [&] { return at("options.preferred", static_cast<int>(i)); });
   require(o.beta.empty() || static_cast<int>(o.beta.size()) == 3 * n,
           "options.beta must be empty or hold 3 values per bone");
   for (size_t i = 0; i < o.beta.size(); ++i)
-    require(std::isfinite(o.beta[i]) && o.beta[i] >= 0, at("options.beta", i) + " must be finite and >= 0");
+    require(std::isfinite(o.beta[i]) && o.beta[i] >= 0,
+            [&] { return at("options.beta", static_cast<int>(i)) + " must be finite and >= 0"; });
 }
 
 void validate_target(const Target& t, int index, int n) {
-  const std::string name = at("targets", index);
-  require(t.bone >= 0 && t.bone < n,
-          name + ".bone = " + std::to_string(t.bone) + " is out of range [0, " + std::to_string(n) + ")");
-  detail::require_magnitude(t.position, name + ".position");
-  require(std::isfinite(t.weight) && t.weight >= 0, name + ".weight must be finite and >= 0");
+  const auto name = [&](const char* field) { return at("targets", index) + field; };
+  require(t.bone >= 0 && t.bone < n, [&] {
+    return name(".bone") + " = " + std::to_string(t.bone) + " is out of range [0, " + std::to_string(n) + ")";
+  });
+  detail::require_magnitude(t.position, [&] { return name(".position"); });
+  require(std::isfinite(t.weight) && t.weight >= 0, [&] { return name(".weight must be finite and >= 0"); });
   require(std::isfinite(t.rotation_weight) && t.rotation_weight >= 0,
-          name + ".rotation_weight must be finite and >= 0");
-  require(t.chain >= 0, name + ".chain must be >= 0");
-  detail::require_magnitude(t.pole, name + ".pole");
-  require(std::isfinite(t.pole_angle), name + ".pole_angle must be finite");
-  if (t.use_rotation) detail::require_rotation(t.rotation, name + ".rotation");
+          [&] { return name(".rotation_weight must be finite and >= 0"); });
+  require(t.chain >= 0, [&] { return name(".chain must be >= 0"); });
+  detail::require_magnitude(t.pole, [&] { return name(".pole"); });
+  require(std::isfinite(t.pole_angle), [&] { return name(".pole_angle must be finite"); });
+  if (t.use_rotation) detail::require_rotation(t.rotation, [&] { return name(".rotation"); });
 }
 
 }  // namespace
@@ -170,9 +173,11 @@ void Problem::reset(const Mat4List& basis) {
       const int other = dof.kind == DofKind::RotX ? 2 : 0;
       if (skel_.ik(dof.bone).lock[other]) {
         const double fixed = angles_[dof.bone][other], free = std::clamp(0.0, dof.lower, dof.upper);
-        require(std::hypot(fixed, free) < kSwingCap, "basis[" + std::to_string(dof.bone) + "]: its locked " +
-                std::string(1, "xyz"[other]) + " angle and the " + std::string(1, "xyz"[k]) + " limits of the bone "
-                "allow no swing below pi; widen the limits towards 0");
+        require(std::hypot(fixed, free) < kSwingCap, [&] {
+          return "basis[" + std::to_string(dof.bone) + "]: its locked " + std::string(1, "xyz"[other]) +
+                 " angle and the " + std::string(1, "xyz"[k]) +
+                 " limits of the bone allow no swing below pi; widen the limits towards 0";
+        });
       }
     }
   }
@@ -301,6 +306,36 @@ bool Problem::target_within_tolerance(int t) const {
   if (tg.weight == 0) return true;
   if (!(position_error(t).norm() <= opt_.tolerance)) return false;
   return !(tg.use_rotation && tg.rotation_weight > 0 && !(rotation_error(t).norm() <= opt_.rotation_tolerance));
+}
+
+bool Problem::beyond_own_reach(int t) const {
+  const Target& tg = targets_[t];
+  if (chains_[t].empty()) return false;
+  const auto rigid = [&](int b) {  // its DOFs only turn it
+    for (int j = first_dof_[b]; j >= 0 && j < dof_count() && dofs_[j].bone == b; ++j)
+      if (static_cast<int>(dofs_[j].kind) >= 3) return false;  // stretch or translation
+    return true;
+  };
+  // From the effector point up the heads of its ancestors, as long as anything in this problem can
+  // still move them (the chain's own bones, or another target's chain above it): the segments keep
+  // their lengths, so the point stays within their sum of the first head nothing moves.
+  double reach = 0.0;
+  Vec3 at = effector_[t];
+  int b = tg.bone;
+  if (!tg.use_tail) {  // the head itself is the point
+    at = pose_[b].block<3, 1>(0, 3);
+    b = skel_.parent(b);
+  }
+  for (; b >= 0; b = skel_.parent(b)) {
+    if (!rigid(b)) return false;
+    bool moves = first_dof_[b] >= 0;
+    for (int a = skel_.parent(b); a >= 0 && !moves; a = skel_.parent(a)) moves = first_dof_[a] >= 0;
+    if (!moves) break;  // neither b nor anything above it turns: b's head stays
+    const Vec3 head = pose_[b].block<3, 1>(0, 3);
+    reach += (at - head).norm();
+    at = head;
+  }
+  return (tg.position - at).norm() > reach + opt_.tolerance;  // `at`: that head (or the root's, fixed)
 }
 
 bool Problem::within_tolerance() const {

@@ -38,24 +38,55 @@ int run_method(Problem& P, VecX& theta, const Options& opt, int max_iterations) 
   return it;
 }
 
-// A random start inside the bounds; free angles anywhere in [-pi, pi], other DOFs where they were.
-VecX random_start(const Problem& P, const VecX& theta, Random& rng) {
-  VecX out = theta;
+// A start around the seed: each angle moves by up to `spread` of its range either way (free angles:
+// of [-pi, pi]), inside the bounds; other DOFs stay where the seed has them.
+VecX nearby_start(const Problem& P, const VecX& seed, double spread, Random& rng) {
+  VecX out = seed;
   for (int j = 0; j < P.dof_count(); ++j) {
     const Dof& d = P.dofs()[j];
     if (static_cast<int>(d.kind) >= 3) continue;
     const double lo = std::isfinite(d.lower) ? d.lower : -M_PI;
     const double hi = std::isfinite(d.upper) ? d.upper : M_PI;
-    out[j] = lo + (hi - lo) * rng.uniform();
+    out[j] = std::clamp(seed[j] + spread * (hi - lo) * (2.0 * rng.uniform() - 1.0), lo, hi);
   }
   P.project(out);
   return out;
 }
 
-// The start's pose must stay in range: scales within bounds still multiply down a chain.
-void require_pose_in_range(Problem& P, const std::string& name) {
-  P.evaluate(P.initial_theta());
+// How far a solution lies from the seed: sum beta (theta - seed)^2, stiff joints counting more.
+double seed_distance(const Problem& P, const VecX& theta, const VecX& seed) {
+  double d = 0.0;
+  for (int j = 0; j < P.dof_count(); ++j) d += P.dofs()[j].beta * (theta[j] - seed[j]) * (theta[j] - seed[j]);
+  return d;
+}
+
+// Whether a restart could reach more: some counted target is off its goal and within its own reach.
+bool restart_may_help(const Problem& P) {
+  for (int t = 0; t < static_cast<int>(P.targets().size()); ++t)
+    if (!P.target_within_tolerance(t) && !P.beyond_own_reach(t)) return true;
+  return false;
+}
+
+// Restarts look this many more times for a solution nearer the seed once one converged, each with no
+// more iterations than the first that converged took (what keeps the tail of a solve's cost short).
+constexpr int kMoreLooks = 1;
+
+// The start's pose must stay in range: scales within bounds still multiply down a chain. A bound by
+// norms (|pose| <= |parent pose| |offset| |basis|, row-sum norms) settles the usual case for a few
+// flops; only a rig it cannot clear gets its pose computed.
+void require_pose_in_range(Problem& P, const Mat4List& basis, const std::string& name) {
+  const Skeleton& skel = P.skeleton();
+  const auto norm = [](const Mat4& m) { return m.cwiseAbs().rowwise().sum().maxCoeff(); };
+  std::vector<double> bound(skel.bone_count());
   double top = 0.0;
+  for (int b = 0; b < skel.bone_count(); ++b) {
+    const int p = skel.parent(b);
+    bound[b] = (p < 0 ? 1.0 : bound[p]) * norm(skel.offset(b)) * norm(basis[b]);
+    top = std::max(top, bound[b]);
+  }
+  if (top <= detail::kMaxPose) return;
+  P.evaluate(P.initial_theta());
+  top = 0.0;
   for (const Mat4& m : P.pose()) top = std::max(top, m.cwiseAbs().maxCoeff());
   detail::require(top <= detail::kMaxPose, name + " gives a pose beyond 1e15 in magnitude (the bones' scales "
                                                   "multiply down the chain); PinvIK refuses it rather than overflow");
@@ -78,20 +109,33 @@ void solve_problem(Problem& P, const Options& opt, Result& r) {
     iterations = run_method(P, theta, opt, std::min(opt.max_iterations, opt.iteration_budget));
   }
   P.evaluate(theta);
-  if (!P.within_tolerance() && opt.restarts > 0 && P.dof_count() > 0 && iterations < opt.iteration_budget) {
+  // Restarts when the start did not converge and a restart may help: seeded, from starts around the
+  // seed that widen with each try; among the solutions that converge, the nearest the seed wins (in a
+  // sequence the seed is the previous frame, so a frame that needs a restart does not pop).
+  if (!P.within_tolerance() && opt.restarts > 0 && P.dof_count() > 0 && iterations < opt.iteration_budget &&
+      restart_may_help(P)) {
     Options again = opt;
     if (again.method == Method::Analytic) again.method = Method::Dls;
+    const VecX seed = P.initial_theta();
     VecX best = theta;
-    double best_error = P.weighted_error();
+    double best_error = P.weighted_error(), best_distance = 0.0;
+    bool found = false;
+    int looks = 0, cap = opt.max_iterations;  // once one converged, the others get as many iterations
     Random rng{opt.seed};
     for (int k = 0; k < opt.restarts && iterations < opt.iteration_budget; ++k) {
-      VecX start = random_start(P, best, rng);
-      iterations += run_method(P, start, again, std::min(opt.max_iterations, opt.iteration_budget - iterations));
+      VecX start = nearby_start(P, seed, 2.0 * (k + 1) / opt.restarts, rng);
+      const int used = run_method(P, start, again, std::min(cap, opt.iteration_budget - iterations));
+      iterations += used;
       P.evaluate(start);
-      const double err = P.weighted_error();
-      const bool done = P.within_tolerance();
-      if (err < best_error || done) best = start, best_error = err;
-      if (done) break;
+      if (P.within_tolerance()) {
+        const double d = seed_distance(P, start, seed);
+        if (!found || d < best_distance) best = start, best_distance = d;
+        if (!found) cap = std::min(cap, std::max(used, 5));
+        found = true;
+        if (++looks > kMoreLooks) break;
+      } else if (!found && P.weighted_error() < best_error) {
+        best = start, best_error = P.weighted_error();
+      }
     }
     theta = best;
     P.evaluate(theta);
@@ -115,13 +159,20 @@ void solve_problem(Problem& P, const Options& opt, Result& r) {
 // One Problem per independent group of targets; solving merges their results into one.
 class GroupedProblem {
  public:
+  // `all` (every target, on `basis`) serves as the only group's problem when the targets do not split;
+  // it must outlive this.
   GroupedProblem(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt,
-                 const Problem& all)
+                 Problem& all)
       : k_(static_cast<int>(targets.size())), groups_(all.independent_groups()) {
+    if (groups_.size() == 1) {
+      problems_.push_back(&all);
+      return;
+    }
     for (const std::vector<int>& g : groups_) {
       std::vector<Target> mine;
       for (int t : g) mine.push_back(targets[t]);
-      problems_.push_back(std::make_unique<Problem>(skel, basis, mine, opt));
+      owned_.push_back(std::make_unique<Problem>(skel, basis, mine, opt));
+      problems_.push_back(owned_.back().get());
     }
   }
   int size() const { return static_cast<int>(groups_.size()); }
@@ -166,7 +217,8 @@ class GroupedProblem {
   }
   int k_;
   std::vector<std::vector<int>> groups_;
-  std::vector<std::unique_ptr<Problem>> problems_;
+  std::vector<std::unique_ptr<Problem>> owned_;
+  std::vector<Problem*> problems_;
   Result part_;
 };
 
@@ -198,9 +250,13 @@ std::vector<std::vector<int>> independent_groups(const Skeleton& skel, const Mat
 Result solve(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt) {
   Problem P(skel, basis, targets, opt);
   if (opt.method == Method::Analytic) detail::check_two_bone(P);
-  require_pose_in_range(P, "basis");
+  require_pose_in_range(P, basis, "basis");
   Result r;
-  GroupedProblem(skel, basis, targets, opt, P).solve(basis, opt, r);
+  GroupedProblem G(skel, basis, targets, opt, P);
+  if (G.size() == 1)
+    solve_problem(P, opt, r);  // the usual case: no merge needed
+  else
+    G.solve(basis, opt, r);
   return r;
 }
 
@@ -210,7 +266,7 @@ SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, cons
   check_basis(skel, basis0, "basis0");
   Problem P(skel, basis0, targets, opt);
   if (opt.method == Method::Analytic) detail::check_two_bone(P);
-  if (poses.empty()) require_pose_in_range(P, "basis0");
+  if (poses.empty()) require_pose_in_range(P, basis0, "basis0");
   const int k = static_cast<int>(targets.size());
   const int n = skel.bone_count();
   detail::require(positions.size() % k == 0, "positions must hold frames x targets goals");
@@ -218,10 +274,12 @@ SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, cons
   detail::require(rotations.empty() || rotations.size() == positions.size(),
                   "rotations must be empty or hold frames x targets matrices");
   for (size_t i = 0; i < positions.size(); ++i) {
-    const std::string at = "[" + std::to_string(i / k) + ", " + std::to_string(i % k) + "]";
-    detail::require_magnitude(positions[i], "positions" + at);
+    const auto at = [&](const char* what) {
+      return what + ("[" + std::to_string(i / k) + ", " + std::to_string(i % k) + "]");
+    };
+    detail::require_magnitude(positions[i], [&] { return at("positions"); });
     if (rotations.empty() || !targets[i % k].use_rotation) continue;
-    detail::require_rotation(rotations[i], "rotations" + at);
+    detail::require_rotation(rotations[i], [&] { return at("rotations"); });
   }
 
   detail::require(poses.empty() || poses.size() == static_cast<size_t>(frames) * n,
@@ -230,7 +288,7 @@ SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, cons
     const Mat4List frame(poses.begin() + static_cast<long>(f) * n, poses.begin() + static_cast<long>(f + 1) * n);
     check_basis(skel, frame, ("poses[" + std::to_string(f) + "]").c_str());
     P.reset(frame);
-    require_pose_in_range(P, "poses[" + std::to_string(f) + "]");
+    require_pose_in_range(P, frame, "poses[" + std::to_string(f) + "]");
   }
   P.reset(basis0);
   GroupedProblem G(skel, basis0, targets, opt, P);

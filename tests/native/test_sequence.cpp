@@ -172,10 +172,21 @@ TEST(Determinism, IdenticalSolvesAreBitIdentical) {
   Rng g(906);
   for (Method m : {Method::Pinv, Method::Dls, Method::Lm, Method::Analytic}) {
     Scene sc = m == Method::Analytic ? tree_limbs_scene(g, 1) : chain_scene(g, 1, true);
-    // Move the first goal out of reach so that the restarts run.
-    sc.targets[0].position = sc.positions[0] + Vec3(20, 0, 0);
+    // Hold the first target's chain still with limits, its goal in reach, so that the restarts run.
+    pinvik::JointSettings stiff;
+    stiff.use_limit = {true, true, true};
+    stiff.min = Vec3::Constant(-0.01);
+    stiff.max = Vec3::Constant(0.01);
+    int root = sc.targets[0].bone;
+    for (int b = root, n = 0; b >= 0 && (sc.targets[0].chain == 0 || n < sc.targets[0].chain);
+         b = sc.skel.parent(b), ++n)
+      sc.skel.set_ik(b, stiff), root = b;
+    const Mat4List pose = reference_fk(sc.skel, sc.basis0);
+    const Vec3 tip = tail_of(pose[sc.targets[0].bone], sc.skel.length(sc.targets[0].bone));
+    sc.targets[0].position = tip + 0.2 * (head_of(pose[root]) - tip);  // in reach, past the limits
     for (size_t t = 1; t < sc.targets.size(); ++t) sc.targets[t].position = sc.positions[t];
     Options opt = options_for(m);
+    opt.restarts = 0;
     const Result plain = pinvik::solve(sc.skel, sc.basis0, sc.targets, opt);
     opt.restarts = 3;
     opt.seed = 1234;
@@ -188,7 +199,8 @@ TEST(Determinism, IdenticalSolvesAreBitIdentical) {
     EXPECT_EQ(a.residuals, b.residuals);
     EXPECT_EQ(a.rotation_residuals, b.rotation_residuals);
     EXPECT_EQ(a.iterations, b.iterations);
-    const Result c = pinvik::solve(sc.skel, sc.basis0, sc.targets, options_for(m));
+    opt.restarts = 0;
+    const Result c = pinvik::solve(sc.skel, sc.basis0, sc.targets, opt);
     EXPECT_EQ(std::memcmp(plain.basis.data(), c.basis.data(), c.basis.size() * sizeof(Mat4)), 0);
   }
 }

@@ -162,19 +162,29 @@ INSTANTIATE_TEST_SUITE_P(Methods, Unreachable, ::testing::Values(Method::Pinv, M
                          [](const ::testing::TestParamInfo<Method>& i) { return std::string(pinvik::method_name(i.param)); });
 
 // The fuzz sweep's hang: a 60-bone rig, an unreachable goal and restarts = 10000 ran for 25 s. The
-// iteration budget bounds the first run and all restarts together, and the result is still the best.
+// iteration budget bounds the first run and all restarts together. A goal beyond the chain's reach
+// does not restart at all (no restart can reach it); one within reach that limits keep out of it
+// restarts until the budget is spent.
 TEST(Unreachable, RestartsStayWithinTheIterationBudget) {
-  const Skeleton s = straight_chain(std::vector<double>(60, 0.1));
+  Skeleton s = straight_chain(std::vector<double>(60, 0.1));
   Target t;
   t.bone = 59;
   t.position = Vec3(100, 0, 0);
   pinvik::Options opt;
   opt.restarts = 10000;
-  const pinvik::Result r = pinvik::solve(s, identity_basis(60), {t}, opt);
-  EXPECT_LE(r.iterations, opt.iteration_budget);
-  EXPECT_GT(r.iterations, opt.max_iterations);  // it did restart
-  EXPECT_FALSE(r.converged);
+  pinvik::Result r = pinvik::solve(s, identity_basis(60), {t}, opt);
+  EXPECT_EQ(r.iterations, opt.max_iterations);  // beyond reach: no restarts
   EXPECT_LT(r.residuals[0], 100.0 - 6.0 + 0.1);  // near the straight chain aimed at the goal (94)
+  pinvik::JointSettings stiff;  // every bone may bend by 0.01 rad at most: (3, 3, 0) is in reach, not allowed
+  stiff.use_limit = {true, true, true};
+  stiff.min = Vec3::Constant(-0.01);
+  stiff.max = Vec3::Constant(0.01);
+  for (int b = 0; b < 60; ++b) s.set_ik(b, stiff);
+  t.position = Vec3(3, 3, 0);
+  r = pinvik::solve(s, identity_basis(60), {t}, opt);
+  EXPECT_FALSE(r.converged);
+  EXPECT_GT(r.iterations, opt.max_iterations);  // it did restart
+  EXPECT_LE(r.iterations, opt.iteration_budget);
   opt.iteration_budget = 250;
   EXPECT_LE(pinvik::solve(s, identity_basis(60), {t}, opt).iterations, 250);
 }

@@ -30,7 +30,10 @@ struct Options {
   std::vector<double> beta;
   bool use_stretch = true;           // bones with ik stretch > 0 may scale along Y
   bool root_translation = false;     // a root bone in a chain may also translate
-  int restarts = 0;                  // random restarts (seeded, deterministic) when a solve fails
+  // Restarts when a solve does not converge and some target that missed is within its own chain's
+  // reach: seeded (deterministic) starts around the seed, widening with each; of the solutions that
+  // converge, the nearest the seed (sum over DOFs of beta * dtheta^2) wins. 0 turns them off.
+  int restarts = 20;
   std::uint64_t seed = 0;
   // Most iterations one solve (one frame of a sequence) spends over its first run and all restarts:
   // what bounds a call's cost, however many restarts are asked for.
