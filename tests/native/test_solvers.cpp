@@ -25,8 +25,7 @@ int successes(Method m, const std::function<Case(Rng&)>& make, int N, unsigned s
   for (int i = 0; i < N; ++i) {
     const Case c = make(g);
     Options opt = options_for(m);
-    opt.restarts = restarts;
-    opt.seed = 7;
+    if (restarts >= 0) opt.restarts = restarts, opt.seed = 7;  // < 0: the defaults
     const Result r = pinvik::solve(c.skel, identity_basis(c.skel.bone_count()), c.targets, opt);
     EXPECT_TRUE(all_finite(r));
     const Mat4List pose = reference_fk(c.skel, r.basis);
@@ -114,6 +113,11 @@ TEST_P(Convergence, SixDofGoalsOnSevenDofHingeChain) {
   const int with_restarts = successes(GetParam(), hinge_6d_case, kCases, 503, "7-DOF hinges, 6D, restarts=5", 5);
   EXPECT_GE(with_restarts, ok);
   EXPECT_GE(with_restarts, 47);
+  // The defaults restart on their own: every case of the 200 that restarts = 0 leaves, but at most 2.
+  const int plain = successes(GetParam(), hinge_6d_case, 200, 504, "7-DOF hinges, 6D, restarts=0", 0);
+  const int defaults = successes(GetParam(), hinge_6d_case, 200, 504, "7-DOF hinges, 6D, defaults", -1);
+  EXPECT_LT(plain, 195) << "the start alone should fail some";
+  EXPECT_GE(defaults, 198);
 }
 
 INSTANTIATE_TEST_SUITE_P(Methods, Convergence, ::testing::Values(Method::Pinv, Method::Dls, Method::Lm),
