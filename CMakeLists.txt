@@ -5,6 +5,7 @@ option(PINVIK_PYTHON   "Build the pinvik_core Python module (pybind11)" ON)
 option(PINVIK_TESTS    "Build the GoogleTest suite pinvik_tests"         OFF)
 option(PINVIK_BENCH    "Build the benchmarks (need orocos KDL)"          OFF)
 option(PINVIK_SANITIZE "Build with AddressSanitizer + UBSan"             OFF)
+option(PINVIK_FUZZ     "Build the libFuzzer target (clang; implies the sanitizers)" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -16,6 +17,11 @@ set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 add_compile_options(-Wall -Wextra)
+if(PINVIK_FUZZ)
+  # Coverage for libFuzzer in everything; the fuzzer's main only in the fuzz target (below).
+  add_compile_options(-fsanitize=fuzzer-no-link)
+  set(PINVIK_SANITIZE ON)
+endif()
 if(PINVIK_SANITIZE)
   set(_san -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
   add_compile_options(${_san})
@@ -67,4 +73,11 @@ if(PINVIK_BENCH)
     set_target_properties(pinvik_bench_${name} PROPERTIES
       OUTPUT_NAME ${name} RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
   endforeach()
+endif()
+
+# --- libFuzzer target (make fuzz) ----------------------------------------------
+if(PINVIK_FUZZ)
+  add_executable(pinvik_fuzz ${PROJECT_SOURCE_DIR}/native/fuzz/fuzz_solve.cpp)
+  target_link_libraries(pinvik_fuzz PRIVATE pinvik)
+  target_link_options(pinvik_fuzz PRIVATE -fsanitize=fuzzer)
 endif()

@@ -93,10 +93,20 @@ bench: build
 	@echo "== bench/bake_vs_blender.py (Blender 3.4: nla.bake against pinvik.api.bake)"
 	@tools/blender.sh -b --factory-startup --python-exit-code 1 --python bench/bake_vs_blender.py
 
-# The fuzz harness at length (tests/python/test_fuzz.py runs 2,000 of these cases in make test):
-# 200,000 seeded random cases in subprocesses; FUZZ_SEED=N starts elsewhere.
+# The fuzzers at length (tests/python/test_fuzz.py runs 2,000 seeded cases in make test):
+# 200,000 seeded random cases of the Python harness in subprocesses (FUZZ_SEED=N starts elsewhere),
+# then the coverage-guided libFuzzer target native/fuzz/fuzz_solve.cpp under ASan/UBSan for
+# FUZZ_SECONDS (default 300), its corpus kept in build/fuzz/corpus; clang comes from Debian.
+FUZZ_SECONDS ?= 300
 fuzz: build
 	$(PY) tests/fuzz/fuzz_core.py --batches 200 --cases 1000 --seed $${FUZZ_SEED:-1000}
+	@PINVIK_SETUP_FUZZ=1 tools/setup.sh
+	@$(CONFIG) -B build/fuzz -DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_BUILD_TYPE=Debug -DCMAKE_CXX_FLAGS_DEBUG="-g -O1" \
+	    -DPINVIK_FUZZ=ON -DPINVIK_PYTHON=OFF -DPINVIK_TESTS=OFF
+	@$(CMAKE) --build build/fuzz $(JOBS)
+	@mkdir -p build/fuzz/corpus
+	UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 build/fuzz/pinvik_fuzz -max_total_time=$(FUZZ_SECONDS) \
+	    -max_len=2048 -artifact_prefix=build/fuzz/ build/fuzz/corpus
 
 # The main job: build the bundled scene (a body whose feet walk and hands reach), bake it headless
 # through the command line, leave out/demo_baked.blend, out/report.json, out/report.png.

@@ -15,6 +15,8 @@ APT_PACKAGES=(build-essential cmake libeigen3-dev libgtest-dev liborocos-kdl-dev
               python3-venv python3-dev
               blender python3-numpy python3-pytest xvfb xauth
               libxrender1 libxxf86vm1 libxfixes3 libxi6 libxkbcommon0 libsm6 libgl1)
+# make fuzz only (PINVIK_SETUP_FUZZ=1): clang and its libFuzzer and sanitizer runtimes.
+if [[ ${PINVIK_SETUP_FUZZ:-} == 1 ]]; then APT_PACKAGES+=(clang-14 libclang-rt-14-dev); fi
 
 # --- (a) Debian packages ------------------------------------------------------
 if command -v dpkg-query >/dev/null 2>&1; then
