@@ -7,6 +7,8 @@ only the channelbag path, so it also runs on 5.x.
 
 Public API:
     ensure_action(obj, name=None) -> Action
+    object_fcurves(obj, action) -> [FCurve]            (read only)
+    check_writable(obj, channels)                      (refusals before the first write)
     channel_fcurves(action, obj, api=None) -> LegacyChannels | SlottedChannels
     write_keys(obj, action, channels, frames, values, interpolation=None, api=None) -> [FCurve]
     pose_bone_channels(bone_name, prop, count) -> [(data_path, index, group_name)]
@@ -123,7 +125,7 @@ def channel_fcurves(action, obj, api=None):
     return SlottedChannels(action, slot)
 
 
-def _existing_fcurves(obj, action):
+def object_fcurves(obj, action):
     """The F-curves `obj` animates with `action`, read only (nothing is created)."""
     if not compat.SLOTTED:
         return list(action.fcurves)
@@ -144,7 +146,7 @@ def check_writable(obj, channels):
     if ad.action is None:
         return
     wanted = {(path, index) for path, index, _ in channels}
-    for fc in _existing_fcurves(obj, ad.action):
+    for fc in object_fcurves(obj, ad.action):
         if (fc.data_path, fc.array_index) in wanted and len(fc.sampled_points):
             raise PinvikError(f"'{obj.name}': the F-curve {fc.data_path}[{fc.array_index}] of action "
                               f"'{ad.action.name}' holds baked samples, not keys; convert it with "
@@ -267,4 +269,4 @@ def animated_paths(obj):
     action = ad.action if ad is not None else None
     if action is None:
         return []
-    return [fc.data_path for fc in _existing_fcurves(obj, action)]
+    return [fc.data_path for fc in object_fcurves(obj, action)]

@@ -33,7 +33,7 @@ def file_state():
         for o in bpy.data.objects:
             if o.animation_data is not None and o.animation_data.action == a:
                 curves = sorted((fc.data_path, fc.array_index, tuple(tuple(k.co) for k in fc.keyframe_points),
-                                 len(fc.sampled_points)) for fc in pinvik.keyframes._existing_fcurves(o, a))
+                                 len(fc.sampled_points)) for fc in pinvik.keyframes.object_fcurves(o, a))
         state["action " + a.name] = (a.use_fake_user, a.users, curves)
     return state
 
@@ -110,7 +110,7 @@ def nla_tweak(obj, goal):
 
 def samples(obj, goal):
     ad = obj.animation_data
-    for fc in pinvik.keyframes._existing_fcurves(obj, ad.action):
+    for fc in pinvik.keyframes.object_fcurves(obj, ad.action):
         if fc.array_index == 0:
             fc.convert_to_samples(1, 30)
 

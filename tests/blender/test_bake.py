@@ -289,7 +289,7 @@ def test_a_pole_that_jumps_sides_shows_as_a_flip_and_a_smooth_bake_has_none():
     for f, loc in ((1, (1.5, -1.0, 1.0)), (11, (-1.5, 1.0, 1.0))):  # jumps to the other side at frame 11
         pole.location = loc
         pole.keyframe_insert("location", frame=f)
-    for fc in pinvik.keyframes._existing_fcurves(pole, pole.animation_data.action):
+    for fc in pinvik.keyframes.object_fcurves(pole, pole.animation_data.action):
         for k in fc.keyframe_points:
             k.interpolation = 'CONSTANT'
     con = obj.pose.bones["B2"].constraints.new('IK')
