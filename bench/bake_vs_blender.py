@@ -451,11 +451,14 @@ def main():
         by_frames.append(run_row("limbs 4x2", LIMBS, n, 1, blender=run_b))
     print("\n(3a) Scaling with frames (limbs case, one metarig)")
     print(compare_rows(by_frames))
-    if skipped:
-        ref = max((r for r in by_frames if r["b"] is not None), key=lambda r: r["frames"])
-        est = ", ".join(f"{n}: ~{ref['b']['seconds'] * (n / ref['frames']) ** 2:.0f} s" for n in skipped)
-        print(f"Blender skipped at {', '.join(map(str, skipped))} frames (quadratic estimate from "
-              f"{ref['frames']} frames: {est})")
+    measured = sorted((r for r in by_frames if r["b"] is not None), key=lambda r: r["frames"])
+    if skipped and len(measured) >= 2:
+        # Blender's growth as measured here (3.4's bake is about quadratic, 5.3's about linear).
+        (n1, t1), (n2, t2) = [(r["frames"], r["b"]["seconds"]) for r in measured[-2:]]
+        power = np.log(t2 / t1) / np.log(n2 / n1)
+        est = ", ".join(f"{n}: ~{t2 * (n / n2) ** power:.0f} s" for n in skipped)
+        print(f"Blender skipped at {', '.join(map(str, skipped))} frames (estimate from its measured growth, "
+              f"time ~ frames^{power:.2f} between {n1} and {n2} frames: {est})")
 
     by_rigs = []
     for n in ARMATURE_COUNTS:
