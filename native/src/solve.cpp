@@ -73,7 +73,7 @@ constexpr int kMoreLooks = 1;
 
 // The start's pose must stay in range: scales within bounds still multiply down a chain. A bound by
 // norms (|pose| <= |parent pose| |offset| |basis|, row-sum norms) settles the usual case for a few
-// flops; only a rig it cannot clear gets its pose computed.
+// flops; only a rig it cannot clear gets its pose computed (which resets P to `basis`).
 void require_pose_in_range(Problem& P, const Mat4List& basis, const std::string& name) {
   const Skeleton& skel = P.skeleton();
   const auto norm = [](const Mat4& m) { return m.cwiseAbs().rowwise().sum().maxCoeff(); };
@@ -85,6 +85,7 @@ void require_pose_in_range(Problem& P, const Mat4List& basis, const std::string&
     top = std::max(top, bound[b]);
   }
   if (top <= detail::kMaxPose) return;
+  P.reset(basis);
   P.evaluate(P.initial_theta());
   top = 0.0;
   for (const Mat4& m : P.pose()) top = std::max(top, m.cwiseAbs().maxCoeff());
@@ -163,7 +164,9 @@ class GroupedProblem {
   // it must outlive this.
   GroupedProblem(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt,
                  Problem& all)
-      : k_(static_cast<int>(targets.size())), groups_(all.independent_groups()) {
+      : k_(static_cast<int>(targets.size())), groups_(all.independent_groups()), place_(k_) {
+    for (int g = 0; g < size(); ++g)
+      for (size_t i = 0; i < groups_[g].size(); ++i) place_[groups_[g][i]] = {g, static_cast<int>(i)};
     if (groups_.size() == 1) {
       problems_.push_back(&all);
       return;
@@ -180,8 +183,7 @@ class GroupedProblem {
     for (auto& P : problems_) P->reset(basis);
   }
   void set_goal(int t, const Vec3& position, const Mat3* rotation) {
-    const auto& [g, i] = where(t);
-    problems_[g]->set_goal(i, position, rotation);
+    problems_[place_[t].first]->set_goal(place_[t].second, position, rotation);
   }
   // Solves every group from the basis it was reset to (`start`) and merges: the bones a group moves
   // from its result, every other bone from `start`.
@@ -209,14 +211,9 @@ class GroupedProblem {
   }
 
  private:
-  std::pair<int, int> where(int t) const {
-    for (int g = 0; g < size(); ++g)
-      for (size_t i = 0; i < groups_[g].size(); ++i)
-        if (groups_[g][i] == t) return {g, static_cast<int>(i)};
-    return {0, 0};
-  }
   int k_;
   std::vector<std::vector<int>> groups_;
+  std::vector<std::pair<int, int>> place_;  // per target: its group, and its index there
   std::vector<std::unique_ptr<Problem>> owned_;
   std::vector<Problem*> problems_;
   Result part_;
@@ -287,7 +284,6 @@ SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, cons
   for (int f = 0; f < static_cast<int>(poses.size()) / std::max(n, 1); ++f) {
     const Mat4List frame(poses.begin() + static_cast<long>(f) * n, poses.begin() + static_cast<long>(f + 1) * n);
     check_basis(skel, frame, ("poses[" + std::to_string(f) + "]").c_str());
-    P.reset(frame);
     require_pose_in_range(P, frame, "poses[" + std::to_string(f) + "]");
   }
   P.reset(basis0);
