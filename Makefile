@@ -85,6 +85,8 @@ bench: build
 	@$(CMAKE) --build build/bench $(JOBS)
 	@set -e; n=0; for b in build/bench/bin/*; do [ -x "$$b" ] || continue; \
 	    echo "== $$b"; "$$b"; n=$$((n+1)); done; echo "bench: ran $$n native benchmark(s)"
+	@echo "== bench/tree_solve.py (the native core on a 300-bone tree, 40 rotation targets)"
+	@$(VENV)/bin/python bench/tree_solve.py
 	@tools/blender_path.sh >/dev/null
 	@if tools/bpy.sh 5.3 -c "" 2>/dev/null; then \
 	    echo "== bench/bake_vs_blender.py (Blender 5.3 as a module: nla.bake against pinvik.api.bake)"; \

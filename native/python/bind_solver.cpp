@@ -93,7 +93,8 @@ void bind_solver(py::module_& m) {
       .def(py::init([](const std::string& method, int max_iterations, double tolerance, double rotation_tolerance,
                        double damping, double step, int max_halvings, double max_step, double rest_weight,
                        const py::handle& preferred, const py::handle& beta, bool use_stretch, bool root_translation,
-                       int restarts, std::uint64_t seed, int iteration_budget) {
+                       int restarts, std::uint64_t seed, int iteration_budget,
+                       double restart_budget) {
              Options o;
              o.method = parse_method(method);
              o.max_iterations = max_iterations;
@@ -115,6 +116,7 @@ void bind_solver(py::module_& m) {
              o.restarts = restarts;
              o.seed = seed;
              o.iteration_budget = iteration_budget;
+             o.restart_budget = restart_budget;
              return o;
            }),
            py::arg("method") = "dls", py::arg("max_iterations") = 100, py::arg("tolerance") = 1e-5,
@@ -122,7 +124,7 @@ void bind_solver(py::module_& m) {
            py::arg("max_halvings") = 12, py::arg("max_step") = 1.0, py::arg("rest_weight") = 0.0,
            py::arg("preferred") = py::none(), py::arg("beta") = py::none(), py::arg("use_stretch") = true,
            py::arg("root_translation") = false, py::arg("restarts") = 20, py::arg("seed") = 0,
-           py::arg("iteration_budget") = 10000)
+           py::arg("iteration_budget") = 10000, py::arg("restart_budget") = 2e6)
       .def_property(
           "method", [](const Options& o) { return std::string(method_name(o.method)); },
           [](Options& o, const std::string& s) { o.method = parse_method(s); })
@@ -139,7 +141,8 @@ void bind_solver(py::module_& m) {
       .def_readwrite("root_translation", &Options::root_translation)
       .def_readwrite("restarts", &Options::restarts)
       .def_readwrite("seed", &Options::seed)
-      .def_readwrite("iteration_budget", &Options::iteration_budget);
+      .def_readwrite("iteration_budget", &Options::iteration_budget)
+      .def_readwrite("restart_budget", &Options::restart_budget);
 
   py::class_<Result>(m, "Result", "One solved pose.")
       .def_property_readonly("basis",

@@ -78,6 +78,7 @@ class Options:
     restarts: int
     seed: int
     iteration_budget: int  # most iterations of one solve (one frame) over its first run and all restarts
+    restart_budget: float  # most work of a group's restarts, an iteration counting rows x DOFs (6D goal, 7 DOFs: 42)
     @property
     def preferred(self) -> Optional[FloatArray]: ...
     def __init__(
@@ -98,6 +99,7 @@ class Options:
         restarts: int = 20,
         seed: int = 0,
         iteration_budget: int = 10000,
+        restart_budget: float = 2e6,
     ) -> None: ...
 
 class Result:

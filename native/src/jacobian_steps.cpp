@@ -45,6 +45,34 @@ VecX coupled_step(const MatX& Cw, const VecX& e, const MatX& G) {
   return G * y;
 }
 
+// The DOFs a step may move (weight non-zero), gathered into a smaller system: DOFs held on a bound by
+// the active set, or fully stiff, cost nothing in the factorisations below, and J keeps full column rank
+// more often, so pinv rarely needs its slow minimum-norm fallback. Scattering back puts exact zeros
+// where the full system's zero columns would.
+struct Columns {
+  std::vector<int> index;
+  void select(const VecX& w) {
+    index.clear();
+    for (int j = 0; j < w.size(); ++j)
+      if (w[j] != 0) index.push_back(j);
+  }
+  int size() const { return static_cast<int>(index.size()); }
+  // M's selected columns, each times its weight.
+  void gather(const MatX& M, const VecX& w, MatX& out) const {
+    out.resize(M.rows(), size());
+    for (int i = 0; i < size(); ++i) out.col(i) = M.col(index[i]) * w[index[i]];
+  }
+  VecX gather(const VecX& v) const {
+    VecX out(size());
+    for (int i = 0; i < size(); ++i) out[i] = v[index[i]];
+    return out;
+  }
+  // full[index[i]] += w[index[i]] * part[i]
+  void scatter_add(const VecX& part, const VecX& w, VecX& full) const {
+    for (int i = 0; i < size(); ++i) full[index[i]] += w[index[i]] * part[i];
+  }
+};
+
 // One step at theta: the damped or the plain pseudo-inverse step plus the null-space term, with an
 // active set: DOFs that sit on a bound and would be pushed out leave the system, the rest solve again.
 struct StepInput {
@@ -56,24 +84,37 @@ struct StepInput {
   bool damped, secondary;
 };
 
-VecX jacobian_step(const Problem& P, const Options& opt, const StepInput& in, const VecX& theta) {
-  const int d = P.dof_count();
-  VecX w(d), dx, step;
-  for (int j = 0; j < d; ++j) w[j] = P.dofs()[j].weight;
+// What a step computes into, kept across iterations so a small chain's step allocates nothing.
+struct StepScratch {
+  Columns cols;
+  VecX w, dx, step;
   MatX Jw, Cw;
+};
+
+const VecX& jacobian_step(const Problem& P, const Options& opt, const StepInput& in, const VecX& theta,
+                          StepScratch& s) {
+  const int d = P.dof_count();
+  VecX &w = s.w, &dx = s.dx, &step = s.step;
+  w.resize(d);
+  for (int j = 0; j < d; ++j) w[j] = P.dofs()[j].weight;
   for (int pass = 0; pass <= d; ++pass) {
-    Jw = in.J * w.asDiagonal();
+    s.cols.select(w);
+    s.cols.gather(in.J, w, s.Jw);
     const double lambda2 = opt.damping * opt.damping + kErrorDamping * in.E;
     if (in.C) {
-      Cw = *in.C * w.asDiagonal();
-      dx = coupled_step(Cw, in.e, in.damped ? dls_matrix(Jw, lambda2) : pinv_matrix(Jw));
+      s.cols.gather(*in.C, w, s.Cw);
+      dx = coupled_step(s.Cw, in.e, in.damped ? dls_matrix(s.Jw, lambda2) : pinv_matrix(s.Jw));
     } else if (in.damped) {
-      dls_solve(Jw, in.e, lambda2, dx);
+      dls_solve(s.Jw, in.e, lambda2, dx);
     } else {
-      pinv_solve(Jw, in.e, dx);
+      pinv_solve(s.Jw, in.e, dx);
     }
-    step = w.cwiseProduct(dx);
-    if (in.secondary) step += w.cwiseProduct(null_space_project(in.C ? MatX(Jw + Cw) : Jw, w.cwiseProduct(in.z)));
+    step.setZero(d);
+    s.cols.scatter_add(dx, w, step);
+    if (in.secondary) {
+      const VecX wz = s.cols.gather(w.cwiseProduct(in.z));
+      s.cols.scatter_add(null_space_project(in.C ? MatX(s.Jw + s.Cw) : s.Jw, wz), w, step);
+    }
     bool changed = false;
     for (int j = 0; j < d; ++j)
       if (w[j] != 0 && pushes_out(P.dofs()[j], theta[j], step[j])) w[j] = 0, changed = true;
@@ -107,6 +148,7 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
 
   VecX e, z(d), trial;
   MatX J, C;
+  StepScratch scratch;
   const bool coupled = P.has_coupling();
   P.evaluate(theta);
   double E = P.weighted_error();
@@ -131,7 +173,8 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
     bool accepted = false, at_theta = true;
     for (int attempt = 0; attempt < 2; ++attempt) {
       const bool damped = opt.method != Method::Pinv || attempt == 1;
-      const VecX step = jacobian_step(P, opt, {J, coupled ? &C : nullptr, e, z, E_before, damped, rest_on}, start);
+      const VecX& step =
+          jacobian_step(P, opt, {J, coupled ? &C : nullptr, e, z, E_before, damped, rest_on}, start, scratch);
       double alpha = opt.step;
       bool ok = false;
       int h = 0;
@@ -169,6 +212,7 @@ int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max
   const double gamma = rest_gain(P, opt);
   VecX w(d), e, dx, step, trial, z(d);
   MatX J, Jw, C, Cw;
+  Columns cols;
   const bool coupled = P.has_coupling();
   P.evaluate(theta);
   double E = P.weighted_error();
@@ -186,19 +230,21 @@ int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max
     if (pull) rest_descent(P, theta, gamma, z);
     for (int j = 0; j < d; ++j) w[j] = P.dofs()[j].weight;
     for (int pass = 0; pass <= d; ++pass) {
-      Jw = J * w.asDiagonal();
+      cols.select(w);
+      cols.gather(J, w, Jw);
       // (Jw^T Jw + mu I)^-1 Jw^T e, solved in the smaller of the row and DOF spaces.
-      if (mu < 0) mu = std::max(opt.damping * opt.damping, 1e-12) * std::max(1.0, d ? Jw.colwise().squaredNorm().maxCoeff() : 0.0);
+      if (mu < 0) mu = std::max(opt.damping * opt.damping, 1e-12) * std::max(1.0, Jw.cols() ? Jw.colwise().squaredNorm().maxCoeff() : 0.0);
       if (coupled) {
-        Cw = C * w.asDiagonal();
+        cols.gather(C, w, Cw);
         dx = coupled_step(Cw, e, dls_matrix(Jw, mu));
       } else {
         dls_solve(Jw, e, mu, dx);
       }
-      if (!dx.allFinite()) dx.setZero(d);
-      step = w.cwiseProduct(dx);
+      if (!dx.allFinite()) dx.setZero(cols.size());
+      step.setZero(d);
+      cols.scatter_add(dx, w, step);
       if (pull)  // the rest objective in the null space, as in jacobian_step
-        step += w.cwiseProduct(null_space_project(coupled ? MatX(Jw + Cw) : Jw, w.cwiseProduct(z)));
+        cols.scatter_add(null_space_project(coupled ? MatX(Jw + Cw) : Jw, cols.gather(w.cwiseProduct(z))), w, step);
       bool changed = false;
       for (int j = 0; j < d; ++j)
         if (w[j] != 0 && pushes_out(P.dofs()[j], theta[j], step[j])) w[j] = 0, changed = true;

@@ -2,6 +2,9 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/QR>
+#include <algorithm>
+#include <cmath>
+#include <vector>
 
 namespace pinvik {
 namespace {
@@ -13,19 +16,131 @@ bool well_conditioned(const Eigen::LDLT<MatX, Eigen::Lower>& ldlt) {
   return ldlt.info() == Eigen::Success && top > 0 && D.minCoeff() > 1e-12 * top;
 }
 
-// J J^T (or J^T J with `transpose`), only its lower triangle filled: what LDLT and LLT read, for half
-// the products of a full J * J^T (the bulk of a step on a large tree).
+// J J^T (or J^T J with `transpose`), only its lower triangle filled: what LDLT and LLT read. A large
+// tree's J is mostly zeros (a target's rows see only its own chain's DOFs), so when the non-zeros make
+// it cheaper by a factor of four the products are summed column by column over each column's non-zero
+// rows; otherwise a dense rank update (half the products of a full J * J^T). Which way is taken depends
+// only on J's zeros, so the same J always gives the same bits.
 MatX gram(const MatX& J, bool transpose = false) {
-  const Eigen::Index k = transpose ? J.cols() : J.rows();
+  const MatX Jt = transpose ? MatX(J.transpose()) : MatX();
+  const MatX& M = transpose ? Jt : J;  // the result is M M^T
+  const Eigen::Index k = M.rows(), n = M.cols();
   MatX A = MatX::Zero(k, k);
-  if (transpose) A.selfadjointView<Eigen::Lower>().rankUpdate(J.transpose());
-  else A.selfadjointView<Eigen::Lower>().rankUpdate(J);
+  std::vector<Eigen::Index> rows;
+  std::vector<double> values;
+  double sparse_cost = 0.0;
+  for (Eigen::Index c = 0; c < n; ++c) {
+    Eigen::Index count = 0;
+    for (Eigen::Index r = 0; r < k; ++r) count += M(r, c) != 0.0;
+    sparse_cost += 0.5 * static_cast<double>(count) * static_cast<double>(count + 1);
+  }
+  const double dense_cost = 0.5 * static_cast<double>(k) * static_cast<double>(k + 1) * static_cast<double>(n);
+  if (4.0 * sparse_cost > dense_cost) {
+    A.selfadjointView<Eigen::Lower>().rankUpdate(M);
+    return A;
+  }
+  for (Eigen::Index c = 0; c < n; ++c) {
+    rows.clear(), values.clear();
+    for (Eigen::Index r = 0; r < k; ++r)
+      if (M(r, c) != 0.0) rows.push_back(r), values.push_back(M(r, c));
+    for (size_t a = 0; a < rows.size(); ++a)
+      for (size_t b = 0; b <= a; ++b) A(rows[a], rows[b]) += values[a] * values[b];
+  }
   return A;
 }
 
 // A system with no unknowns or no equations: the least-squares solution is zero (Eigen's
 // decompositions must not see empty matrices).
 bool empty(const MatX& J) { return J.rows() == 0 || J.cols() == 0; }
+
+// The rows of a singular Gram matrix A (full, symmetric) that span it: pivoted Cholesky (LAPACK's
+// dpstrf idea), each step taking the largest diagonal entry left in the Schur complement and stopping
+// when that falls to 1e-12 of the first pivot, the rounding floor of a product J J^T. Left-looking: a
+// step is one matrix-vector product with the columns found so far, and nothing is swapped. Eigen's
+// LDLT pivots on A's own diagonal, which does not reveal the rank.
+std::vector<int> spanning_set(const MatX& A) {
+  const Eigen::Index k = A.rows();
+  VecX d = A.diagonal();  // the Schur complement's diagonal
+  MatX L = MatX::Zero(k, k);
+  std::vector<int> index;
+  double first = 0.0;
+  for (Eigen::Index r = 0; r < k; ++r) {
+    Eigen::Index q;
+    const double pivot = d.maxCoeff(&q);
+    if (r == 0) first = pivot;
+    if (!(pivot > 1e-12 * first)) break;
+    VecX column = A.col(q);
+    if (r > 0) column.noalias() -= L.leftCols(r) * L.row(q).head(r).transpose();
+    column /= std::sqrt(pivot);
+    index.push_back(static_cast<int>(q));
+    for (int i : index) column[i] = 0.0;  // rows already taken (zero but for rounding)
+    L.col(r) = column;
+    d -= column.cwiseAbs2();
+    for (int i : index) d[i] = -1.0;
+  }
+  return index;
+}
+
+// J+ B for a J whose Gram matrix A (J J^T when `wide`, else J^T J; lower triangle) is singular,
+// exactly, from A alone: S, a largest independent set of rows (wide) or columns (tall), spans the
+// others, R = M S, and the pseudo-inverse is a least-squares fit over S followed by the minimum-norm
+// solution, each an r x r Cholesky system. This costs a few factorisations of A's size; a
+// rank-revealing decomposition of J itself cost a 300-bone tree 80% of its solve. Empty when it cannot.
+MatX pinv_singular(const MatX& J, bool wide, const MatX& A_lower, const MatX& B) {
+  const Eigen::Index k = A_lower.rows();
+  const MatX A = A_lower.selfadjointView<Eigen::Lower>();
+  std::vector<int> S = spanning_set(A), R;
+  if (S.empty()) return MatX::Zero(J.cols(), B.cols());
+  const Eigen::Index r = static_cast<Eigen::Index>(S.size());
+  std::sort(S.begin(), S.end());
+  for (int i = 0, s = 0; i < k; ++i) {
+    if (s < r && S[s] == i) ++s;
+    else R.push_back(i);
+  }
+  const Eigen::LLT<MatX> base(A(S, S));
+  if (base.info() != Eigen::Success) return MatX();
+  if (wide) {  // rows R = M rows S, M = A_RS A_SS^-1
+    const MatX Mt = base.solve(A(S, R));
+    const MatX Z = (MatX::Identity(r, r) + Mt * Mt.transpose()).llt().solve(B(S, Eigen::all) + Mt * B(R, Eigen::all));
+    return J(S, Eigen::all).transpose() * base.solve(Z);
+  }
+  // Columns R = columns S times N, N = A_SS^-1 A_SR; J x = J_S (x_S + N x_R).
+  const MatX N = base.solve(A(S, R));
+  const MatX w = base.solve(J(Eigen::all, S).transpose() * B);
+  const MatX y = (MatX::Identity(r, r) + N * N.transpose()).llt().solve(w);
+  MatX X(J.cols(), B.cols());
+  X(S, Eigen::all) = y;
+  X(R, Eigen::all) = N.transpose() * y;
+  return X;
+}
+
+// J+ B when A, J's smaller Gram matrix (lower triangle), is singular: pinv_singular, or a complete
+// orthogonal decomposition as the last resort.
+MatX pinv_fallback(const MatX& J, bool wide, const MatX& A, const MatX& B) {
+  MatX X;
+  if (A.allFinite()) {
+    X = pinv_singular(J, wide, A, B);
+    if (X.size() && X.allFinite()) return X;
+  }
+  X = Eigen::CompleteOrthogonalDecomposition<MatX>(J).solve(B);
+  if (!X.allFinite()) X.setZero(J.cols(), B.cols());
+  return X;
+}
+
+// J+ B: J^T (J J^T)^-1 B for full row rank, (J^T J)^-1 J^T B for full column rank (A = the smaller
+// Gram matrix), pinv_fallback otherwise. B is a vector or a matrix.
+template <class Rhs, class Out>
+void pinv_apply(const MatX& J, const Rhs& B, Out& X) {
+  const bool wide = J.rows() <= J.cols();
+  const MatX A = gram(J, !wide);
+  const Eigen::LDLT<MatX, Eigen::Lower> ldlt(A);
+  if (well_conditioned(ldlt)) {
+    if (wide) X.noalias() = J.transpose() * ldlt.solve(B);
+    else X = ldlt.solve(J.transpose() * B);
+    if (X.allFinite()) return;
+  }
+  X = pinv_fallback(J, wide, A, B);
+}
 
 }  // namespace
 
@@ -34,15 +149,7 @@ void pinv_solve(const MatX& J, const VecX& e, VecX& x) {
     x.setZero(J.cols());
     return;
   }
-  if (J.rows() <= J.cols()) {
-    const Eigen::LDLT<MatX, Eigen::Lower> ldlt(gram(J));
-    if (well_conditioned(ldlt)) {
-      x.noalias() = J.transpose() * ldlt.solve(e);
-      if (x.allFinite()) return;
-    }
-  }
-  x = Eigen::CompleteOrthogonalDecomposition<MatX>(J).solve(e);
-  if (!x.allFinite()) x.setZero(J.cols());
+  pinv_apply(J, e, x);
 }
 
 void dls_solve(const MatX& J, const VecX& e, double lambda2, VecX& x) {
@@ -64,15 +171,8 @@ void dls_solve(const MatX& J, const VecX& e, double lambda2, VecX& x) {
 
 MatX pinv_matrix(const MatX& J) {
   if (empty(J)) return MatX::Zero(J.cols(), J.rows());
-  if (J.rows() <= J.cols()) {  // one factorisation for every column, as pinv_solve does for one
-    const Eigen::LDLT<MatX, Eigen::Lower> ldlt(gram(J));
-    if (well_conditioned(ldlt)) {
-      MatX G = J.transpose() * ldlt.solve(MatX::Identity(J.rows(), J.rows()));
-      if (G.allFinite()) return G;
-    }
-  }
-  MatX G = Eigen::CompleteOrthogonalDecomposition<MatX>(J).pseudoInverse();
-  if (!G.allFinite()) G.setZero(J.cols(), J.rows());
+  MatX G;
+  pinv_apply(J, MatX(MatX::Identity(J.rows(), J.rows())), G);  // one factorisation for every column
   return G;
 }
 

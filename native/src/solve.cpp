@@ -122,10 +122,14 @@ void solve_problem(Problem& P, const Options& opt, Result& r) {
     double best_error = P.weighted_error(), best_distance = 0.0;
     bool found = false;
     int looks = 0, cap = opt.max_iterations;  // once one converged, the others get as many iterations
+    // The iterations the restart budget buys this group, and the iteration budget's limit on them.
+    const double work = static_cast<double>(P.row_count()) * P.dof_count();
+    const int limit = iterations + static_cast<int>(std::min<double>(opt.iteration_budget - iterations,
+                                                                      std::floor(opt.restart_budget / work)));
     Random rng{opt.seed};
-    for (int k = 0; k < opt.restarts && iterations < opt.iteration_budget; ++k) {
+    for (int k = 0; k < opt.restarts && iterations < limit; ++k) {
       VecX start = nearby_start(P, seed, 2.0 * (k + 1) / opt.restarts, rng);
-      const int used = run_method(P, start, again, std::min(cap, opt.iteration_budget - iterations));
+      const int used = run_method(P, start, again, std::min(cap, limit - iterations));
       iterations += used;
       P.evaluate(start);
       if (P.within_tolerance()) {

@@ -182,3 +182,42 @@ TEST(Linear, DlsSolveMatchesExplicitFormula) {
   pinv_solve(J, e, y);
   EXPECT_LE((x - y).norm(), 1e-10);
 }
+
+// A large tree's Jacobian: mostly zeros, rank below both sizes (rows that repeat others' combinations,
+// DOFs held on bounds). Gram products summed over the non-zeros and the pivoted-Cholesky pseudo-inverse
+// must give what the dense formulas and the SVD give.
+MatX sparse_rank_deficient(Rng& g, int rows, int cols, int rank) {
+  MatX basis = MatX::Zero(rank, cols);
+  for (int i = 0; i < rank; ++i)
+    for (int c = 0; c < cols; ++c)
+      if (uniform(g, 0, 1) < 0.15) basis(i, c) = uniform(g, -1, 1);
+  MatX J(rows, cols);
+  for (int r = 0; r < rows; ++r) {
+    J.row(r) = r < rank ? MatX(basis.row(r)) : MatX(basis.row(uniform_int(g, 0, rank - 1)) * uniform(g, -2, 2) +
+                                                      basis.row(uniform_int(g, 0, rank - 1)));
+  }
+  return J;
+}
+
+TEST(Linear, LargeSparseRankDeficientSystems) {
+  Rng g(407);
+  for (int trial = 0; trial < 6; ++trial) {
+    const bool wide = trial % 2 == 0;
+    const MatX J0 = sparse_rank_deficient(g, 120, 160, 70);
+    const MatX J = wide ? J0 : MatX(J0.transpose());
+    const VecX e = random_vecx(g, static_cast<int>(J.rows()));
+    VecX x;
+    pinv_solve(J, e, x);
+    const VecX want = svd_min_norm(J, e);
+    EXPECT_LE((x - want).norm(), 1e-8 * (1 + want.norm())) << (wide ? "wide" : "tall");
+    EXPECT_LE((J.transpose() * (J * x - e)).norm(), 1e-8 * (1 + e.norm()));
+    const MatX G = pinv_matrix(J);
+    EXPECT_LE((G * e - x).norm(), 1e-8 * (1 + x.norm()));
+    // Damped least squares on the same J: the closed form, however the Gram matrix is summed.
+    const double lambda2 = 1e-3;
+    dls_solve(J, e, lambda2, x);
+    const MatX A = J * J.transpose() + lambda2 * MatX::Identity(J.rows(), J.rows());
+    const VecX dls_want = J.transpose() * A.ldlt().solve(e);
+    EXPECT_LE((x - dls_want).norm(), 1e-9 * (1 + dls_want.norm()));
+  }
+}

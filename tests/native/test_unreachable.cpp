@@ -188,3 +188,53 @@ TEST(Unreachable, RestartsStayWithinTheIterationBudget) {
   opt.iteration_budget = 250;
   EXPECT_LE(pinvik::solve(s, identity_basis(60), {t}, opt).iterations, 250);
 }
+
+// A 300-bone tree with 40 rotation goals out of reach of its limits: an iteration costs a thousand times
+// a 7-DOF chain's, and twenty restarts made a solve take 18 s (dls) to 82 s (pinv). The restart budget
+// counts rows x DOFs per iteration, so such a tree restarts for about what a small chain's restarts
+// cost; 0 turns restarts off, and a small chain keeps all of them.
+TEST(Unreachable, RestartBudgetCountsTheWorkOfAnIteration) {
+  Rng g(910);
+  std::vector<int> parents{-1};
+  for (int b = 1; b < 120; ++b) parents.push_back(uniform_int(g, 0, b - 1));
+  Mat4List rest;
+  for (int b = 0; b < 120; ++b) {  // each bone's head at its parent's tail, turned at random
+    const int p = parents[b];
+    const Mat3 R = p < 0 ? Mat3::Identity() : Mat3(rest[p].topLeftCorner<3, 3>() * random_rotation(g));
+    rest.push_back(affine(R, p < 0 ? Vec3::Zero() : tail_of(rest[p], 0.3)));
+  }
+  Skeleton s(parents, rest, std::vector<double>(120, 0.3));
+  pinvik::JointSettings limited;
+  limited.use_limit = {true, true, true};
+  limited.min = Vec3::Constant(-1.0);
+  limited.max = Vec3::Constant(1.0);
+  for (int b = 0; b < s.bone_count(); ++b) s.set_ik(b, limited);
+  std::vector<char> has_child(s.bone_count(), 0);
+  for (int b = 1; b < s.bone_count(); ++b) has_child[parents[b]] = 1;
+  std::vector<Target> targets;
+  for (int b = 0; b < s.bone_count() && targets.size() < 16; ++b) {
+    if (has_child[b]) continue;
+    Target t;
+    t.bone = b;
+    t.position = random_vec(g, 2.0);
+    t.rotation = random_rotation(g);
+    t.use_rotation = true;
+    targets.push_back(t);
+  }
+  pinvik::Options opt;
+  opt.restarts = 20;
+  const pinvik::Result first = pinvik::solve(s, identity_basis(s.bone_count()), targets, [&] {
+    pinvik::Options o = opt;
+    o.restarts = 0;
+    return o;
+  }());
+  pinvik::Problem P(s, identity_basis(s.bone_count()), targets, opt);
+  const double work = static_cast<double>(P.row_count()) * P.dof_count();
+  ASSERT_GT(work * opt.max_iterations * opt.restarts, opt.restart_budget);  // the budget binds, not the count
+  const pinvik::Result r = pinvik::solve(s, identity_basis(s.bone_count()), targets, opt);
+  EXPECT_FALSE(r.converged);
+  EXPECT_GT(r.iterations, first.iterations);  // it did restart
+  EXPECT_LE(r.iterations, first.iterations + opt.restart_budget / work);
+  opt.restart_budget = 0;
+  EXPECT_EQ(pinvik::solve(s, identity_basis(s.bone_count()), targets, opt).iterations, first.iterations);
+}

@@ -196,6 +196,8 @@ TEST(Validation, Options) {
   for (Method m : {Method::Pinv, Method::Dls, Method::Analytic, Method::Lm})
     EXPECT_EQ(pinvik::parse_method(pinvik::method_name(m)), m);
   bad([](Options& o) { o.iteration_budget = 0; }, "options.iteration_budget");
+  bad([](Options& o) { o.restart_budget = -1; }, "options.restart_budget");
+  bad([](Options& o) { o.restart_budget = std::nan(""); }, "options.restart_budget");
 }
 
 TEST(Validation, SolveSequence) {

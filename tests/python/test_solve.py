@@ -176,6 +176,7 @@ def test_determinism_bit_identical():
     (lambda s, b: pk.Target(2, [0, 0]), r"position must have shape \(3,\)"),
     (lambda s, b: pk.Options(method="newton"), "method must be one of"),
     (lambda s, b: pk.solve(s, b, [pk.Target(2, [0, 0, 0])], pk.Options(tolerance=0)), "options.tolerance"),
+    (lambda s, b: pk.solve(s, b, [pk.Target(2, [0, 0, 0])], pk.Options(restart_budget=-1)), "options.restart_budget"),
     (lambda s, b: pk.solve_sequence(s, b, [pk.Target(2, [0, 0, 0])], np.zeros((4, 2, 3))),
      r"positions must have shape \(frames, 1, 3\)"),
     (lambda s, b: pk.solve_sequence(s, b, [pk.Target(2, [0, 0, 0])], np.full((4, 1, 3), np.inf)),
@@ -194,8 +195,8 @@ def test_target_and_options_properties():
     np.testing.assert_array_equal(t.pole, [0, 0, 1])
     t.rotation = np.eye(3)
     np.testing.assert_array_equal(t.rotation, np.eye(3))
-    o = pk.Options(method="lm", max_iterations=7)
-    assert o.method == "lm" and o.max_iterations == 7
+    o = pk.Options(method="lm", max_iterations=7, restart_budget=5e5)
+    assert o.method == "lm" and o.max_iterations == 7 and o.restart_budget == 5e5
     o.method = "pinv"
     assert o.method == "pinv"
 

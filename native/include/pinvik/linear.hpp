@@ -4,7 +4,8 @@
 
 namespace pinvik {
 
-// x = J^T (J J^T)^-1 e; when J J^T is singular, the minimum-norm least-squares solution instead.
+// The minimum-norm least-squares x of J x = e: J^T (J J^T)^-1 e or (J^T J)^-1 J^T e when J has full
+// rank, a complete orthogonal decomposition otherwise.
 void pinv_solve(const MatX& J, const VecX& e, VecX& x);
 // x = J^T (J J^T + lambda2 I)^-1 e, solved in whichever of the two spaces is smaller.
 void dls_solve(const MatX& J, const VecX& e, double lambda2, VecX& x);

@@ -38,6 +38,11 @@ struct Options {
   // Most iterations one solve (one frame of a sequence) spends over its first run and all restarts:
   // what bounds a call's cost, however many restarts are asked for.
   int iteration_budget = 10000;
+  // Most work a group's restarts may do, each iteration counting rows x DOFs of the group (a 6D goal on
+  // a 7-DOF chain: 42). Restarts pay off on small chains with local minima; on a large tree one
+  // iteration costs as much as a thousand of those, and this keeps its restarts' cost near a small
+  // chain's (about 50 ms here) rather than twenty times its first run.
+  double restart_budget = 2e6;
 };
 
 struct Result {
