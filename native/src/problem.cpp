@@ -373,6 +373,65 @@ std::vector<std::vector<int>> Problem::independent_groups() const {
   return groups;
 }
 
+std::vector<Problem::Unit> Problem::solve_order() const {
+  const int k = static_cast<int>(targets_.size());
+  std::vector<int> root(k);
+  for (int t = 0; t < k; ++t) root[t] = t;
+  const auto find = [&](int t) {
+    while (root[t] != t) t = root[t] = root[root[t]];
+    return t;
+  };
+  std::vector<int> owner(n_, -1);  // per movable bone: a target whose chain holds it
+  for (int b = 0; b < n_; ++b) {
+    if (first_dof_[b] < 0) continue;
+    for (int t = 0; t < k; ++t) {
+      if (!member_[t * n_ + b]) continue;
+      if (owner[b] < 0) owner[b] = t;
+      else root[find(t)] = find(owner[b]);
+    }
+  }
+  std::vector<int> block_of(k), slot(k, -1);
+  std::vector<std::vector<int>> blocks;
+  for (int t = 0; t < k; ++t) {
+    const int r = find(t);
+    if (slot[r] < 0) slot[r] = static_cast<int>(blocks.size()), blocks.emplace_back();
+    block_of[t] = slot[r];
+    blocks[slot[r]].push_back(t);
+  }
+  const int m = static_cast<int>(blocks.size());
+  std::vector<char> edge(static_cast<size_t>(m) * m, 0);  // edge[x * m + y]: x's chains move y's effector
+  std::vector<int> incoming(m, 0);
+  for (int b = 0; b < n_; ++b) {
+    if (owner[b] < 0) continue;
+    const int x = block_of[owner[b]];
+    for (int t = 0; t < k; ++t) {
+      const int y = block_of[t];
+      if (y == x || !moves_[t * n_ + b] || edge[x * m + y]) continue;
+      edge[x * m + y] = 1;
+      ++incoming[y];
+    }
+  }
+  // Kahn's order, lowest block first among the ready ones: deterministic.
+  std::vector<Unit> order;
+  std::vector<char> done(m, 0), has_upstream(m, 0);
+  for (int y = 0; y < m; ++y) has_upstream[y] = incoming[y] > 0;
+  for (int step = 0; step < m; ++step) {
+    int next = -1;
+    for (int y = 0; y < m && next < 0; ++y)
+      if (!done[y] && incoming[y] == 0) next = y;
+    if (next < 0) {  // units that move each other both ways: keep the groups whole
+      order.clear();
+      for (std::vector<int>& g : independent_groups()) order.push_back({std::move(g), false});
+      return order;
+    }
+    done[next] = 1;
+    for (int y = 0; y < m; ++y)
+      if (edge[next * m + y]) --incoming[y];
+    order.push_back({blocks[next], static_cast<bool>(has_upstream[next])});
+  }
+  return order;
+}
+
 void Problem::jacobian(MatX& J, MatX* coupling) const {
   const int d = dof_count();
   const int k = static_cast<int>(targets_.size());

@@ -161,36 +161,37 @@ void solve_problem(Problem& P, const Options& opt, Result& r) {
   r.converged = P.within_tolerance();
 }
 
-// One Problem per independent group of targets; solving merges their results into one.
+// One Problem per unit of targets (Problem::solve_order: independent groups, and within a group the
+// units that share no bone, upstream first); solving merges their results into one.
 class GroupedProblem {
  public:
-  // `all` (every target, on `basis`) serves as the only group's problem when the targets do not split;
+  // `all` (every target, on `basis`) serves as the only unit's problem when the targets do not split;
   // it must outlive this.
   GroupedProblem(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt,
                  Problem& all)
-      : k_(static_cast<int>(targets.size())), groups_(all.independent_groups()), place_(k_) {
-    for (int g = 0; g < size(); ++g)
-      for (size_t i = 0; i < groups_[g].size(); ++i) place_[groups_[g][i]] = {g, static_cast<int>(i)};
-    if (groups_.size() == 1) {
+      : k_(static_cast<int>(targets.size())), units_(all.solve_order()), place_(k_) {
+    for (int u = 0; u < size(); ++u)
+      for (size_t i = 0; i < units_[u].targets.size(); ++i) place_[units_[u].targets[i]] = {u, static_cast<int>(i)};
+    if (units_.size() == 1) {
       problems_.push_back(&all);
       return;
     }
-    for (const std::vector<int>& g : groups_) {
+    for (const Problem::Unit& unit : units_) {
       std::vector<Target> mine;
-      for (int t : g) mine.push_back(targets[t]);
+      for (int t : unit.targets) mine.push_back(targets[t]);
       owned_.push_back(std::make_unique<Problem>(skel, basis, mine, opt));
       problems_.push_back(owned_.back().get());
     }
   }
-  int size() const { return static_cast<int>(groups_.size()); }
+  int size() const { return static_cast<int>(units_.size()); }
   void reset(const Mat4List& basis) {
     for (auto& P : problems_) P->reset(basis);
   }
   void set_goal(int t, const Vec3& position, const Mat3* rotation) {
     problems_[place_[t].first]->set_goal(place_[t].second, position, rotation);
   }
-  // Solves every group from the basis it was reset to (`start`) and merges: the bones a group moves
-  // from its result, every other bone from `start`.
+  // Solves every unit from the basis it was reset to (`start`), a downstream unit from what the units
+  // before it made of it, and merges: the bones a unit moves from its result, every other from `start`.
   void solve(const Mat4List& start, const Options& opt, Result& r) {
     r.basis = start;
     r.residuals.assign(k_, 0.0);
@@ -198,13 +199,14 @@ class GroupedProblem {
     r.target_converged.assign(k_, 0);
     r.iterations = 0;
     r.converged = true;
-    for (int g = 0; g < size(); ++g) {
-      Problem& P = *problems_[g];
+    for (int u = 0; u < size(); ++u) {
+      Problem& P = *problems_[u];
+      if (units_[u].downstream) P.reset(r.basis);
       solve_problem(P, opt, part_);
       for (int b = 0; b < static_cast<int>(start.size()); ++b)
         if (P.first_dof(b) >= 0) r.basis[b] = part_.basis[b];
-      for (size_t i = 0; i < groups_[g].size(); ++i) {
-        const int t = groups_[g][i];
+      for (size_t i = 0; i < units_[u].targets.size(); ++i) {
+        const int t = units_[u].targets[i];
         r.residuals[t] = part_.residuals[i];
         r.rotation_residuals[t] = part_.rotation_residuals[i];
         r.target_converged[t] = part_.target_converged[i];
@@ -216,8 +218,8 @@ class GroupedProblem {
 
  private:
   int k_;
-  std::vector<std::vector<int>> groups_;
-  std::vector<std::pair<int, int>> place_;  // per target: its group, and its index there
+  std::vector<Problem::Unit> units_;
+  std::vector<std::pair<int, int>> place_;  // per target: its unit, and its index there
   std::vector<std::unique_ptr<Problem>> owned_;
   std::vector<Problem*> problems_;
   Result part_;

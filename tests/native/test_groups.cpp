@@ -111,3 +111,37 @@ TEST(Groups, SequencesSolveEachGroupAlone) {
     for (int b : {0, 1, 2, 3, 4, 10, 11, 12, 13, 14, 15}) EXPECT_EQ(s.basis[f * n + b], Mat4::Identity());
   }
 }
+
+// Within a group, units that share no bone are solved upstream first, as Blender solves its IK trees
+// parent first: the neck's chain (neck, chest, spine) moves the hands, so it is solved on its own and
+// each forearm (chain 2) then on its result. An unreachable hand no longer holds the neck back (the
+// animal rig's ear beside its eye), and each forearm's bones are what solving it alone on the neck's
+// result gives.
+TEST(Groups, UpstreamUnitsAreSolvedFirstAndUnspoiledByDownstreamOnes) {
+  const Tree tree = humanoid_tree();
+  const int n = tree.skel.bone_count();
+  Rng g(903);
+  const Mat4List pose = random_pose(g, tree.skel, 0.4, 0.3);
+  const Vec3 neck_goal = tail_of(reference_fk(tree.skel, pose)[3], tree.skel.length(3));
+  for (Method m : {Method::Pinv, Method::Dls, Method::Lm}) {
+    const Options o = options_for(m);
+    // The hand's goal: reachable by the forearm chain once the neck's chain has solved.
+    Mat4List arm_pose = pinvik::solve(tree.skel, identity_basis(n), {at(3, 3, neck_goal)}, o).basis;
+    for (int b : {5, 6}) arm_pose[b] = pose[b];
+    const std::vector<Target> all{at(3, 3, neck_goal), at(6, 2, tail_of(reference_fk(tree.skel, arm_pose)[6], tree.skel.length(6))),
+                                  at(9, 2, Vec3(0, 40, 0))};
+    EXPECT_EQ(pinvik::independent_groups(tree.skel, identity_basis(n), all, o),
+              (std::vector<std::vector<int>>{{0, 1, 2}}));
+    const Result r = pinvik::solve(tree.skel, identity_basis(n), all, o);
+    EXPECT_EQ(r.target_converged, (std::vector<char>{1, 1, 0})) << pinvik::method_name(m);
+    const Result neck = pinvik::solve(tree.skel, identity_basis(n), only(all, {0}), o);
+    EXPECT_EQ(r.residuals[0], neck.residuals[0]) << pinvik::method_name(m);
+    for (int b : {1, 2, 3}) EXPECT_EQ(r.basis[b], neck.basis[b]);
+    for (int i : {1, 2}) {
+      const Result arm = pinvik::solve(tree.skel, neck.basis, only(all, {i}), o);
+      EXPECT_EQ(r.residuals[i], arm.residuals[0]) << pinvik::method_name(m) << " target " << i;
+      for (int b : {all[i].bone, tree.skel.parent(all[i].bone)}) EXPECT_EQ(r.basis[b], arm.basis[b]);
+    }
+    EXPECT_LE(r.residuals[1], 1e-5);
+  }
+}

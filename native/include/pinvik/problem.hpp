@@ -62,6 +62,16 @@ class Problem {
   bool beyond_own_reach(int t) const;
   // Targets in groups that cannot affect each other (see solver.hpp), each in target order.
   std::vector<std::vector<int>> independent_groups() const;
+  // The order to solve them in, as Blender solves its IK trees: targets whose chains share a movable
+  // bone form one unit; a unit whose chains move another unit's effector (a face under an eye chain,
+  // with an ear chain below it) comes first, and the other is then solved on its result. Within a
+  // group the units are `downstream` after the first. Should units move each other both ways, the
+  // group is one unit (solved jointly, with the coupled step).
+  struct Unit {
+    std::vector<int> targets;
+    bool downstream = false;  // solved on what units before it in its group made of the basis
+  };
+  std::vector<Unit> solve_order() const;
   // d(effector position, rotation) / d theta in the residual's row scaling, so that J dtheta ~ e;
   // column weights are not applied.
   // `coupling`, when given, gets the columns the chain rule leaves out: DOFs outside a target's chain

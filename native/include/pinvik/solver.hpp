@@ -67,7 +67,9 @@ struct SequenceResult {
 // Targets are solved in independent groups: two targets share a group when their chains share a
 // bone that can move, or one's chain moves the other's effector. Each group is its own problem (its
 // iterations, convergence, stall test, restarts and budget), bit-identical to solving it alone, so an
-// unreachable target never changes another group's result.
+// unreachable target never changes another group's result. Within a group, targets whose chains share
+// no bone are solved in Blender's order, upstream first: a chain that moves another's effector is
+// solved on its own, the other then on its result (Problem::solve_order).
 std::vector<std::vector<int>> independent_groups(const Skeleton& skel, const Mat4List& basis,
                                                  const std::vector<Target>& targets, const Options& opt);
 
