@@ -91,6 +91,8 @@ bench: build
 	@if tools/bpy.sh 5.3 -c "" 2>/dev/null; then \
 	    echo "== bench/bake_vs_blender.py (Blender 5.3 as a module: nla.bake against pinvik.api.bake)"; \
 	    tools/bpy.sh 5.3 bench/bake_vs_blender.py; \
+	    echo "== bench/multi_target.py (Blender 5.3: overlapping targets on the animal metarigs)"; \
+	    tools/bpy.sh 5.3 bench/multi_target.py; \
 	else echo "== bench/bake_vs_blender.py under Blender 5.3: SKIPPED, no .venv-5.3 (see tools/setup.sh)"; fi
 	@echo "== bench/bake_vs_blender.py (Blender 3.4: nla.bake against pinvik.api.bake)"
 	@tools/blender.sh -b --factory-startup --python-exit-code 1 --python bench/bake_vs_blender.py
