@@ -78,7 +78,7 @@ class Options:
     restarts: int
     seed: int
     iteration_budget: int  # most iterations of one solve (one frame) over its first run and all restarts
-    restart_budget: float  # most work of a group's restarts, an iteration counting rows x DOFs (6D goal, 7 DOFs: 42)
+    restart_budget: float  # most work beyond the first run (restarts, targets set aside); an iteration costs rows x DOFs
     @property
     def preferred(self) -> Optional[FloatArray]: ...
     def __init__(

@@ -207,6 +207,90 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
   return it;
 }
 
+int run_null_space_targets(Problem& P, VecX& theta, const Options& opt, const std::vector<int>& secondary,
+                           int max_iterations) {
+  const int d = P.dof_count(), k = static_cast<int>(P.targets().size());
+  std::vector<char> is_secondary(k, 0);
+  for (int t : secondary) is_secondary[t] = 1;
+  std::vector<int> primary_rows, secondary_rows;
+  for (int t = 0, r = 0; t < k; ++t) {
+    const int rows = P.targets()[t].use_rotation ? 6 : 3;
+    for (int i = 0; i < rows; ++i) (is_secondary[t] ? secondary_rows : primary_rows).push_back(r + i);
+    r += rows;
+  }
+  // Each primary target stays within max(its residual now, half the tolerance): a margin, so that the
+  // pose Blender reads back (in single precision from 5.0) still shows it within tolerance.
+  std::vector<double> pos, rot, pos_limit(k), rot_limit(k);
+  P.evaluate(theta);
+  P.residuals(pos, rot);
+  for (int t = 0; t < k; ++t)
+    pos_limit[t] = std::max(pos[t], 0.5 * opt.tolerance), rot_limit[t] = std::max(rot[t], 0.5 * opt.rotation_tolerance);
+  const auto primary_met = [&] {
+    P.residuals(pos, rot);
+    for (int t = 0; t < k; ++t)
+      if (!is_secondary[t] && P.targets()[t].weight > 0 &&
+          (!(pos[t] <= pos_limit[t]) ||
+           (P.targets()[t].use_rotation && P.targets()[t].rotation_weight > 0 && !(rot[t] <= rot_limit[t]))))
+        return false;
+    return true;
+  };
+  const auto secondary_error = [&](const VecX& e) { return e(secondary_rows).squaredNorm(); };
+  const bool coupled = P.has_coupling();
+  VecX e, step, trial, w(d);
+  MatX J, C;
+  P.evaluate(theta);
+  P.residual(e);
+  double E = secondary_error(e);
+  int it = 0, stalls = 0;
+  for (; it < max_iterations; ++it) {
+    P.jacobian(J, coupled ? &C : nullptr);
+    // The primary rows move with every DOF (coupling included); the secondary targets pull their own
+    // chains only, as everywhere else.
+    const MatX Jp_all = coupled ? MatX((J + C)(primary_rows, Eigen::all)) : MatX(J(primary_rows, Eigen::all));
+    const MatX Jm_all = J(secondary_rows, Eigen::all);
+    const VecX em = e(secondary_rows);
+    for (int j = 0; j < d; ++j) w[j] = P.dofs()[j].weight;
+    for (int pass = 0; pass <= d; ++pass) {  // the same active set as jacobian_step
+      const MatX Jp = Jp_all * w.asDiagonal(), Jm = Jm_all * w.asDiagonal();
+      const MatX N = MatX::Identity(d, d) - pinv_matrix(Jp) * Jp;
+      VecX y;
+      dls_solve(Jm * N, em, opt.damping * opt.damping + kErrorDamping * E, y);
+      step = w.cwiseProduct(N * y);
+      bool changed = false;
+      for (int j = 0; j < d; ++j)
+        if (w[j] != 0 && pushes_out(P.dofs()[j], theta[j], step[j])) w[j] = 0, changed = true;
+      if (!changed) break;
+    }
+    clamp_step(P, opt, step);
+    double alpha = opt.step;
+    bool ok = false;
+    double E2 = E;
+    for (int h = 0; h <= opt.max_halvings && !ok; ++h, alpha *= 0.5) {
+      trial = theta + alpha * step;
+      P.project(trial);
+      P.evaluate(trial);
+      P.residual(e);
+      E2 = secondary_error(e);
+      ok = E2 < E && primary_met();
+    }
+    if (!ok) {
+      P.evaluate(theta);
+      P.residual(e);
+      ++it;
+      break;
+    }
+    theta = trial;
+    const double before = E;
+    E = E2;
+    if (stalled(before, E, stalls)) {
+      ++it;
+      break;
+    }
+  }
+  P.evaluate(theta);
+  return it;
+}
+
 int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max_iterations) {
   const int d = P.dof_count();
   const double gamma = rest_gain(P, opt);

@@ -6,6 +6,10 @@ namespace pinvik::detail {
 
 // pinv or dls steps with step verification, active-set limits and the null-space objective.
 int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iterations);
+// The `secondary` targets' damped steps in the null space of the others', which are within tolerance at
+// theta and stay so (the lecture's null-space objective, with the missed targets' error as H).
+int run_null_space_targets(Problem& P, VecX& theta, const Options& opt, const std::vector<int>& secondary,
+                           int max_iterations);
 // Bound-constrained Levenberg-Marquardt on the same residual.
 int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max_iterations);
 // Closed-form two-bone IK for every target (each must span exactly two moving bones).

@@ -93,58 +93,145 @@ void require_pose_in_range(Problem& P, const Mat4List& basis, const std::string&
                                                   "multiply down the chain); PinvIK refuses it rather than overflow");
 }
 
-void solve_problem(Problem& P, const Options& opt, Result& r) {
-  VecX theta = P.initial_theta();
+// What a unit may spend beyond its first run (restarts, setting targets aside), in Options.restart_budget's
+// units: an iteration costs rows x DOFs.
+struct ExtraWork {
+  double left;
+  static double cost(const Problem& P) { return std::max(1.0, static_cast<double>(P.row_count()) * P.dof_count()); }
+  int iterations(const Problem& P) const {
+    return static_cast<int>(std::min(1e9, std::floor(std::max(0.0, left) / cost(P))));
+  }
+  void spend(const Problem& P, int its) { left -= its * cost(P); }
+};
+
+// The first run from P's seed and, when it does not converge and a restart may help, the restarts:
+// seeded, from starts around the seed that widen with each try; among the solutions that converge,
+// the nearest the seed wins (in a sequence the seed is the previous frame, so a frame that needs a
+// restart does not pop). At most `budget` iterations; returns those spent, theta the result. Every
+// iteration but the first run's (all of them unless `first_is_free`) is paid from `extra`.
+int search(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWork& extra, bool first_is_free = true) {
+  theta = P.initial_theta();
   int iterations = 0;
-  if (P.dof_count() == 0) {
+  if (!first_is_free) budget = std::min(budget, extra.iterations(P));
+  if (P.dof_count() == 0 || budget <= 0) {
     // Every chain bone locked (or no chain at all): nothing can move, so the start is the answer.
   } else if (opt.method == Method::Analytic) {
     Options polish = opt;
     polish.method = Method::Dls;
     detail::run_two_bone(P, theta);
     iterations = 1;
-    const int more = std::min(opt.max_iterations, opt.iteration_budget) - 1;
+    const int more = std::min(opt.max_iterations, budget) - 1;
     if (!P.within_tolerance() && more > 0)  // limits, locks or a rotation goal: refine
       iterations += run_method(P, theta, polish, more);
   } else {
-    iterations = run_method(P, theta, opt, std::min(opt.max_iterations, opt.iteration_budget));
+    iterations = run_method(P, theta, opt, std::min(opt.max_iterations, budget));
+  }
+  if (!first_is_free) extra.spend(P, iterations);
+  P.evaluate(theta);
+  if (P.within_tolerance() || opt.restarts == 0 || P.dof_count() == 0 || iterations >= budget || !restart_may_help(P))
+    return iterations;
+  Options again = opt;
+  if (again.method == Method::Analytic) again.method = Method::Dls;
+  const VecX seed = P.initial_theta();
+  VecX best = theta;
+  double best_error = P.weighted_error(), best_distance = 0.0;
+  bool found = false;
+  int looks = 0, cap = opt.max_iterations;  // once one converged, the others get as many iterations
+  Random rng{opt.seed};
+  for (int k = 0; k < opt.restarts && iterations < budget && extra.iterations(P) > 0; ++k) {
+    VecX start = nearby_start(P, seed, 2.0 * (k + 1) / opt.restarts, rng);
+    const int used = run_method(P, start, again, std::min({cap, budget - iterations, extra.iterations(P)}));
+    iterations += used;
+    extra.spend(P, used);
+    P.evaluate(start);
+    if (P.within_tolerance()) {
+      const double d = seed_distance(P, start, seed);
+      if (!found || d < best_distance) best = start, best_distance = d;
+      if (!found) cap = std::min(cap, std::max(used, 5));
+      found = true;
+      if (++looks > kMoreLooks) break;
+    } else if (!found && P.weighted_error() < best_error) {
+      best = start, best_error = P.weighted_error();
+    }
+  }
+  theta = best;
+  P.evaluate(theta);
+  return iterations;
+}
+
+// Reachable targets before unreachable ones. When a unit does not converge, some of its targets are
+// set aside (weight 0) and the rest solved again from the seed, as if those were not there: first the
+// ones provably out of reach, else the ones that missed while others converged, else the one that
+// missed most; while the rest still miss, the one of them that missed most joins them. Once the rest
+// all converge, the ones set aside descend in the null space of the others, which stay within
+// tolerance, and that is the result; should none converge so, the joint solution stays. Returns the
+// iterations spent (within `budget`).
+int prioritise(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWork& extra) {
+  const int k = static_cast<int>(P.targets().size());
+  if (k < 2 || budget <= 0 || extra.iterations(P) <= 0) return 0;
+  std::vector<char> aside(k, 0);
+  const auto worst_missed = [&] {  // among the targets not set aside
+    int worst = -1;
+    double most = -1.0;
+    std::vector<double> pos, rot;
+    P.residuals(pos, rot);
+    for (int t = 0; t < k; ++t) {
+      if (aside[t] || P.target_within_tolerance(t)) continue;
+      const double miss = pos[t] / opt.tolerance + rot[t] / opt.rotation_tolerance;
+      if (miss > most) most = miss, worst = t;
+    }
+    return worst;
+  };
+  int count = 0, met = 0;
+  for (int t = 0; t < k; ++t) {
+    if (!P.target_within_tolerance(t) && P.beyond_own_reach(t)) aside[t] = 1, ++count;
+    met += P.target_within_tolerance(t) && P.targets()[t].weight > 0;
+  }
+  if (count == 0 && met > 0)
+    for (int t = 0; t < k; ++t)
+      if (!P.target_within_tolerance(t)) aside[t] = 1, ++count;
+  if (count == 0) {
+    const int t = worst_missed();
+    if (t < 0) return 0;
+    aside[t] = 1, ++count;
+  }
+  std::vector<double> weights(k);
+  for (int t = 0; t < k; ++t) weights[t] = P.targets()[t].weight;
+  int used = 0;
+  VecX candidate;
+  bool others_met = false;
+  while (count < k && used < budget) {
+    for (int t = 0; t < k; ++t) P.set_weight(t, aside[t] ? 0.0 : weights[t]);
+    used += search(P, opt, candidate, budget - used, extra, false);
+    others_met = P.within_tolerance();
+    if (others_met) break;
+    const int t = worst_missed();
+    if (t < 0) break;
+    aside[t] = 1, ++count;
+  }
+  for (int t = 0; t < k; ++t) P.set_weight(t, weights[t]);
+  if (others_met) {
+    std::vector<int> secondary;
+    for (int t = 0; t < k; ++t)
+      if (aside[t]) secondary.push_back(t);
+    const int more = std::min({opt.max_iterations, budget - used, extra.iterations(P)});
+    if (more > 0) {
+      const int spent = detail::run_null_space_targets(P, candidate, opt, secondary, more);
+      extra.spend(P, spent);
+      used += spent;
+    }
+    theta = candidate;
   }
   P.evaluate(theta);
-  // Restarts when the start did not converge and a restart may help: seeded, from starts around the
-  // seed that widen with each try; among the solutions that converge, the nearest the seed wins (in a
-  // sequence the seed is the previous frame, so a frame that needs a restart does not pop).
-  if (!P.within_tolerance() && opt.restarts > 0 && P.dof_count() > 0 && iterations < opt.iteration_budget &&
-      restart_may_help(P)) {
-    Options again = opt;
-    if (again.method == Method::Analytic) again.method = Method::Dls;
-    const VecX seed = P.initial_theta();
-    VecX best = theta;
-    double best_error = P.weighted_error(), best_distance = 0.0;
-    bool found = false;
-    int looks = 0, cap = opt.max_iterations;  // once one converged, the others get as many iterations
-    // The iterations the restart budget buys this group, and the iteration budget's limit on them.
-    const double work = static_cast<double>(P.row_count()) * P.dof_count();
-    const int limit = iterations + static_cast<int>(std::min<double>(opt.iteration_budget - iterations,
-                                                                      std::floor(opt.restart_budget / work)));
-    Random rng{opt.seed};
-    for (int k = 0; k < opt.restarts && iterations < limit; ++k) {
-      VecX start = nearby_start(P, seed, 2.0 * (k + 1) / opt.restarts, rng);
-      const int used = run_method(P, start, again, std::min(cap, limit - iterations));
-      iterations += used;
-      P.evaluate(start);
-      if (P.within_tolerance()) {
-        const double d = seed_distance(P, start, seed);
-        if (!found || d < best_distance) best = start, best_distance = d;
-        if (!found) cap = std::min(cap, std::max(used, 5));
-        found = true;
-        if (++looks > kMoreLooks) break;
-      } else if (!found && P.weighted_error() < best_error) {
-        best = start, best_error = P.weighted_error();
-      }
-    }
-    theta = best;
-    P.evaluate(theta);
-  }
+  return used;
+}
+
+void solve_problem(Problem& P, const Options& opt, Result& r) {
+  VecX theta;
+  ExtraWork extra{opt.restart_budget};
+  int iterations = search(P, opt, theta, opt.iteration_budget, extra);
+  if (!P.within_tolerance() && P.dof_count() > 0)
+    iterations += prioritise(P, opt, theta, opt.iteration_budget - iterations, extra);
   r.basis = P.basis_for(theta);
   // Last line of defence for "never NaN": should a step ever go non-finite, return the start.
   bool finite = theta.allFinite();

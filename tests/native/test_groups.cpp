@@ -145,3 +145,25 @@ TEST(Groups, UpstreamUnitsAreSolvedFirstAndUnspoiledByDownstreamOnes) {
     EXPECT_LE(r.residuals[1], 1e-5);
   }
 }
+
+// Priorities within a unit: both hands reach to the hips (chain 0, sharing spine and chest), one goal
+// out of reach. The reachable hand still reaches, as it does when the other target is removed, and the
+// unreachable one gets as near as it can without moving it off its goal.
+TEST(Groups, AReachableTargetStillReachesBesideAnUnreachableOneOnSharedBones) {
+  const Tree tree = humanoid_tree();
+  const int n = tree.skel.bone_count();
+  Rng g(904);
+  const Mat4List goal_pose = reference_fk(tree.skel, random_pose(g, tree.skel, 0.4, 0.3));
+  const std::vector<Target> all{at(6, 0, tail_of(goal_pose[6], tree.skel.length(6))), at(9, 0, Vec3(30, 0, 0))};
+  for (Method m : {Method::Pinv, Method::Dls, Method::Lm}) {
+    const Options o = options_for(m);
+    const Result alone = pinvik::solve(tree.skel, identity_basis(n), only(all, {0}), o);
+    ASSERT_TRUE(alone.converged) << pinvik::method_name(m);
+    const Result r = pinvik::solve(tree.skel, identity_basis(n), all, o);
+    EXPECT_EQ(r.target_converged, (std::vector<char>{1, 0})) << pinvik::method_name(m);
+    EXPECT_LE(r.residuals[0], o.tolerance);
+    // Nearer the far goal than the pose that only reached the first target.
+    const Mat4List alone_pose = reference_fk(tree.skel, alone.basis);
+    EXPECT_LT(r.residuals[1], (tail_of(alone_pose[9], tree.skel.length(9)) - all[1].position).norm());
+  }
+}

@@ -191,8 +191,9 @@ TEST(Unreachable, RestartsStayWithinTheIterationBudget) {
 
 // A 300-bone tree with 40 rotation goals out of reach of its limits: an iteration costs a thousand times
 // a 7-DOF chain's, and twenty restarts made a solve take 18 s (dls) to 82 s (pinv). The restart budget
-// counts rows x DOFs per iteration, so such a tree restarts for about what a small chain's restarts
-// cost; 0 turns restarts off, and a small chain keeps all of them.
+// counts rows x DOFs per iteration and bounds everything a unit does beyond its first run (restarts,
+// setting unreachable targets aside), so such a tree spends about what a small chain's restarts cost;
+// 0 leaves the first run alone.
 TEST(Unreachable, RestartBudgetCountsTheWorkOfAnIteration) {
   Rng g(910);
   std::vector<int> parents{-1};
@@ -223,18 +224,17 @@ TEST(Unreachable, RestartBudgetCountsTheWorkOfAnIteration) {
   }
   pinvik::Options opt;
   opt.restarts = 20;
-  const pinvik::Result first = pinvik::solve(s, identity_basis(s.bone_count()), targets, [&] {
-    pinvik::Options o = opt;
-    o.restarts = 0;
-    return o;
-  }());
+  pinvik::Options none = opt;  // the first run alone: nothing beyond it
+  none.restart_budget = 0;
+  const pinvik::Result first = pinvik::solve(s, identity_basis(s.bone_count()), targets, none);
+  EXPECT_EQ(first.iterations, opt.max_iterations);
   pinvik::Problem P(s, identity_basis(s.bone_count()), targets, opt);
   const double work = static_cast<double>(P.row_count()) * P.dof_count();
   ASSERT_GT(work * opt.max_iterations * opt.restarts, opt.restart_budget);  // the budget binds, not the count
   const pinvik::Result r = pinvik::solve(s, identity_basis(s.bone_count()), targets, opt);
   EXPECT_FALSE(r.converged);
-  EXPECT_GT(r.iterations, first.iterations);  // it did restart
+  EXPECT_GT(r.iterations, first.iterations);  // it did more: restarts, targets set aside
   EXPECT_LE(r.iterations, first.iterations + opt.restart_budget / work);
-  opt.restart_budget = 0;
-  EXPECT_EQ(pinvik::solve(s, identity_basis(s.bone_count()), targets, opt).iterations, first.iterations);
+  none.restarts = 0;
+  EXPECT_EQ(pinvik::solve(s, identity_basis(s.bone_count()), targets, none).iterations, first.iterations);
 }

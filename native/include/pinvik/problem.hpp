@@ -41,6 +41,7 @@ class Problem {
   // Starts over from another basis (same layout): what a new Problem on that basis would hold.
   void reset(const Mat4List& basis);
   void set_goal(int t, const Vec3& position, const Mat3* rotation);
+  void set_weight(int t, double weight) { targets_[t].weight = weight; }  // 0 sets a target aside
   const VecX& initial_theta() const { return theta0_; }
   void project(VecX& theta) const;  // clamp to bounds, wrap swings past pi
 

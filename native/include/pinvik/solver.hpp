@@ -33,15 +33,18 @@ struct Options {
   // Restarts when a solve does not converge and some target that missed is within its own chain's
   // reach: seeded (deterministic) starts around the seed, widening with each; of the solutions that
   // converge, the nearest the seed (sum over DOFs of beta * dtheta^2) wins. 0 turns them off.
+  // Should targets still miss, those that cannot reach are set aside and the others solved without
+  // them; the ones set aside then get as near as they can in the null space of the others.
   int restarts = 20;
   std::uint64_t seed = 0;
   // Most iterations one solve (one frame of a sequence) spends over its first run and all restarts:
   // what bounds a call's cost, however many restarts are asked for.
   int iteration_budget = 10000;
-  // Most work a group's restarts may do, each iteration counting rows x DOFs of the group (a 6D goal on
-  // a 7-DOF chain: 42). Restarts pay off on small chains with local minima; on a large tree one
-  // iteration costs as much as a thousand of those, and this keeps its restarts' cost near a small
-  // chain's (about 50 ms here) rather than twenty times its first run.
+  // Most work a unit of targets may do beyond its first run (restarts, and solving again with the
+  // targets that cannot reach set aside), each iteration counting rows x DOFs of the unit (a 6D goal on
+  // a 7-DOF chain: 42). That pays off on small chains with local minima; on a large tree one iteration
+  // costs as much as a thousand of those, and this keeps its extra cost near a small chain's (about
+  // 50 ms here) rather than many times its first run. 0 leaves the first run alone.
   double restart_budget = 2e6;
 };
 
