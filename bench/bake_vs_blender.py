@@ -48,6 +48,9 @@ SKIN_VERTS = SKIN_SEGMENTS * (SKIN_RINGS - 1) + 2
 # Effector, chain_count (0 = to the root).
 LIMBS = [("forearm.L", 2), ("forearm.R", 2), ("shin.L", 2), ("shin.R", 2)]
 BODY = [("hand.L", 0), ("hand.R", 0), ("foot.L", 0), ("foot.R", 0), ("spine.006", 0)]
+# The cat metarig: an ear chain hanging off the face that the eye's chain moves (its goal needs the face
+# where the eye's solve may not put it: out of the ear chain's reach on some frames), the eye, two fingers.
+ANIMAL = [("ear.L.001", 2), ("eye.L", 2), ("f_index.002.L", 2), ("f_middle.002.L", 2)]
 
 if QUICK:
     LIMB_FRAMES, BODY_FRAMES = 50, 50
@@ -76,9 +79,9 @@ def clear_scene():
     gc.collect()
 
 
-def add_metarig(name, location):
+def add_metarig(name, location, rig="human"):
     bpy.ops.object.select_all(action='DESELECT')
-    bpy.ops.object.armature_human_metarig_add()
+    getattr(bpy.ops.object, f"armature_{rig}_metarig_add")()
     obj = bpy.context.object
     obj.name = obj.data.name = name
     obj.location = location
@@ -134,14 +137,14 @@ def key_fk(obj, bones, frames, phase):
 _GOAL_CACHE = {}
 
 
-def goal_paths(effectors, n_frames, phase):
+def goal_paths(effectors, n_frames, phase, rig="human"):
     """(F, k, 3) world positions of the effector tails of an FK-animated metarig at the origin, frames 1..F."""
-    key = (tuple(effectors), phase)
+    key = (tuple(effectors), phase, rig)
     cached = _GOAL_CACHE.get(key)
     if cached is not None and len(cached) >= n_frames:
         return cached[:n_frames]
     clear_scene()
-    obj = add_metarig("fk_source", (0, 0, 0))
+    obj = add_metarig("fk_source", (0, 0, 0), rig)
     frames = np.arange(1, n_frames + 1, dtype=np.float64)
     key_fk(obj, chain_bones(obj, effectors), frames, phase)
     scene = bpy.context.scene
@@ -184,18 +187,18 @@ def add_skin(obj):
     return skin
 
 
-def build(effectors, n_frames, n_armatures, skin=False):
+def build(effectors, n_frames, n_armatures, skin=False, rig="human"):
     """Fresh scene: `n_armatures` metarigs side by side, one keyed goal empty and IK constraint per effector,
     and with `skin` a character-like mesh deformed by each (add_skin)."""
     clear_scene()
     scene = bpy.context.scene
     scene.frame_start, scene.frame_end = 1, n_frames
     frames = np.arange(1, n_frames + 1, dtype=np.float64)
-    all_paths = [goal_paths(effectors, n_frames, phase=0.7 * j) for j in range(n_armatures)]  # clears the scene
+    all_paths = [goal_paths(effectors, n_frames, 0.7 * j, rig) for j in range(n_armatures)]  # clears the scene
     rigs = []
     for j, paths in enumerate(all_paths):
         offset = np.array([SPACING * j, 0.0, 0.0])
-        obj = add_metarig(f"rig{j}", offset)
+        obj = add_metarig(f"rig{j}", offset, rig)
         if skin:
             add_skin(obj)
         goals = []
@@ -289,8 +292,8 @@ def stats(r):
     return float(np.median(r)), float(np.percentile(r, 99)), float(r.max())
 
 
-def bake_blender(effectors, n_frames, n_armatures, skin=False, measure=True):
-    rigs = build(effectors, n_frames, n_armatures, skin)
+def bake_blender(effectors, n_frames, n_armatures, skin=False, rig="human", measure=True):
+    rigs = build(effectors, n_frames, n_armatures, skin, rig)
     bpy.ops.object.select_all(action='DESELECT')
     for obj, _ in rigs:
         obj.select_set(True)
@@ -330,8 +333,8 @@ def sweep_seconds(rigs, n_frames):
     return seconds
 
 
-def bake_pinvik(effectors, n_frames, n_armatures, skin=False, measure=True):
-    rigs = build(effectors, n_frames, n_armatures, skin)
+def bake_pinvik(effectors, n_frames, n_armatures, skin=False, rig="human", measure=True):
+    rigs = build(effectors, n_frames, n_armatures, skin, rig)
     sweep = sweep_seconds(rigs, n_frames) if measure else None
     reports, calls = [], []
     with Peak() as peak:
@@ -378,13 +381,13 @@ def timed(fn, *args):
     return first
 
 
-def run_row(label, effectors, n_frames, n_armatures, blender=True, skin=False):
+def run_row(label, effectors, n_frames, n_armatures, blender=True, skin=False, rig="human"):
     log(f"[bench] {label}, {n_frames} frames, {n_armatures} rig(s): PinvIK ...")
-    p = timed(bake_pinvik, effectors, n_frames, n_armatures, skin)
+    p = timed(bake_pinvik, effectors, n_frames, n_armatures, skin, rig)
     b = None
     if blender:
         log(f"[bench] {label}, {n_frames} frames, {n_armatures} rig(s): Blender ...")
-        b = timed(bake_blender, effectors, n_frames, n_armatures, skin)
+        b = timed(bake_blender, effectors, n_frames, n_armatures, skin, rig)
     return {"label": label, "frames": n_frames, "armatures": n_armatures, "p": p, "b": b}
 
 
@@ -433,7 +436,8 @@ def main():
 
     cases = [run_row("limbs 4x2", LIMBS, LIMB_FRAMES, 1),
              run_row("body 5 to root", BODY, BODY_FRAMES, 1),
-             run_row("limbs 4x2, skinned", LIMBS, LIMB_FRAMES, 1, skin=True)]
+             run_row("limbs 4x2, skinned", LIMBS, LIMB_FRAMES, 1, skin=True),
+             run_row("cat: ear, eye, 2 fingers", ANIMAL, LIMB_FRAMES, 1, rig="cat")]
     print("\n(1), (2) Cases: one metarig, Blender bake vs PinvIK bake; residual = world effector-tail-to-goal distance."
           f"\n'skinned': the limb case with a mesh deformed by the rig ({SKIN_VERTS} vertices, Armature then "
           "Subdivision level 1)")

@@ -133,8 +133,9 @@ int search(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWork& e
   Options again = opt;
   if (again.method == Method::Analytic) again.method = Method::Dls;
   const VecX seed = P.initial_theta();
-  VecX best = theta;
-  double best_error = P.weighted_error(), best_distance = 0.0;
+  VecX best = theta;  // without a restart that converges, the first run's result: in a sequence it
+                      // follows from the previous frame, where a restart's lower miss would be a pop
+  double best_distance = 0.0;
   bool found = false;
   int looks = 0, cap = opt.max_iterations;  // once one converged, the others get as many iterations
   Random rng{opt.seed};
@@ -150,8 +151,6 @@ int search(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWork& e
       if (!found) cap = std::min(cap, std::max(used, 5));
       found = true;
       if (++looks > kMoreLooks) break;
-    } else if (!found && P.weighted_error() < best_error) {
-      best = start, best_error = P.weighted_error();
     }
   }
   theta = best;
