@@ -113,14 +113,14 @@ fuzz: build
 	    -max_len=2048 -artifact_prefix=build/fuzz/ build/fuzz/corpus
 
 # The main job: build the bundled scene (a body whose feet walk and hands reach), bake it headless
-# through the command line, leave out/demo_baked.blend, out/report.json, out/report.png.
+# through the command line, leave out/demo_baked.blend, out/report.json, out/report.svg.
 demo: build
 	@tools/blender_path.sh >/dev/null
 	@tools/blender.sh -b --factory-startup --python-exit-code 1 --python tools/demo_scene.py \
 	    -- out/demo_scene.blend 1000 2>&1 | grep '^demo_scene:'
 	@tools/blender.sh -b out/demo_scene.blend --python-exit-code 1 --python addon/cli.py -- --armature Body \
-	    --output out/demo_baked.blend --report out/report.json --plot out/report.png
-	@echo "demo: wrote out/demo_baked.blend, out/report.json, out/report.png"
+	    --output out/demo_baked.blend --report out/report.json --plot out/report.svg
+	@echo "demo: wrote out/demo_baked.blend, out/report.json, out/report.svg"
 
 # The same body solved by the native module alone, without Blender.
 demo-native: build

@@ -3,7 +3,7 @@
 
     blender -b scene.blend --python-exit-code 1 --python addon/cli.py -- --armature Armature \\
         [--frames 1-250] [--step 1] [--source targets|constraints] [--output baked.blend] \\
-        [--report report.json] [--plot report.png] [--max-error 0.001] [--current-action] [--after mute]
+        [--report report.json] [--plot report.svg] [--max-error 0.001] [--current-action] [--after mute]
     blender -b --python-exit-code 1 --python addon/cli.py -- --armature Armature --files a.blend b.blend \\
         --output-dir out/
 
@@ -49,7 +49,7 @@ def parser():
                    help="key only the frames needed to keep every effector within this distance of the full bake")
     p.add_argument("--output", help="save the baked file here (.blend)")
     p.add_argument("--report", help="write the JSON report here")
-    p.add_argument("--plot", help="write a PNG of the residual over frames here")
+    p.add_argument("--plot", help="write an SVG of each target's residual over the frames here (.svg)")
     p.add_argument("--files", nargs="+", help="batch: bake each of these .blend files")
     p.add_argument("--output-dir", help="batch: where each file's baked .blend, report and plot go")
     return p
@@ -116,7 +116,9 @@ def bake_open_file(args, output, report_path, plot_path):
                 json.dump(data, fh, indent=1)
     if plot_path:
         with replacing(plot_path) as tmp:
-            write_png(pinvik.report_plot.plot(report.residuals), tmp)
+            with open(tmp, "w") as fh:
+                fh.write(pinvik.report_plot.svg(report.frames, report.residuals, report.targets, obj.pinvik.tolerance,
+                                                report.flips, title=f"PinvIK bake of '{obj.name}': residual per target"))
     if output:
         bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(output), copy=True)
     return report
@@ -150,17 +152,6 @@ def check_paths(inputs, outputs):
         seen[key] = f"{arg} '{path}'"
 
 
-def write_png(rgba, path):
-    import bpy
-    h, w, _ = rgba.shape
-    img = bpy.data.images.new("pinvik_report", w, h, alpha=True)
-    img.pixels.foreach_set(rgba.astype("float32").ravel())
-    img.filepath_raw = os.path.abspath(path)
-    img.file_format = 'PNG'
-    img.save()
-    bpy.data.images.remove(img)
-
-
 def main(argv):
     args = parser().parse_args(argv)
     if args.step < 1:
@@ -178,6 +169,9 @@ def main(argv):
         if not args.files:
             check_paths([bpy.data.filepath] if bpy.data.filepath else [],
                         [("--output", args.output), ("--report", args.report), ("--plot", args.plot)])
+            if args.plot and not args.plot.lower().endswith(".svg"):
+                parser().error(f"argument --plot: the plot is SVG (real text: names, axes, tolerance); name it "
+                               f".svg, not '{args.plot}'")
             bake_open_file(args, args.output, args.report, args.plot)
             return 0
         for path in args.files:
@@ -185,13 +179,13 @@ def main(argv):
                 parser().error(f"argument --files: no such file '{path}'")
         stems = [os.path.join(args.output_dir, os.path.splitext(os.path.basename(p))[0]) for p in args.files]
         check_paths(args.files, [("--output-dir", f"{stem}{ext}") for stem in stems
-                                 for ext in (".baked.blend", ".report.json", ".report.png")])
+                                 for ext in (".baked.blend", ".report.json", ".report.svg")])
         os.makedirs(args.output_dir, exist_ok=True)
         started = time.perf_counter()
         for path, stem in zip(args.files, stems):
             bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path))
             print(f"pinvik: {path}")
-            bake_open_file(args, f"{stem}.baked.blend", f"{stem}.report.json", f"{stem}.report.png")
+            bake_open_file(args, f"{stem}.baked.blend", f"{stem}.report.json", f"{stem}.report.svg")
         print(f"pinvik: baked {len(args.files)} file(s) in {time.perf_counter() - started:.2f} s")
         return 0
     except PinvikError as exc:

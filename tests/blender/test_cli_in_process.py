@@ -36,7 +36,7 @@ def effector_errors(frames):
 
 
 def test_bake_writes_what_the_report_says(scene, tmp_path, capsys):
-    out, report, plot = tmp_path / "baked.blend", tmp_path / "report.json", tmp_path / "report.png"
+    out, report, plot = tmp_path / "baked.blend", tmp_path / "report.json", tmp_path / "report.svg"
     code = cli.main(["--armature", "Body", "--frames", f"1-{FRAMES}", "--output", str(out), "--report", str(report),
                      "--plot", str(plot)])
     assert code == 0
@@ -45,7 +45,11 @@ def test_bake_writes_what_the_report_says(scene, tmp_path, capsys):
     data = json.loads(report.read_text())
     residuals = np.array(data["residuals"])
     assert data["summary"]["frames"] == FRAMES and residuals.shape == (FRAMES, 5) and residuals.max() <= 1e-5
-    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    picture = plot.read_text()  # the SVG names each effector, labels both axes and marks the tolerance
+    assert picture.startswith("<svg") and picture.rstrip().endswith("</svg>")
+    for text in [*data["targets"], "frame", "residual (armature units, log scale)", "tolerance 1e-05", "flips: 0"]:
+        assert f">{text}" in picture or f"{text} (" in picture, text
+    assert picture.count("<polyline") == 5
     bpy.ops.wm.open_mainfile(filepath=str(out))  # the keys in the saved file give the reported residuals
     np.testing.assert_allclose(effector_errors(range(1, FRAMES + 1)), residuals, atol=2e-6)
 
@@ -59,6 +63,13 @@ def test_bad_arguments_exit_two_and_name_the_argument(scene, args, text, capsys)
     with pytest.raises(SystemExit) as exit_:
         cli.main(list(args))
     assert exit_.value.code == 2 and text in capsys.readouterr().err
+
+
+def test_a_plot_that_is_not_svg_is_refused_by_name(scene, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["--armature", "Body", "--frames", "1-5", "--plot", str(tmp_path / "report.png")])
+    assert exit_.value.code == 2 and "argument --plot: the plot is SVG" in capsys.readouterr().err
+    assert not (tmp_path / "report.png").exists()
 
 
 def test_missing_armature_exits_one_with_one_line(scene, capsys):

@@ -61,7 +61,7 @@ def test_missing_armature_is_one_line_and_exit_one(scene):
 
 
 def test_bake_writes_blend_report_and_plot_that_agree(scene, tmp_path):
-    out, report, plot = tmp_path / "baked.blend", tmp_path / "report.json", tmp_path / "report.png"
+    out, report, plot = tmp_path / "baked.blend", tmp_path / "report.json", tmp_path / "report.svg"
     r = run("--armature", "Body", "--frames", "1-60", "--output", out, "--report", report, "--plot", plot,
             blend=scene)
     assert r.returncode == 0, r.stderr
@@ -71,7 +71,7 @@ def test_bake_writes_blend_report_and_plot_that_agree(scene, tmp_path):
     residuals = np.array(data["residuals"])
     assert residuals.shape == (60, 5) and residuals.max() <= 1e-5
     assert data["summary"]["max_residual"] == pytest.approx(residuals.max())
-    assert plot.stat().st_size > 1000 and plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert plot.stat().st_size > 1000 and plot.read_text().startswith("<svg")
     # Measure the baked file in another Blender: the report's numbers are what the keys give.
     check = tmp_path / "measure.py"
     check.write_text(
