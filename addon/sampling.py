@@ -15,6 +15,7 @@ refused by name. Visibility and selection are restored when sampling ends, also 
 import bpy
 import numpy as np
 
+from . import fcurve_sampling
 from .errors import PinvikError
 from .keyframes import animated_paths
 
@@ -169,7 +170,32 @@ def sample(scene, frames, sources, armatures=(), poses=()):
     returns (F, len(sources), 4, 4) world matrices of `sources`, (object, bone name or None) pairs, a
     bone's matrix being object world @ PoseBone.matrix (the bones must exist), and a list with the
     (F, m, 4, 4) PoseBone.matrix of the bones of each (armature, m bone indices) in `poses`.
-    `armatures` may be disabled in the viewport as described above."""
+    `armatures` may be disabled in the viewport as described above. Goals moved only by their own
+    F-curves are evaluated from those (fcurve_sampling) and need no sweep; when every source is such
+    a goal and no pose is read, no frame is set at all."""
+    enabled = _enabled_objects(bpy.context.view_layer)
+    direct = [i for i, (o, bone) in enumerate(sources)
+              if not bone and o not in armatures and fcurve_sampling.direct(o, scene, enabled)]
+    swept = [s for i, s in enumerate(sources) if i not in direct]
+    if not poses and all(not bone and o in armatures and fixed_transform(o) for o, bone in swept):
+        out = np.empty((len(frames), len(sources), 4, 4))  # nothing needs a frame set
+        for i, (o, _) in enumerate(sources):
+            if i not in direct:
+                out[:, i] = np.array(o.matrix_basis, dtype=np.float64)
+        for n, i in enumerate(direct):
+            out[:, i] = fcurve_sampling.world_matrices(sources[i][0], frames)
+            yield (n + 1) / len(direct)
+        return out, []
+    world, posed = yield from _sweep(scene, frames, swept, armatures, poses)
+    out = np.empty((len(frames), len(sources), 4, 4))
+    out[:, [i for i in range(len(sources)) if i not in direct]] = world
+    for i in direct:
+        out[:, i] = fcurve_sampling.world_matrices(sources[i][0], frames)
+    return out, posed
+
+
+def _sweep(scene, frames, sources, armatures, poses):
+    """sample()'s frame_set sweep over the sources that need one."""
     hide, once = _hideable(armatures, sources, [o for o, _ in poses], len(frames))
     posed = [np.empty((len(frames), len(idx), 4, 4)) for _, idx in poses]
     buffers = [np.empty(len(o.pose.bones) * 16, dtype=np.float32) for o, _ in poses]

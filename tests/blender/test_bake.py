@@ -269,7 +269,9 @@ def test_the_report_says_where_the_time_went():
     """sample + solve + write + other is the bake's own time; a slow progress callback is not in it."""
     import time
     obj = rigs.chain("Arm", n=3)
-    add_target(obj, "B2", animated_goal())
+    goal = animated_goal()
+    goal.parent = rigs.empty("Still", (0, 0, 0))  # sampled by a frame sweep, a progress step per frame
+    add_target(obj, "B2", goal)
     started = time.perf_counter()
     report = pinvik.api.bake(obj, 1, 21, progress=lambda f: time.sleep(0.01))
     wall = time.perf_counter() - started

@@ -1,6 +1,7 @@
 """Bake sampling evaluates only what the goals need, and the goals stay exact whatever they depend on."""
 import bpy
 import numpy as np
+from mathutils import Matrix
 import pytest
 
 import pinvik
@@ -19,6 +20,13 @@ def deformed_mesh(arm):
     return cube
 
 
+def needs_sweep(goal):
+    """`goal` under a still parent at the origin: the same motion, but no longer sampled from its own
+    F-curves (fcurve_sampling), so the bake sweeps the frames (what the tests below are about)."""
+    goal.parent = rigs.empty(goal.name + "Parent", (0, 0, 0))
+    return goal
+
+
 def reaches_goal_in_world(obj, bone, goal, frames=FRAMES):
     for f in frames:
         bpy.context.scene.frame_set(f)
@@ -35,7 +43,7 @@ def visibility_while_sampling(steps, objects):
 
 def test_the_armature_and_what_follows_it_are_hidden_while_sampling_and_shown_after():
     obj = rigs.chain("Arm", n=3)
-    goal = animated_goal()
+    goal = needs_sweep(animated_goal())
     add_target(obj, "B2", goal)
     cube = deformed_mesh(obj)
     child = rigs.empty("Child", (0, 0, 0))
@@ -67,7 +75,7 @@ def test_selection_comes_back_after_sampling():
 
 def test_an_error_while_sampling_restores_everything_and_writes_nothing():
     obj = rigs.chain("Arm", n=3)
-    add_target(obj, "B2", animated_goal())
+    add_target(obj, "B2", needs_sweep(animated_goal()))
     cube = deformed_mesh(obj)
     obj.select_set(True)
     seen = []
@@ -313,3 +321,27 @@ def test_a_solved_stretch_is_keyed_on_the_stretchy_bones_only():
     paths = {fc.data_path for fc in pinvik.keyframes.channel_fcurves(obj.animation_data.action, obj).fcurves}
     assert 'pose.bones["B2"].scale' in paths and 'pose.bones["B1"].scale' not in paths
     reaches_goal_in_world(obj, "B2", goal, frames=(1, 2, 3))
+
+
+def test_goals_moved_by_their_own_fcurves_bake_without_a_sweep_as_with_one():
+    """The same motion on a goal sampled from its F-curves and on one that needs frame_set: the same keys
+    (to Blender's single precision), and the first sets no frame while sampling."""
+    obj = rigs.chain("Arm", n=3)
+    goal = animated_goal()
+    add_target(obj, "B2", goal)
+    frames_set = []
+    bpy.app.handlers.frame_change_pre.append(lambda scene, *_: frames_set.append(scene.frame_current))
+    try:
+        pinvik.api.bake(obj, 1, 21)
+    finally:
+        bpy.app.handlers.frame_change_pre.clear()
+    direct = [pose_at(obj, f) for f in FRAMES]
+    assert len(frames_set) <= 3  # the bake's first and last frame, none per sampled frame
+    obj.animation_data.action = None
+    for pb in obj.pose.bones:  # the second bake starts where the first did
+        pb.matrix_basis = Matrix()
+    needs_sweep(goal)
+    pinvik.api.bake(obj, 1, 21)
+    for f, pose in zip(FRAMES, direct):
+        np.testing.assert_allclose(pose_at(obj, f), pose, atol=2e-6)
+    reaches_goal_in_world(obj, "B2", goal)

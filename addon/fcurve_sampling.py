@@ -1,0 +1,106 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""World matrices of objects moved only by their own F-curves, evaluated without frame_set.
+
+A goal empty keyed in its action, with no parent, constraint, driver, NLA, rigid body or time
+remapping, has a world matrix Blender builds from its channels alone (BKE_object_to_mat4):
+translation = location + delta_location, linear part = delta rotation @ rotation @ diag(scale *
+delta_scale), quaternions and axis-angle axes normalised. Its F-curves give those channels on any
+frame (FCurve.evaluate applies the curve's modifiers and extrapolation), so sampling such goals needs
+no scene evaluation at all; a channel without an F-curve keeps the object's current value. Anything
+else (a muted or non-default active action, an animated rotation mode, a disabled collection) takes
+the frame_set path.
+"""
+import mathutils
+import numpy as np
+
+from .keyframes import object_fcurves
+
+_CHANNELS = {"location": 3, "delta_location": 3, "scale": 3, "delta_scale": 3, "rotation_euler": 3,
+             "delta_rotation_euler": 3, "rotation_quaternion": 4, "delta_rotation_quaternion": 4,
+             "rotation_axis_angle": 4}
+
+
+def direct(obj, scene, enabled):
+    """True when `obj`'s world matrix on every frame follows from its own F-curves (see above);
+    `enabled`: pointers of the objects the view layer evaluates."""
+    if obj.type == 'ARMATURE' or obj.parent is not None or len(obj.constraints) or obj.rigid_body is not None:
+        return False
+    if obj.as_pointer() not in enabled:
+        return False
+    if scene.render.frame_map_old != scene.render.frame_map_new:
+        return False
+    ad = obj.animation_data
+    if ad is None:
+        return True
+    if len(ad.drivers) or len(ad.nla_tracks) or getattr(ad, "use_tweak_mode", False):
+        return False
+    if ad.action is None:
+        return True
+    if ad.action_blend_type != 'REPLACE' or ad.action_influence != 1.0 or ad.action_extrapolation != 'HOLD':
+        return False
+    # An animated rotation mode changes what the channels mean; animated visibility, whether Blender
+    # evaluates the object at all.
+    return not any(fc.data_path in ("rotation_mode", "hide_viewport") for fc in object_fcurves(obj, ad.action))
+
+
+def _channels(obj, frames):
+    """{data path: (F, size)} of every transform channel on `frames`."""
+    out = {path: np.tile(np.array(getattr(obj, path), dtype=np.float64), (len(frames), 1)) for path in _CHANNELS}
+    ad = obj.animation_data
+    if ad is None or ad.action is None:
+        return out
+    for fc in object_fcurves(obj, ad.action):
+        if fc.data_path not in _CHANNELS or fc.mute or not 0 <= fc.array_index < _CHANNELS[fc.data_path]:
+            continue
+        evaluate = fc.evaluate
+        out[fc.data_path][:, fc.array_index] = [evaluate(f) for f in frames]
+    return out
+
+
+def _rotations(obj, rot, drot, frames_count):
+    """(F, 3, 3) delta rotation @ rotation in the object's rotation mode."""
+    mode = obj.rotation_mode
+    # One conversion per distinct value: a rotation that is not animated costs one call.
+    cache = {}
+
+    def matrix(values, delta):
+        key = (tuple(values), delta)
+        m = cache.get(key)
+        if m is None:
+            if mode == 'QUATERNION':
+                m = mathutils.Quaternion(values).normalized().to_matrix()
+            elif mode == 'AXIS_ANGLE':
+                axis = mathutils.Vector(values[1:])
+                m = mathutils.Matrix.Rotation(values[0], 3, axis.normalized()) if axis.length > 0 else \
+                    mathutils.Matrix.Identity(3)
+            else:
+                m = mathutils.Euler(values, mode).to_matrix()
+            m = cache[key] = np.array(m, dtype=np.float64)
+        return m
+
+    if (rot == rot[0]).all() and (drot == drot[0]).all():  # not animated: one matrix for every frame
+        return np.broadcast_to(matrix(drot[0], True) @ matrix(rot[0], False), (frames_count, 3, 3))
+    out = np.empty((frames_count, 3, 3))
+    for f in range(frames_count):
+        out[f] = matrix(drot[f], True) @ matrix(rot[f], False)
+    return out
+
+
+def world_matrices(obj, frames):
+    """(F, 4, 4) world matrix of a `direct` object on `frames`."""
+    frames = [float(f) for f in frames]
+    ch = _channels(obj, frames)
+    mode = obj.rotation_mode
+    if mode == 'QUATERNION':
+        rot, drot = ch["rotation_quaternion"], ch["delta_rotation_quaternion"]
+    elif mode == 'AXIS_ANGLE':
+        rot = ch["rotation_axis_angle"]
+        drot = np.tile([0.0, 0.0, 1.0, 0.0], (len(frames), 1))  # Blender keeps no delta axis-angle in RNA
+    else:
+        rot, drot = ch["rotation_euler"], ch["delta_rotation_euler"]
+    R = _rotations(obj, rot, drot, len(frames))
+    out = np.zeros((len(frames), 4, 4))
+    out[:, :3, :3] = R * (ch["scale"] * ch["delta_scale"])[:, None, :]
+    out[:, :3, 3] = ch["location"] + ch["delta_location"]
+    out[:, 3, 3] = 1.0
+    return out

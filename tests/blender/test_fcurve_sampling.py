@@ -1,0 +1,136 @@
+"""Goals moved only by their own F-curves are sampled from the curves, without frame_set: the matrices
+must be Blender's own evaluation, and anything else that could move an object must take the sweep."""
+import math
+
+import bpy
+import numpy as np
+import pytest
+
+import rigs
+from pinvik import fcurve_sampling, sampling
+
+FRAMES = np.array([-3.0, 1.0, 2.5, 7.0, 12.25, 20.0, 31.0])  # before, inside (subframes) and after the keys
+
+
+def empty(name="Goal", mode='XYZ'):
+    obj = bpy.data.objects.new(name, None)
+    bpy.context.scene.collection.objects.link(obj)
+    obj.rotation_mode = mode
+    return obj
+
+
+def key(obj, path, frame, value):
+    setattr(obj, path, value)
+    obj.keyframe_insert(path, frame=frame)
+
+
+def blender_matrices(obj, frames):
+    out = []
+    for f in frames:
+        bpy.context.scene.frame_set(int(math.floor(f)), subframe=float(f - math.floor(f)))
+        out.append(rigs.f64(obj.matrix_world))
+    return np.array(out)
+
+
+def check_direct(obj):
+    scene = bpy.context.scene
+    assert fcurve_sampling.direct(obj, scene, sampling._enabled_objects(bpy.context.view_layer))
+    got = fcurve_sampling.world_matrices(obj, FRAMES)
+    np.testing.assert_allclose(got, blender_matrices(obj, FRAMES), atol=2e-6)
+
+
+@pytest.mark.parametrize("mode", ['XYZ', 'ZXY', 'YXZ', 'QUATERNION', 'AXIS_ANGLE'])
+def test_every_rotation_mode_with_location_scale_and_deltas_matches_blender(mode):
+    obj = empty(mode=mode)
+    rng = np.random.default_rng(7)
+    for frame in (1, 9, 18):
+        key(obj, "location", frame, rng.uniform(-2, 2, 3))
+        key(obj, "scale", frame, rng.uniform(0.5, 2, 3))
+        if mode == 'QUATERNION':
+            key(obj, "rotation_quaternion", frame, rng.uniform(-1, 1, 4) * 3)  # not normalised: Blender normalises
+        elif mode == 'AXIS_ANGLE':
+            key(obj, "rotation_axis_angle", frame, [rng.uniform(-3, 3), *rng.uniform(-1, 1, 3)])
+        else:
+            key(obj, "rotation_euler", frame, rng.uniform(-3, 3, 3))
+    obj.delta_location = (0.1, -0.2, 0.3)
+    obj.delta_scale = (1.5, 0.8, 1.1)
+    if mode == 'QUATERNION':
+        obj.delta_rotation_quaternion = (0.9, 0.1, -0.3, 0.2)
+    elif mode != 'AXIS_ANGLE':
+        key(obj, "delta_rotation_euler", 5, (0.3, -0.2, 0.5))
+        key(obj, "delta_rotation_euler", 25, (-0.4, 0.6, 0.1))
+    check_direct(obj)
+
+
+def test_interpolation_modifiers_and_muted_curves_match_blender():
+    obj = empty()
+    for frame, x in ((1, 0.0), (6, 2.0), (11, -1.0)):
+        key(obj, "location", frame, (x, x * 0.5, -x))
+    fcurves = [fc for fc in obj.animation_data.action.fcurves] if hasattr(obj.animation_data.action, "fcurves") \
+        else None
+    if fcurves is None:
+        from pinvik import keyframes
+        fcurves = keyframes.object_fcurves(obj, obj.animation_data.action)
+    for kp in fcurves[0].keyframe_points:
+        kp.interpolation = 'CONSTANT'
+    fcurves[1].modifiers.new('CYCLES')
+    fcurves[2].mute = True
+    obj.location[2] = 4.0  # what a muted curve leaves
+    check_direct(obj)
+
+
+def test_an_object_with_nothing_animated_is_its_matrix():
+    obj = empty()
+    obj.location = (1, 2, 3)
+    obj.rotation_euler = (0.1, 0.2, 0.3)
+    check_direct(obj)
+
+
+def _with_parent(obj):
+    obj.parent = empty("Parent")
+
+
+def _with_constraint(obj):
+    obj.constraints.new('COPY_LOCATION').target = empty("Other")
+
+
+def _with_driver(obj):
+    obj.driver_add("location", 0).driver.expression = "frame * 0.1"
+
+
+def _with_influence(obj):
+    obj.animation_data.action_influence = 0.5
+
+
+def _with_nla(obj):
+    track = obj.animation_data.nla_tracks.new()
+    track.strips.new("strip", 1, obj.animation_data.action)
+
+
+def _with_animated_mode(obj):
+    obj.keyframe_insert("rotation_mode", frame=1)
+
+
+def _in_excluded_collection(obj):
+    coll = bpy.data.collections.new("Hidden")
+    bpy.context.scene.collection.children.link(coll)
+    coll.objects.link(obj)
+    bpy.context.scene.collection.objects.unlink(obj)
+    bpy.context.view_layer.layer_collection.children["Hidden"].exclude = True
+
+
+@pytest.mark.parametrize("change", [_with_parent, _with_constraint, _with_driver, _with_influence, _with_nla,
+                                    _with_animated_mode, _in_excluded_collection])
+def test_what_else_can_move_an_object_takes_the_sweep(change):
+    obj = empty()
+    key(obj, "location", 1, (0, 0, 0))
+    key(obj, "location", 10, (1, 1, 1))
+    change(obj)
+    assert not fcurve_sampling.direct(obj, bpy.context.scene, sampling._enabled_objects(bpy.context.view_layer))
+
+
+def test_time_remapping_takes_the_sweep():
+    obj = empty()
+    key(obj, "location", 1, (0, 0, 0))
+    bpy.context.scene.render.frame_map_new = 200
+    assert not fcurve_sampling.direct(obj, bpy.context.scene, sampling._enabled_objects(bpy.context.view_layer))
