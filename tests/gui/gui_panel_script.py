@@ -341,6 +341,11 @@ def modal_bake(win, area, region, ui, obj):
     for frame, loc in ((1, (1.0, 0.0, 2.2)), (40, (-0.8, 0.6, 2.0))):
         goal.location = loc
         goal.keyframe_insert("location", frame=frame)
+    # Under a still parent the goal is sampled by stepping through the frames (a goal moved only by
+    # its own F-curves is read from them, with no frame to see and nothing hidden).
+    still = bpy.data.objects.new("StillParent", None)
+    bpy.context.scene.collection.objects.link(still)
+    goal.parent = still
     with bpy.context.temp_override(window=win, area=area, region=region):
         ret = bpy.ops.pinvik.bake('EXEC_DEFAULT', frame_start=1, frame_end=200000)
     check("bake_runs_modal", ret == {'RUNNING_MODAL'}, str(ret))
