@@ -56,6 +56,9 @@ class PINVIK_PG_settings(bpy.types.PropertyGroup):
     rest_weight: FloatProperty(name="Rest Stiffness", default=0.0, min=0.0, max=1.0,
                                description="Pull towards the rest pose within what the targets leave free "
                                            "(the null space); 0 = off")
+    restarts: IntProperty(name="Restarts", default=20, min=0, max=1000,
+                          description="When a solve misses, retries from nearby starts (the one nearest the "
+                                      "current pose wins); 0 = off, faster on goals out of reach")
     insert_keyframes: BoolProperty(name="Insert Keyframes", default=False,
                                    description="Key the solved rotations at the current frame")
 

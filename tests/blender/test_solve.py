@@ -292,3 +292,22 @@ def test_reports_name_the_targets_that_did_not_reach():
     baked = pinvik.api.bake(obj, 1, 3)
     assert baked.target_converged.shape == (3, 2) and baked.target_converged[:, 0].all()
     assert baked.summary()["frames_not_converged_per_target"] == {"forearm.L": 0, "forearm.R": 3}
+
+
+def test_the_restarts_setting_reaches_the_solver():
+    """Limits that keep every bone within 0.01 rad of its rest: a goal within the chain's length but out
+    of what the limits allow costs the first run only with Restarts 0, and restarts after it by default."""
+    obj = rigs.chain("Arm", n=3)
+    for pb in obj.pose.bones:
+        pb.use_ik_limit_x = pb.use_ik_limit_y = pb.use_ik_limit_z = True
+        pb.ik_min_x = pb.ik_min_y = pb.ik_min_z = -0.01
+        pb.ik_max_x = pb.ik_max_y = pb.ik_max_z = 0.01
+    add_target(obj, "B2", rigs.empty("Goal", (1.5, 0.0, 1.5)))
+    assert obj.pinvik.restarts == 20
+    many = pinvik.api.solve(obj)
+    for pb in obj.pose.bones:
+        pb.rotation_quaternion = (1, 0, 0, 0)
+    obj.pinvik.restarts = 0
+    none = pinvik.api.solve(obj)
+    assert not many.converged and not none.converged
+    assert none.iterations < many.iterations  # the same first run, then restarts only by default
