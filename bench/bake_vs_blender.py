@@ -333,9 +333,43 @@ def sweep_seconds(rigs, n_frames):
     return seconds
 
 
+def floor_seconds(rigs, n_frames):
+    """The least evaluation that tells the goals on every frame, done bare: each goal moved only by its
+    own F-curves (what the bake reads without frame_set) has them evaluated on every frame; should any
+    goal need the scene, a frame_set sweep with every IK muted and the armatures disabled instead (what
+    the bake's sampler does)."""
+    from pinvik import fcurve_sampling, keyframes, sampling
+    scene = bpy.context.scene
+    enabled = sampling._enabled_objects(bpy.context.view_layer)
+    goals = [g for _, gs in rigs for g in gs]
+    frames = [float(f) for f in range(1, n_frames + 1)]
+    if all(fcurve_sampling.direct(g, scene, enabled) for g in goals):
+        curves = [fc.evaluate for g in goals for fc in keyframes.object_fcurves(g, g.animation_data.action)]
+        t0 = time.perf_counter()
+        for evaluate in curves:
+            [evaluate(f) for f in frames]
+        return time.perf_counter() - t0
+    cons = [c for obj, _ in rigs for pb in obj.pose.bones for c in pb.constraints if not c.mute]
+    for c in cons:
+        c.mute = True
+    for obj, _ in rigs:
+        obj.hide_viewport = True
+    t0 = time.perf_counter()
+    for f in range(1, n_frames + 1):
+        scene.frame_set(f)
+    seconds = time.perf_counter() - t0
+    for obj, _ in rigs:
+        obj.hide_viewport = False
+    for c in cons:
+        c.mute = False
+    scene.frame_set(1)
+    return seconds
+
+
 def bake_pinvik(effectors, n_frames, n_armatures, skin=False, rig="human", measure=True):
     rigs = build(effectors, n_frames, n_armatures, skin, rig)
     sweep = sweep_seconds(rigs, n_frames) if measure else None
+    floor = floor_seconds(rigs, n_frames) if measure else None
     reports, calls = [], []
     with Peak() as peak:
         t0 = time.perf_counter()  # several armatures: one api.bake call, one frame_set sweep for all
@@ -345,7 +379,7 @@ def bake_pinvik(effectors, n_frames, n_armatures, skin=False, rig="human", measu
     own = np.concatenate([r.residuals for r in reports], axis=1)
     not_conv = int(sum((~r.converged).sum() for r in reports))
     return {"seconds": seconds, "peak_mb": peak.mb, "bones": sum(len(r.bones) for r in reports),
-            "res": residuals(rigs, effectors, n_frames) if measure else None, "calls": calls, "sweep": sweep,
+            "res": residuals(rigs, effectors, n_frames) if measure else None, "calls": calls, "sweep": sweep, "floor": floor,
             "own_max": float(own.max()), "not_converged": not_conv,
             "iterations": float(np.mean([r.iterations.mean() for r in reports])),
             "timings": reports[0].timings, "flips": sum(r.summary()["flips"] for r in reports)}
@@ -417,11 +451,12 @@ def pinvik_detail(rows):
         p = r["p"]
         t = p["timings"]
         out.append([r["label"], r["frames"], r["armatures"], f"{p['iterations']:.1f}", p["not_converged"],
-                    e(p["own_max"]), e(stats(p["res"])[2]), f"{p['sweep']:.3f}",
+                    e(p["own_max"]), e(stats(p["res"])[2]), f"{p['sweep']:.3f}", f"{p['floor']:.4f}",
+                    f"{min(p['calls']) / p['floor']:.1f}x",
                     " ".join(f"{c:.3f}" for c in p["calls"]),
                     " / ".join(f"{1000 * t[k]:.0f}" for k in ("sample", "solve", "write", "other")), p["flips"]])
     return table(["case", "frames", "rigs", "mean iter", "not conv", "reported max m", "measured max m",
-                  "sweep s", "api.bake calls s", "sample / solve / write / other ms", "flips"], out)
+                  "sweep s", "floor s", "bake / floor", "api.bake calls s", "sample / solve / write / other ms", "flips"], out)
 
 
 def main():
@@ -476,6 +511,8 @@ def main():
 
     print("\nPinvIK detail: mean solver iterations per frame, frames not converged, its reported max residual vs the "
           "measured one,\na bare frame_set sweep of the same scene with all IK muted and nothing hidden (what sampling would cost if it evaluated the armature), "
+          "\nthe floor: the least evaluation that tells the goals on every frame, done bare (their F-curves evaluated, "
+          "or a frame_set sweep with the armatures disabled when a goal needs the scene) and the bake's time over it, "
           "each api.bake call's time, and where the fastest call's time went (BakeReport.timings: sample / solve / write / other)")
     print(pinvik_detail(cases + [r for r in by_frames if r is not limb_row] + [r for r in by_rigs if r is not limb_row]))
 
