@@ -64,8 +64,10 @@ class PINVIK_OT_targets_from_constraints(_ArmatureOperator):
     bl_options = {'REGISTER', 'UNDO'}
 
     def run(self, context, obj):
-        n = targets.from_constraints(obj)
-        self.report({'INFO'}, f"PinvIK: {n} target(s) read from IK constraints")
+        n, off = targets.from_constraints(obj)
+        self.report({'INFO'}, f"PinvIK: {n} target(s) read from IK constraints" +
+                    (f"; {len(off)} left disabled, as their constraints do not act now: {', '.join(off)}"
+                     if off else ""))
         return {'FINISHED'}
 
 

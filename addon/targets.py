@@ -46,13 +46,21 @@ def _bone_of(obj, name):
     return name if obj is not None and obj.type == 'ARMATURE' else ""
 
 
+def acting(con):
+    """Whether Blender applies the IK constraint on the current frame: not muted and some influence. A
+    driver on either (Rigify's pole switch mutes one of a limb's two IK constraints) has written its value
+    for the current frame into the constraint by the time a script or button reads it."""
+    return not con.mute and con.influence > 0
+
+
 def constraint_targets(obj, include_muted=False):
-    """(TargetSpec, constraint) for each IK constraint with a target. Blender's chain_count counts from the
-    tip; without the tail the tip is the parent (the bone's head is the effector), one more bone for us."""
+    """(TargetSpec, constraint) for each IK constraint with a target that acts (with `include_muted`: all of
+    them). Blender's chain_count counts from the tip; without the tail the tip is the parent (the bone's
+    head is the effector), one more bone for us."""
     out = []
     for pb in obj.pose.bones:
         for con in pb.constraints:
-            if con.type != 'IK' or con.target is None or (con.mute and not include_muted):
+            if con.type != 'IK' or con.target is None or (not acting(con) and not include_muted):
                 continue
             out.append((TargetSpec(
                 bone=pb.name, goal=con.target, goal_bone=_bone_of(con.target, con.subtarget),
@@ -65,12 +73,17 @@ def constraint_targets(obj, include_muted=False):
 
 
 def from_constraints(obj):
-    """One list item per IK constraint (updating the item already read from that constraint)."""
+    """One list item per IK constraint (updating the item already read from that constraint), enabled
+    when the constraint acts on the current frame. Returns (items read, "bone: constraint (why)" of each
+    one left disabled)."""
     existing = {(t.bone, t.constraint): t for t in obj.pinvik.targets if t.constraint}
     specs = constraint_targets(obj, include_muted=True)
+    off = []
     for spec, con in specs:
         t = existing.get((spec.bone, spec.constraint)) or obj.pinvik.targets.add()
         for name in TargetSpec.__dataclass_fields__:
             setattr(t, name, getattr(spec, name))
-        t.enabled = not con.mute
-    return len(specs)
+        t.enabled = acting(con)
+        if not t.enabled:
+            off.append(f"{spec.bone}: {con.name} ({'muted' if con.mute else 'influence 0'})")
+    return len(specs), off

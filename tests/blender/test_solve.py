@@ -311,3 +311,57 @@ def test_the_restarts_setting_reaches_the_solver():
     none = pinvik.api.solve(obj)
     assert not many.converged and not none.converged
     assert none.iterations < many.iterations  # the same first run, then restarts only by default
+
+
+def _two_ik_constraints(obj):
+    """Rigify's pole switch in small: two IK constraints on the tip, a driver muting the first while the
+    object's "pole" property is on, the second muted the other way round."""
+    obj["pole"] = 0.0
+    a, b = rigs.empty("GoalA", (0.4, 0.3, 2.2)), rigs.empty("GoalB", (-0.5, 0.2, 2.0))
+    made = []
+    for name, goal, expression in (("IK", a, "pole > 0.5"), ("IK.001", b, "pole < 0.5")):
+        con = obj.pose.bones["B2"].constraints.new('IK')
+        con.name, con.target, con.chain_count = name, goal, 2
+        drv = con.driver_add("mute").driver
+        drv.type = 'SCRIPTED'
+        var = drv.variables.new()
+        var.name, var.type = "pole", 'SINGLE_PROP'
+        var.targets[0].id, var.targets[0].data_path = obj, '["pole"]'
+        drv.expression = expression
+        made.append(con)
+    bpy.context.view_layer.update()
+    return made, (a, b)
+
+
+def test_from_ik_constraints_enables_only_the_constraints_that_act_now():
+    obj = rigs.chain("Arm", n=3)
+    (ik, ik_pole), _ = _two_ik_constraints(obj)
+    assert not ik.mute and ik_pole.mute  # the drivers have run
+    n, off = pinvik.targets.from_constraints(obj)
+    assert n == 2 and off == ["B2: IK.001 (muted)"]
+    assert [(t.constraint, t.enabled) for t in obj.pinvik.targets] == [("IK", True), ("IK.001", False)]
+    obj["pole"] = 1.0  # the switch: the drivers now mute the other one
+    obj.update_tag()  # a custom property change alone does not run the drivers again
+    bpy.context.view_layer.update()
+    assert not ik_pole.mute and ik.mute
+    assert pinvik.targets.from_constraints(obj)[1] == ["B2: IK (muted)"]
+    assert [(t.constraint, t.enabled) for t in obj.pinvik.targets] == [("IK", False), ("IK.001", True)]
+    ik_pole.driver_remove("mute")
+    ik_pole.mute, ik_pole.influence = False, 0.0
+    assert pinvik.targets.from_constraints(obj)[1] == ["B2: IK (muted)", "B2: IK.001 (influence 0)"]
+
+
+def test_a_bake_from_constraints_solves_the_one_that_acts_and_refuses_a_driven_switch():
+    obj = rigs.chain("Arm", n=3)
+    (ik, ik_pole), (a, b) = _two_ik_constraints(obj)
+    # A driver that may switch the constraints during the bake is refused by name: switching the
+    # target frame by frame with it is not built yet (the production-rigs issue).
+    with pytest.raises(PinvikError, match="a driver switches its constraint 'IK.001' \\(mute\\)"):
+        pinvik.api.bake(obj, 1, 3, source="constraints", after="mute")
+    for con in (ik, ik_pole):
+        con.driver_remove("mute")
+    ik.mute, ik.influence, ik_pole.mute = False, 0.0, False  # IK does nothing, IK.001 (GoalB) acts
+    report = pinvik.api.bake(obj, 1, 3, source="constraints", after="mute")
+    assert report.targets == ["B2"] and report.residuals.max() <= 1e-5
+    bpy.context.scene.frame_set(2)
+    assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(b.location)) <= 1e-5
