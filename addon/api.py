@@ -12,7 +12,7 @@ import numpy as np
 
 from . import compat, dependencies, goals, keyframes, native, pole, pose_write
 from .errors import PinvikError
-from .rig_model import build_skeleton, check_inheritance
+from .rig_model import basis_from_pose, build_skeleton, check_inheritance
 from .rig_read import check_armature, read_rig
 
 
@@ -59,7 +59,9 @@ def native_targets(depsgraph, obj, rig, targets):
                              chain=t.chain_count, use_tail=t.use_tail))
         poles.append(goals.armature_space(depsgraph, obj, t.pole, t.pole_bone, f"{what} pole")[:3, 3]
                      if t.pole is not None else None)
-    check_inheritance(rig, [b for t in out for b in rig.ancestors(t.bone)])
+    # Only the bones the solver turns need its model of inheritance; the bones above them are taken as
+    # Blender evaluates them (held_pose, and the bake's sampled poses).
+    check_inheritance(rig, [b for t in out for b in rig.chain_bones(t)])
     moving = {rig.names[b] for t in out for b in rig.chain_bones(t)}
     replaced = {(t.bone, t.constraint) for t in targets if getattr(t, "constraint", "")}
     dependencies.check_chains(obj, moving | {rig.names[t.bone] for t in out}, replaced)
@@ -69,6 +71,27 @@ def native_targets(depsgraph, obj, rig, targets):
         if t.pole is not None:
             dependencies.check_goal(obj, t.pole, t.pole_bone, moving, f"{what} pole")
     return out, poles
+
+
+def held_pose(depsgraph, obj, rig, moving):
+    """The basis to solve from: rig.basis, except that when a bone above the chains inherits in a way
+    the solver's FK does not model (Rigify's torso: average scale; a bone that does not inherit
+    rotation) or has an acting constraint, every bone above the chains gets the basis that makes the
+    solver's FK give Blender's evaluated pose."""
+    held = sorted({a for b in moving for a in rig.ancestors(b)} - set(moving))
+    if not any(rig.names[b] in rig.unsupported or
+               any(not c.mute and c.influence > 0 for c in obj.pose.bones[rig.names[b]].constraints)
+               for b in held):
+        return rig.basis
+    bones = obj.evaluated_get(depsgraph).pose.bones
+    buf = np.empty(len(bones) * 16, dtype=np.float32)
+    bones.foreach_get("matrix", buf)
+    pose = buf.reshape(-1, 4, 4).transpose(0, 2, 1).astype(np.float64)  # foreach_get is column-major
+    if rig.source is not None:
+        pose = pose[rig.source]
+    start = rig.basis.copy()
+    start[held] = basis_from_pose(rig, pose[None], held)[0]
+    return start
 
 
 def solve(armature_object, targets=None, options=None, insert_keyframes=None):
@@ -87,9 +110,11 @@ def solve(armature_object, targets=None, options=None, insert_keyframes=None):
     depsgraph = bpy.context.evaluated_depsgraph_get()
     core_targets, poles = native_targets(depsgraph, obj, rig, targets)
     opt = options if options is not None else options_from_settings(settings)
+    moving = sorted({b for t in core_targets for b in rig.chain_bones(t)})
+    start = held_pose(depsgraph, obj, rig, moving)
     try:
         skel = build_skeleton(rig)
-        result = pk.solve(skel, rig.basis, core_targets, opt)
+        result = pk.solve(skel, start, core_targets, opt)
     except ValueError as exc:
         raise PinvikError(f"Armature '{obj.name}': {exc}") from None
     basis = result.basis
@@ -97,7 +122,7 @@ def solve(armature_object, targets=None, options=None, insert_keyframes=None):
         if p is not None:
             basis = pole.apply_pole(skel, rig.rest, basis, rig.chain_bones(t)[-1], t.position, p, item.pole_angle)
 
-    changed = np.flatnonzero(np.any(basis != rig.basis, axis=(1, 2)))
+    changed = [b for b in moving if np.any(basis[b] != rig.basis[b])]  # held bones are never written
     pose_bones = obj.pose.bones
     key = insert_keyframes if insert_keyframes is not None else settings.insert_keyframes
     if key:  # refusals first: nothing is written when the keys cannot be

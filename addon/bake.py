@@ -137,8 +137,11 @@ def _prepare(job, depsgraph):
     # Sampled on every frame when keys, drivers or constraints move the bones above the chains, or
     # locate or scale the chain bones: the solve follows them (it turns the chains only).
     names = job.rig.names
+    # Bones above the chains that inherit in a way the solver's FK does not model are sampled too, so
+    # the solve stands on their evaluated pose.
     job.posed = (bool(still) and not sampling.fixed_bones(job.obj, [names[b] for b in still])) or \
-        not sampling.fixed_bones(job.obj, [names[b] for b in job.moving], ("location", "scale"))
+        not sampling.fixed_bones(job.obj, [names[b] for b in job.moving], ("location", "scale")) or \
+        any(names[b] in job.rig.unsupported for b in still)
 
 
 def _sources(jobs):

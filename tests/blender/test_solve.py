@@ -365,3 +365,64 @@ def test_a_bake_from_constraints_solves_the_one_that_acts_and_refuses_a_driven_s
     assert report.targets == ["B2"] and report.residuals.max() <= 1e-5
     bpy.context.scene.frame_set(2)
     assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(b.location)) <= 1e-5
+
+
+def _torso_above(obj, constraint=True):
+    """A Torso bone above the chain that inherits scale as AVERAGE, under a scaled root, and follows a
+    Copy Rotation: Rigify's torso in small. The solver never moves it; Blender's evaluation places it."""
+    bpy.ops.object.mode_set(mode='EDIT')
+    eb = obj.data.edit_bones
+    root = eb.new("Root")
+    root.head, root.tail = (0.0, 0.0, -0.6), (0.0, 0.0, -0.3)
+    torso = eb.new("Torso")
+    torso.head, torso.tail, torso.parent = (0.0, 0.0, -0.3), (0.0, 0.0, 0.0), root
+    eb["B0"].parent = torso
+    bpy.ops.object.mode_set(mode='POSE')
+    obj.data.bones["Torso"].inherit_scale = 'AVERAGE'
+    obj.pose.bones["Root"].scale = (1.3, 0.8, 1.1)
+    obj.pose.bones["Root"].rotation_mode = 'XYZ'
+    obj.pose.bones["Root"].rotation_euler = (0.2, 0.1, -0.3)
+    if constraint:
+        con = obj.pose.bones["Torso"].constraints.new('COPY_ROTATION')
+        con.target = rigs.empty("Turn", (0, 0, 0))
+        con.target.rotation_euler = (0.0, 0.4, 0.25)
+        con.mix_mode = 'ADD'
+    bpy.context.view_layer.update()
+
+
+@pytest.mark.parametrize("constraint", [True, False], ids=["average-scale-and-copy-rotation", "average-scale"])
+def test_bones_above_the_chain_are_taken_as_blender_evaluates_them(constraint):
+    obj = rigs.chain("Arm", n=3)
+    _torso_above(obj, constraint)
+    goal = rigs.empty("Goal", (0.0, 0.0, 0.0))
+    bpy.context.view_layer.update()
+    b0 = obj.matrix_world @ obj.pose.bones["B0"].head
+    goal.location = b0 + Vector((0.9, 0.5, 1.1))
+    add_target(obj, "B2", goal, chain=3)
+    before = pose_of(obj, ("Root", "Torso"))
+    report = pinvik.api.solve(obj)
+    bpy.context.view_layer.update()
+    assert report.converged and set(report.bones) <= {"B0", "B1", "B2"}
+    assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.location)) <= 1e-5  # as Blender shows it
+    assert pose_of(obj, ("Root", "Torso")) == before
+    # The bake stands on the same evaluation, frame by frame.
+    goal.keyframe_insert("location", frame=1)
+    goal.location = b0 + Vector((-0.7, 0.6, 1.2))
+    goal.keyframe_insert("location", frame=5)
+    rep = pinvik.api.bake(obj, 1, 5)
+    assert rep.residuals.max() <= 1e-5
+    for f in (1, 3, 5):
+        bpy.context.scene.frame_set(f)
+        assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.matrix_world.translation)) <= 1e-5, f
+
+
+def test_a_chain_bone_that_inherits_otherwise_is_still_refused_by_name():
+    obj = rigs.chain("Arm", n=3)
+    obj.data.bones["B1"].inherit_scale = 'AVERAGE'
+    add_target(obj, "B2", rigs.empty("Goal", (0.5, 0.3, 2.0)), chain=2)
+    with pytest.raises(PinvikError, match="Bone 'B1' inherits scale as 'AVERAGE'"):
+        pinvik.api.solve(obj)
+
+
+def pose_of(obj, names):
+    return [tuple(obj.pose.bones[n].matrix_basis.col[i][j] for i in range(4) for j in range(4)) for n in names]
