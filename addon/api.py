@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import bpy
 import numpy as np
 
-from . import compat, dependencies, goals, keyframes, native, pole, pose_write
+from . import compat, dependencies, goals, keyframes, native, pole, pose_write, sampling
 from .errors import PinvikError
 from .rig_model import basis_from_pose, build_skeleton, check_inheritance
 from .rig_read import check_armature, read_rig
@@ -79,16 +79,12 @@ def held_pose(depsgraph, obj, rig, moving):
     rotation) or has an acting constraint, every bone above the chains gets the basis that makes the
     solver's FK give Blender's evaluated pose."""
     held = sorted({a for b in moving for a in rig.ancestors(b)} - set(moving))
-    if not any(rig.names[b] in rig.unsupported or
-               any(not c.mute and c.influence > 0 for c in obj.pose.bones[rig.names[b]].constraints)
-               for b in held):
+    names = [rig.names[b] for b in held]
+    if not any(n in rig.unsupported or any(dependencies.acts(c) for c in obj.pose.bones[n].constraints) for n in names):
         return rig.basis
-    bones = obj.evaluated_get(depsgraph).pose.bones
-    buf = np.empty(len(bones) * 16, dtype=np.float32)
-    bones.foreach_get("matrix", buf)
-    pose = buf.reshape(-1, 4, 4).transpose(0, 2, 1).astype(np.float64)  # foreach_get is column-major
-    if rig.source is not None:
-        pose = pose[rig.source]
+    source = rig.source if rig.source is not None else np.arange(len(rig.names))
+    buf = np.empty(len(obj.pose.bones) * 16, dtype=np.float32)
+    pose = sampling.pose_matrices(obj, depsgraph, source, buf).astype(np.float64)
     start = rig.basis.copy()
     start[held] = basis_from_pose(rig, pose[None], held)[0]
     return start

@@ -26,7 +26,7 @@ _LIMIT_FLAGS = {
 }
 
 
-def _acts(con):
+def acts(con):
     """Whether Blender applies the constraint: not muted, some influence, valid (a Copy Rotation
     without a target is not), and for a Limit constraint at least one limit switched on."""
     if con.mute or not con.influence > 0 or not con.is_valid:
@@ -66,7 +66,7 @@ def check_chains(obj, solved, replaced):
     pose_bones = obj.pose.bones
     for name in sorted(solved):
         for con in pose_bones[name].constraints:  # IK and Spline IK: by the chains they cross, below
-            if con.type not in ('IK', 'SPLINE_IK') and (name, con.name) not in replaced and _acts(con):
+            if con.type not in ('IK', 'SPLINE_IK') and (name, con.name) not in replaced and acts(con):
                 raise PinvikError(f"Bone '{name}' of '{obj.name}' has the constraint '{con.name}' ({con.type}), "
                                   "which would override PinvIK's pose; mute it or take the bone out of the chain")
     for name, prop in _driven(obj):
@@ -81,7 +81,7 @@ def check_chains(obj, solved, replaced):
                               f"'{_unescape(con.group(1))}' ({con.group(2)}), which would then override PinvIK's pose")
     for pb in pose_bones:
         for con in pb.constraints:
-            if con.type not in ('IK', 'SPLINE_IK') or (pb.name, con.name) in replaced or not _acts(con):
+            if con.type not in ('IK', 'SPLINE_IK') or (pb.name, con.name) in replaced or not acts(con):
                 continue
             crossed = solved.intersection(_ik_chain(pb, con))
             if crossed:
@@ -101,7 +101,7 @@ def _follows(obj, bone_name, moving, seen=None):
             return pb.name
         for con in pb.constraints:
             sub = getattr(con, "subtarget", "")
-            if _acts(con) and getattr(con, "target", None) == obj and sub:
+            if acts(con) and getattr(con, "target", None) == obj and sub:
                 hit = _follows(obj, sub, moving, seen)
                 if hit:
                     return hit
@@ -120,7 +120,7 @@ def check_goal(obj, goal, goal_bone, moving, what):
         if item == obj and bone:
             hit = _follows(obj, bone, moving)
         for con in item.constraints if item != obj else ():
-            if _acts(con) and getattr(con, "target", None) == obj and getattr(con, "subtarget", ""):
+            if acts(con) and getattr(con, "target", None) == obj and getattr(con, "subtarget", ""):
                 hit = hit or _follows(obj, con.subtarget, moving)
         if hit:
             raise PinvikError(f"{what}: the goal '{goal.name}'{f' bone {goal_bone!r}' if goal_bone else ''} "

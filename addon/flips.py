@@ -28,16 +28,17 @@ def find(frames, basis, bones, names, chains, lengths, goals):
     out = {}
     if len(frames) < 2:
         return out
-    A = basis[..., :3, :3]
+    bones = list(bones)
+    A = basis[:, bones, :3, :3]  # only the baked bones' rotations are compared
     R = A / np.maximum(np.linalg.norm(A, axis=-2, keepdims=True), 1e-300)  # scale out of each column
     moved = np.linalg.norm(np.diff(goals, axis=0), axis=-1)  # (F-1, k)
-    for b in bones:
+    for j, b in enumerate(bones):
         holders = [t for t, chain in enumerate(chains) if b in chain]
         if not holders:
             continue
         still = np.all(np.stack([moved[:, t] < GOAL_MOVE * max(float(np.sum(lengths[chains[t]])), 1e-9)
                                  for t in holders]), axis=0)
-        hits = np.flatnonzero((_turns(R[:, b]) > ANGLE) & still)
+        hits = np.flatnonzero((_turns(R[:, j]) > ANGLE) & still)
         if len(hits):
             out[names[b]] = [float(frames[f + 1]) for f in hits]
     return out

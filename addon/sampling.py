@@ -54,6 +54,13 @@ def fixed_bones(obj, names, props=("",)):
     return not any(not c.mute and c.type in ('IK', 'SPLINE_IK') for pb in obj.pose.bones for c in pb.constraints)
 
 
+def pose_matrices(obj, depsgraph, bones, buf):
+    """(len(bones), 4, 4) evaluated PoseBone.matrix of the bone indices `bones`, read in one foreach_get
+    into `buf` (float32, 16 per pose bone of obj)."""
+    obj.evaluated_get(depsgraph).pose.bones.foreach_get("matrix", buf)
+    return buf.reshape(-1, 4, 4)[bones].transpose(0, 2, 1)  # foreach_get is column-major
+
+
 def _dependents(obj):
     """Objects that follow `obj`: its children (all levels) and what its Armature modifiers deform."""
     return list(obj.children_recursive) + [o for o in bpy.data.objects
@@ -176,21 +183,20 @@ def sample(scene, frames, sources, armatures=(), poses=()):
     enabled = _enabled_objects(bpy.context.view_layer)
     direct = [i for i, (o, bone) in enumerate(sources)
               if not bone and o not in armatures and fcurve_sampling.direct(o, scene, enabled)]
-    swept = [s for i, s in enumerate(sources) if i not in direct]
-    if not poses and all(not bone and o in armatures and fixed_transform(o) for o, bone in swept):
-        out = np.empty((len(frames), len(sources), 4, 4))  # nothing needs a frame set
-        for i, (o, _) in enumerate(sources):
-            if i not in direct:
-                out[:, i] = np.array(o.matrix_basis, dtype=np.float64)
-        for n, i in enumerate(direct):
-            out[:, i] = fcurve_sampling.world_matrices(sources[i][0], frames)
-            yield (n + 1) / len(direct)
-        return out, []
-    world, posed = yield from _sweep(scene, frames, swept, armatures, poses)
+    rest = [i for i in range(len(sources)) if i not in set(direct)]
     out = np.empty((len(frames), len(sources), 4, 4))
-    out[:, [i for i in range(len(sources)) if i not in direct]] = world
-    for i in direct:
+    sweep = bool(poses) or not all(not sources[i][1] and sources[i][0] in armatures and
+                                   fixed_transform(sources[i][0]) for i in rest)
+    posed = []
+    if sweep:
+        out[:, rest], posed = yield from _sweep(scene, frames, [sources[i] for i in rest], armatures, poses)
+    else:  # nothing needs a frame set: the rest are armatures whose matrix cannot change
+        for i in rest:
+            out[:, i] = np.array(sources[i][0].matrix_basis, dtype=np.float64)
+    for n, i in enumerate(direct):
         out[:, i] = fcurve_sampling.world_matrices(sources[i][0], frames)
+        if not sweep:  # the progress is these then
+            yield (n + 1) / len(direct)
     return out, posed
 
 
@@ -219,8 +225,7 @@ def _sweep(scene, frames, sources, armatures, poses):
             depsgraph = bpy.context.evaluated_depsgraph_get()
             _read(depsgraph, sources, fixed, flat)
             for (o, idx), buf, out in zip(poses, buffers, posed):
-                o.evaluated_get(depsgraph).pose.bones.foreach_get("matrix", buf)
-                out[f] = buf.reshape(-1, 4, 4)[idx].transpose(0, 2, 1)  # foreach_get is column-major
+                out[f] = pose_matrices(o, depsgraph, idx, buf)
             if raw is None:
                 raw = np.empty((len(frames), len(flat) // 16, 4, 4))
             if f + 1 - done == CHUNK or f + 1 == len(frames):  # one numpy conversion per chunk of frames

@@ -2,6 +2,7 @@
 """Filling the target list: from the selection, or from the armature's IK constraints."""
 from dataclasses import dataclass
 
+from .dependencies import acts
 from .errors import PinvikError
 
 
@@ -46,21 +47,15 @@ def _bone_of(obj, name):
     return name if obj is not None and obj.type == 'ARMATURE' else ""
 
 
-def acting(con):
-    """Whether Blender applies the IK constraint on the current frame: not muted and some influence. A
-    driver on either (Rigify's pole switch mutes one of a limb's two IK constraints) has written its value
-    for the current frame into the constraint by the time a script or button reads it."""
-    return not con.mute and con.influence > 0
-
-
 def constraint_targets(obj, include_muted=False):
-    """(TargetSpec, constraint) for each IK constraint with a target that acts (with `include_muted`: all of
-    them). Blender's chain_count counts from the tip; without the tail the tip is the parent (the bone's
+    """(TargetSpec, constraint) for each IK constraint with a target that acts on the current frame (a
+    driver on its mute or influence, as Rigify's pole switch has, has written its value by the time a
+    script or button reads it; with `include_muted`: all of them). Blender's chain_count counts from the tip; without the tail the tip is the parent (the bone's
     head is the effector), one more bone for us."""
     out = []
     for pb in obj.pose.bones:
         for con in pb.constraints:
-            if con.type != 'IK' or con.target is None or (not acting(con) and not include_muted):
+            if con.type != 'IK' or con.target is None or (not acts(con) and not include_muted):
                 continue
             out.append((TargetSpec(
                 bone=pb.name, goal=con.target, goal_bone=_bone_of(con.target, con.subtarget),
@@ -83,7 +78,8 @@ def from_constraints(obj):
         t = existing.get((spec.bone, spec.constraint)) or obj.pinvik.targets.add()
         for name in TargetSpec.__dataclass_fields__:
             setattr(t, name, getattr(spec, name))
-        t.enabled = acting(con)
+        t.enabled = acts(con)
         if not t.enabled:
-            off.append(f"{spec.bone}: {con.name} ({'muted' if con.mute else 'influence 0'})")
+            why = "muted" if con.mute else "influence 0" if not con.influence > 0 else "not valid"
+            off.append(f"{spec.bone}: {con.name} ({why})")
     return len(specs), off

@@ -100,6 +100,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     opt.max_iterations = in.ConsumeIntegralInRange(0, 60);
     opt.restarts = in.ConsumeIntegralInRange(0, 3);
     opt.iteration_budget = in.ConsumeIntegralInRange(1, 400);
+    opt.restart_budget = in.ConsumeBool() ? 2e6 : number(in, 0.0, 5e4);  // the extra work: restarts, targets set aside
     opt.rest_weight = in.ConsumeBool() ? 0.0 : number(in, 0.0, 1.0);
     opt.damping = in.ConsumeBool() ? 1e-3 : number(in, 0.0, 1.0);
     const Result r = solve(skel, basis, targets, opt);

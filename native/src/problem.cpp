@@ -345,59 +345,71 @@ bool Problem::within_tolerance() const {
   return true;
 }
 
+namespace {
+
+// Union-find over target indices: the sets targets fall into once some pairs are joined.
+class TargetSets {
+ public:
+  explicit TargetSets(int k) : root_(k) {
+    for (int t = 0; t < k; ++t) root_[t] = t;
+  }
+  void join(int a, int b) { root_[find(a)] = find(b); }
+  // The sets, each in target order, ordered by their first target; `of` (when given) gets each
+  // target's set.
+  std::vector<std::vector<int>> sets(std::vector<int>* of = nullptr) {
+    const int k = static_cast<int>(root_.size());
+    std::vector<std::vector<int>> out;
+    std::vector<int> slot(k, -1);
+    if (of) of->resize(k);
+    for (int t = 0; t < k; ++t) {
+      const int r = find(t);
+      if (slot[r] < 0) slot[r] = static_cast<int>(out.size()), out.emplace_back();
+      out[slot[r]].push_back(t);
+      if (of) (*of)[t] = slot[r];
+    }
+    return out;
+  }
+
+ private:
+  int find(int t) {
+    while (root_[t] != t) t = root_[t] = root_[root_[t]];
+    return t;
+  }
+  std::vector<int> root_;
+};
+
+}  // namespace
+
 std::vector<std::vector<int>> Problem::independent_groups() const {
   const int k = static_cast<int>(targets_.size());
-  std::vector<int> root(k);
-  for (int t = 0; t < k; ++t) root[t] = t;
-  const auto find = [&](int t) {
-    while (root[t] != t) t = root[t] = root[root[t]];
-    return t;
-  };
+  TargetSets sets(k);
   // A bone that can move joins every target whose chain holds it with every target it moves.
   for (int b = 0; b < n_; ++b) {
     if (first_dof_[b] < 0) continue;
     int first = -1;
-    for (int t = 0; t < k; ++t)
-      if (member_[t * n_ + b]) first = first < 0 ? t : first;
+    for (int t = 0; t < k && first < 0; ++t)
+      if (member_[t * n_ + b]) first = t;
     if (first < 0) continue;
     for (int t = 0; t < k; ++t)
-      if (moves_[t * n_ + b]) root[find(t)] = find(first);  // members move their effector too
+      if (moves_[t * n_ + b]) sets.join(t, first);  // members move their effector too
   }
-  std::vector<std::vector<int>> groups;
-  std::vector<int> slot(k, -1);
-  for (int t = 0; t < k; ++t) {
-    const int r = find(t);
-    if (slot[r] < 0) slot[r] = static_cast<int>(groups.size()), groups.emplace_back();
-    groups[slot[r]].push_back(t);
-  }
-  return groups;
+  return sets.sets();
 }
 
 std::vector<Problem::Unit> Problem::solve_order() const {
   const int k = static_cast<int>(targets_.size());
-  std::vector<int> root(k);
-  for (int t = 0; t < k; ++t) root[t] = t;
-  const auto find = [&](int t) {
-    while (root[t] != t) t = root[t] = root[root[t]];
-    return t;
-  };
+  TargetSets sharing(k);
   std::vector<int> owner(n_, -1);  // per movable bone: a target whose chain holds it
   for (int b = 0; b < n_; ++b) {
     if (first_dof_[b] < 0) continue;
     for (int t = 0; t < k; ++t) {
       if (!member_[t * n_ + b]) continue;
       if (owner[b] < 0) owner[b] = t;
-      else root[find(t)] = find(owner[b]);
+      else sharing.join(t, owner[b]);
     }
   }
-  std::vector<int> block_of(k), slot(k, -1);
-  std::vector<std::vector<int>> blocks;
-  for (int t = 0; t < k; ++t) {
-    const int r = find(t);
-    if (slot[r] < 0) slot[r] = static_cast<int>(blocks.size()), blocks.emplace_back();
-    block_of[t] = slot[r];
-    blocks[slot[r]].push_back(t);
-  }
+  std::vector<int> block_of;
+  const std::vector<std::vector<int>> blocks = sharing.sets(&block_of);
   const int m = static_cast<int>(blocks.size());
   std::vector<char> edge(static_cast<size_t>(m) * m, 0);  // edge[x * m + y]: x's chains move y's effector
   std::vector<int> incoming(m, 0);

@@ -134,3 +134,32 @@ def test_time_remapping_takes_the_sweep():
     key(obj, "location", 1, (0, 0, 0))
     bpy.context.scene.render.frame_map_new = 200
     assert not fcurve_sampling.direct(obj, bpy.context.scene, sampling._enabled_objects(bpy.context.view_layer))
+
+
+def test_degenerate_channels_read_as_blender_reads_them():
+    """A zero quaternion (Blender turns it half round X), a zero axis-angle axis and a zero scale: the
+    same matrices, finite, as the frame_set evaluation."""
+    quat = empty("Quat", 'QUATERNION')
+    key(quat, "rotation_quaternion", 1, (0, 0, 0, 0))
+    key(quat, "rotation_quaternion", 9, (0, 0, 0, 0))
+    axis = empty("Axis", 'AXIS_ANGLE')
+    key(axis, "rotation_axis_angle", 1, (1.2, 0, 0, 0))
+    flat = empty("Flat")
+    key(flat, "scale", 1, (0, 1, 2))
+    for obj in (quat, axis, flat):
+        check_direct(obj)
+        assert np.isfinite(fcurve_sampling.world_matrices(obj, FRAMES)).all()
+
+
+def test_a_goal_keyed_out_of_range_is_refused_before_anything_is_written():
+    import pinvik
+    from pinvik.errors import PinvikError
+    obj = rigs.chain("Arm", n=3)
+    goal = empty()
+    key(goal, "location", 1, (0.5, 0.3, 2.0))
+    key(goal, "location", 5, (1e30, 0.0, 0.0))
+    t = obj.pinvik.targets.add()
+    t.bone, t.goal = "B2", goal
+    with pytest.raises(PinvikError, match=r"positions\[.*beyond 1e12"):
+        pinvik.api.bake(obj, 1, 5)
+    assert obj.animation_data is None or obj.animation_data.action is None

@@ -113,7 +113,8 @@ def draw_case(rng, pk):
                                  pole=rng.normal(size=3) if method == "analytic" and rng.random() < 0.5 else None))
     opt = pk.Options(method=method, max_iterations=int(rng.choice([1, 10, 100])),
                      rest_weight=float(rng.choice([0.0, 0.0, 0.5])), restarts=int(rng.choice([0, 0, 2])),
-                     seed=int(rng.integers(0, 100)), damping=float(rng.choice([1e-3, 0.0, 0.1])))
+                     seed=int(rng.integers(0, 100)), damping=float(rng.choice([1e-3, 0.0, 0.1])),
+                     restart_budget=float(rng.choice([2e6, 2e6, 1e3, 0.0])))
     return skel, parents, lengths, ik, basis, targets, opt
 
 
