@@ -45,9 +45,10 @@ def options_from_settings(settings):
                       rest_weight=settings.rest_weight, restarts=settings.restarts)
 
 
-def native_targets(depsgraph, obj, rig, targets):
+def native_targets(depsgraph, obj, rig, targets, frame_only=False):
     """pinvik_core.Target per target item, goals in armature space, and the pole position per target
-    (None without a pole); PinvikError names what is wrong."""
+    (None without a pole); PinvikError names what is wrong. `frame_only`: for a solve of this frame
+    (see dependencies.check_chains)."""
     pk = native.require()
     out, poles = [], []
     for i, t in enumerate(targets):
@@ -64,7 +65,7 @@ def native_targets(depsgraph, obj, rig, targets):
     check_inheritance(rig, [b for t in out for b in rig.chain_bones(t)])
     moving = {rig.names[b] for t in out for b in rig.chain_bones(t)}
     replaced = {(t.bone, t.constraint) for t in targets if getattr(t, "constraint", "")}
-    dependencies.check_chains(obj, moving | {rig.names[t.bone] for t in out}, replaced)
+    dependencies.check_chains(obj, moving | {rig.names[t.bone] for t in out}, replaced, frame_only)
     for i, t in enumerate(targets):
         what = f"Target {i + 1} ('{t.bone}')"
         dependencies.check_goal(obj, t.goal, t.goal_bone, moving, what)
@@ -104,7 +105,7 @@ def solve(armature_object, targets=None, options=None, insert_keyframes=None):
     pk = native.require()
     rig = read_rig(obj)
     depsgraph = bpy.context.evaluated_depsgraph_get()
-    core_targets, poles = native_targets(depsgraph, obj, rig, targets)
+    core_targets, poles = native_targets(depsgraph, obj, rig, targets, frame_only=True)
     opt = options if options is not None else options_from_settings(settings)
     moving = sorted({b for t in core_targets for b in rig.chain_bones(t)})
     start = held_pose(depsgraph, obj, rig, moving)

@@ -10,6 +10,7 @@ import bpy
 import numpy as np
 
 from . import api, compat, flips, goals, key_reduction, keyframes, native, pole, pose_write, rotation_keys, sampling
+from . import switching as switching_mod
 from . import targets as targets_mod
 from .errors import PinvikError
 from .rig_model import basis_from_pose, build_skeleton
@@ -42,6 +43,9 @@ class BakeReport:
     # Pops: {bone: [frames]} where a baked bone turns by more than flips.ANGLE from the frame before
     # while its goals moved less than flips.GOAL_MOVE of its chain's length (see addon/flips.py).
     flips: dict = field(default_factory=dict)
+    # (F, k) whether each target acted on each frame: a bake from IK constraints that a driver switches
+    # (Rigify's pole switch) solves on each frame the ones that act; elsewhere residual 0, converged.
+    active: np.ndarray = None
 
     def summary(self):
         r = self.residuals
@@ -72,7 +76,10 @@ def bake(armature_object, frame_start, frame_end, step=1, targets=None, source="
     source: "targets" (the enabled target list; default) or "constraints" (the IK constraints).
     new_action: key a copy of the current action (the original keeps a fake user and stays as it was);
     False replaces only the baked channels within the range of the current action.
-    after: "keep", "mute" or "remove" the IK constraints that were baked.
+    after: "keep", "mute" or "remove" the IK constraints that were baked (a constraint whose mute a
+    driver sets, as Rigify's pole switch does, is also given influence 0, which the driver leaves alone).
+    From the constraints, every IK constraint that acts now or that a driver may switch is read, and each
+    frame solves those that act on it, as Blender would (see addon/switching.py).
     progress(fraction) is called as the bake samples the frames (fractions up to SAMPLING_SHARE), then as it
     solves them; should_cancel() returning True at any of those points stops with nothing written.
     max_error: key only the frames needed so that linear interpolation keeps every effector within this
@@ -110,6 +117,8 @@ class _Job:
     moving: list = None  # rig bones the targets move
     posed: bool = False  # whether the pose is sampled (see _prepare)
     poses: np.ndarray = None  # (F, n, 4, 4) basis whose still bones follow the sampled pose, or None
+    switching: object = None  # switching.Switching of its replaced constraints
+    active: np.ndarray = None  # (F, k) bool: the targets that act on each frame
 
     def take(self, world):
         """Its armature, goal and pole matrices out of the sampled (F, sources, 4, 4)."""
@@ -184,16 +193,18 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
     for obj in objects:
         check_armature(obj)
         chosen = list(targets) if targets is not None else (
-            [spec for spec, _ in targets_mod.constraint_targets(obj)] if source == "constraints"
+            [spec for spec, _ in targets_mod.constraint_targets(obj, include_switched=True)] if source == "constraints"
             else api.enabled_targets(obj))
         if not chosen:
             raise PinvikError(f"Armature '{obj.name}' has nothing to bake: no enabled "
                               f"{'IK constraints' if source == 'constraints' else 'PinvIK targets'}")
-        jobs.append(_Job(obj, chosen, _replaced_constraints(obj, chosen)))
+        replaced = _replaced_constraints(obj, chosen)
+        jobs.append(_Job(obj, chosen, replaced, switching=switching_mod.Switching(obj, chosen, replaced)))
     scene = bpy.context.scene
     frames = np.arange(frame_start, frame_end + 1, step, dtype=np.float64)
     frame_before = scene.frame_current
-    muted_before = [[c.mute for _, c in job.replaced] for job in jobs]
+    now = [job.switching.now() for job in jobs]  # what acts on this frame, before anything is silenced
+    switched = [job for job in jobs if job.switching.any]
     disabled = [job.obj for job in jobs if job.obj.hide_viewport]  # not evaluated: show them meanwhile
     started = time.perf_counter()
     clock = {"sample": 0.0, "solve": 0.0, "write": 0.0, "paused": 0.0}
@@ -201,27 +212,33 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
         for obj in disabled:
             obj.hide_viewport = False
         for job in jobs:  # Blender must not solve what we replace while we sample
-            for _, c in job.replaced:
-                c.mute = True
+            job.switching.silence()
         scene.frame_set(int(frames[0]))
         depsgraph = bpy.context.evaluated_depsgraph_get()
         for job in jobs:
             _prepare(job, depsgraph)
         sources = _sources(jobs)
         posed_jobs = [job for job in jobs if job.posed]
-        world, poses = yield from _scaled(sampling.sample(scene, frames, sources, [job.obj for job in jobs],
-                                                          [(job.obj, job.rig.source) for job in posed_jobs]),
-                                          0.0, SAMPLING_SHARE, clock, "sample")
+        probe = (lambda dg: [x for job in switched for x in job.switching.probe(dg)]) if switched else None
+        world, poses, probed = yield from _scaled(
+            sampling.sample(scene, frames, sources, [job.obj for job in jobs],
+                            [(job.obj, job.rig.source) for job in posed_jobs], probe),
+            0.0, SAMPLING_SHARE, clock, "sample")
     finally:
-        for job, mutes in zip(jobs, muted_before):
-            for (_, c), m in zip(job.replaced, mutes):
-                c.mute = m
+        for job in jobs:
+            job.switching.restore()
         for obj in disabled:
             obj.hide_viewport = True
         scene.frame_set(frame_before)
 
-    for job in jobs:
+    at = 0
+    for job, row in zip(jobs, now):
         job.take(world)
+        k = len(job.targets)
+        influence = np.broadcast_to(row, (len(frames), k))
+        if job.switching.any:
+            influence, at = probed[:, at:at + k], at + k
+        job.active = job.switching.active(frames, influence)
     for job, pose in zip(posed_jobs, poses):
         job.hold(pose)
     solved, share = [], (1.0 - SAMPLING_SHARE) / len(jobs)  # everything checked before anything is written
@@ -249,12 +266,15 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
         for pb, c in job.replaced:
             if after == "mute":
                 c.mute = True
+                if job.switching.driven.get((pb.name, c.name), set()) & {"mute", "enabled"}:
+                    c.influence = 0.0  # the driver would unmute it
             elif after == "remove":
                 pb.constraints.remove(c)
         reports.append(BakeReport(job.obj.name, frames, [t.bone for t in job.targets], stats["residuals"],
                                   stats["rotation_residuals"], stats["iterations"], stats["converged"],
                                   seconds, action.name, [job.rig.names[b] for b in plan.changed],
-                                  frames[plan.keep], stats["target_converged"], dict(timings), stats["flips"]))
+                                  frames[plan.keep], stats["target_converged"], dict(timings), stats["flips"],
+                                  job.active))
     return reports if many else reports[0]
 
 
@@ -300,32 +320,61 @@ def _solve(pk, job, frames, options):
              "iterations": np.empty(n_frames, dtype=np.int32), "converged": np.empty(n_frames, dtype=bool),
              "target_converged": np.empty((n_frames, k), dtype=bool)}
     start = rig.basis
+    held = job.poses if job.poses is not None else np.broadcast_to(rig.basis, basis.shape)
     try:
         skel = build_skeleton(rig)
-        # In chunks, each starting from the last frame before it (what one call does between its frames,
-        # bit for bit), so a long bake can be cancelled and shows progress while it solves.
-        for a in range(0, n_frames, SOLVE_CHUNK):
-            b = min(a + SOLVE_CHUNK, n_frames)
-            seq = pk.solve_sequence(skel, start, job.core_targets, positions[a:b],
-                                    None if rotations is None else rotations[a:b], opt,
-                                    None if job.poses is None else job.poses[a:b])
-            basis[a:b] = seq.basis
-            for name, out in stats.items():
-                out[a:b] = getattr(seq, name)
+        # Runs of frames on which the same targets act; within a run, chunks, each starting from the last
+        # frame before it (what one call does between its frames, bit for bit), so a long bake can be
+        # cancelled and shows progress while it solves.
+        for a, b, on in _runs(job.active, SOLVE_CHUNK):
+            if not on:  # no IK acts: Blender shows the pose beneath
+                basis[a:b] = held[a:b]
+                stats["residuals"][a:b] = stats["rotation_residuals"][a:b] = 0.0
+                stats["iterations"][a:b], stats["converged"][a:b], stats["target_converged"][a:b] = 0, True, True
+            else:
+                seq = pk.solve_sequence(skel, start, [job.core_targets[i] for i in on], positions[a:b, on],
+                                        None if rotations is None else rotations[a:b, on], opt,
+                                        None if job.poses is None else job.poses[a:b])
+                basis[a:b] = seq.basis
+                for name, out in stats.items():
+                    value = getattr(seq, name)
+                    if out.ndim == 2:
+                        out[a:b] = 0.0 if out.dtype != bool else True  # the targets that do not act
+                        out[a:b, on] = value
+                    else:
+                        out[a:b] = value
+                del seq  # the native copy of every bone's pose goes before the next chunk
             start = basis[b - 1]
-            del seq  # the native copy of every bone's pose goes before the next chunk
             yield b / n_frames
     except ValueError as exc:
         raise PinvikError(f"Armature '{obj.name}': {exc}") from None
     poles = [i for i, item in enumerate(job.targets) if item.pole is not None]
     if poles:
         pole_positions = np.linalg.solve(job.arm_world[:, None], job.pole_world)[:, :, :3, 3]
-        for j, i in enumerate(poles):  # all frames in one batch
-            basis = pole.apply_pole(skel, rig.rest, basis, rig.chain_bones(job.core_targets[i])[-1],
-                                    positions[:, i], pole_positions[:, j], job.targets[i].pole_angle)
+        for j, i in enumerate(poles):  # all the frames it acts on in one batch
+            on = np.flatnonzero(job.active[:, i])
+            if len(on):
+                basis[on] = pole.apply_pole(skel, rig.rest, basis[on], rig.chain_bones(job.core_targets[i])[-1],
+                                            positions[on, i], pole_positions[on, j], job.targets[i].pole_angle)
     stats["flips"] = flips.find(frames, basis, job.moving, rig.names, [rig.chain_bones(t) for t in job.core_targets],
                                 rig.lengths, positions)
+    # A switch is the animator's cut: the turn it makes on its frame is not a pop.
+    cuts = {float(frames[f + 1]) for f in np.flatnonzero(np.any(job.active[1:] != job.active[:-1], axis=1))}
+    stats["flips"] = {bone: kept for bone, hits in stats["flips"].items()
+                      if (kept := [f for f in hits if f not in cuts])}
     return skel, stats, basis
+
+
+def _runs(active, chunk):
+    """(first, end, target indices) of the runs of frames over which the same targets act, each cut
+    into pieces of at most `chunk` frames."""
+    n = len(active)
+    cuts = np.flatnonzero(np.any(active[1:] != active[:-1], axis=1)) + 1
+    out = []
+    for a, b in zip(np.r_[0, cuts], np.r_[cuts, n]):
+        on = [int(i) for i in np.flatnonzero(active[a])]
+        out += [(int(c), int(min(c + chunk, b)), on) for c in range(a, b, chunk)]
+    return out
 
 
 @dataclass

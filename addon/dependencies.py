@@ -58,10 +58,26 @@ def _driven(obj):
     return out
 
 
-def check_chains(obj, solved, replaced):
+_SWITCH = re.compile(r'constraints\["((?:[^"\\]|\\.)*)"\]\.(mute|influence|enabled)$')
+
+
+def switches(obj):
+    """{(bone name, constraint name): {"mute", "influence", ...}}: the constraints whose mute, influence
+    or enabled flag a driver sets (Rigify's pole switch), so that they may act on some frames only."""
+    out = {}
+    for name, prop in _driven(obj):
+        m = _SWITCH.match(prop)
+        if m:
+            out.setdefault((name, _unescape(m.group(1))), set()).add(m.group(2))
+    return out
+
+
+def check_chains(obj, solved, replaced, frame_only=False):
     """Refuses when something besides PinvIK acts on a bone in `solved` (names of the chain bones and
     effector bones). `replaced`: (bone name, constraint name) of the IK constraints the targets stand
-    in for; they are muted while PinvIK samples and are not counted."""
+    in for; they are muted while PinvIK samples and are not counted. With `frame_only` (a solve of the
+    current frame), a driver that switches a constraint which does not act now is not counted either:
+    it changes nothing on this frame."""
     solved = set(solved)
     pose_bones = obj.pose.bones
     for name in sorted(solved):
@@ -75,10 +91,18 @@ def check_chains(obj, solved, replaced):
         if prop.startswith(_ROTATION):
             raise PinvikError(f"Bone '{name}' of '{obj.name}' has a driver on {prop}, which would override "
                               "PinvIK's rotation; remove the driver or take the bone out of the chain")
-        con = re.match(r'constraints\["((?:[^"\\]|\\.)*)"\]\.(mute|influence|enabled)', prop)
+        con = _SWITCH.match(prop)
+        if con and frame_only:
+            switched = pose_bones[name].constraints.get(_unescape(con.group(1)))
+            if switched is None or not acts(switched):
+                continue
         if con and (name, _unescape(con.group(1))) not in replaced:
+            switched = pose_bones[name].constraints.get(_unescape(con.group(1)))
+            hint = ("; bake from the IK constraints (source 'constraints') to follow the switch frame by frame"
+                    if switched is not None and switched.type == 'IK' else "")
             raise PinvikError(f"Bone '{name}' of '{obj.name}': a driver switches its constraint "
-                              f"'{_unescape(con.group(1))}' ({con.group(2)}), which would then override PinvIK's pose")
+                              f"'{_unescape(con.group(1))}' ({con.group(2)}), which would then override PinvIK's "
+                              f"pose{hint}")
     for pb in pose_bones:
         for con in pb.constraints:
             if con.type not in ('IK', 'SPLINE_IK') or (pb.name, con.name) in replaced or not acts(con):

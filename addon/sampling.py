@@ -172,24 +172,26 @@ def _check_sources(view_layer, sources, armatures, fixed):
     return [o for o in objects if o.hide_viewport and not _animated_visibility(o)], not pulled
 
 
-def sample(scene, frames, sources, armatures=(), poses=()):
+def sample(scene, frames, sources, armatures=(), poses=(), probe=None):
     """Generator: steps `scene` through `frames` (F,), yields the fraction done after each frame and
     returns (F, len(sources), 4, 4) world matrices of `sources`, (object, bone name or None) pairs, a
     bone's matrix being object world @ PoseBone.matrix (the bones must exist), and a list with the
     (F, m, 4, 4) PoseBone.matrix of the bones of each (armature, m bone indices) in `poses`.
     `armatures` may be disabled in the viewport as described above. Goals moved only by their own
     F-curves are evaluated from those (fcurve_sampling) and need no sweep; when every source is such
-    a goal and no pose is read, no frame is set at all."""
+    a goal and no pose is read, no frame is set at all. `probe(depsgraph)`, if given, is called on every
+    frame set and returns a list of floats; the (F, m) array of them is returned third (else None)."""
     enabled = _enabled_objects(bpy.context.view_layer)
     direct = [i for i, (o, bone) in enumerate(sources)
               if not bone and o not in armatures and fcurve_sampling.direct(o, scene, enabled)]
     rest = [i for i in range(len(sources)) if i not in set(direct)]
     out = np.empty((len(frames), len(sources), 4, 4))
-    sweep = bool(poses) or not all(not sources[i][1] and sources[i][0] in armatures and
+    sweep = bool(poses) or probe is not None or not all(not sources[i][1] and sources[i][0] in armatures and
                                    fixed_transform(sources[i][0]) for i in rest)
-    posed = []
+    posed, probed = [], None
     if sweep:
-        out[:, rest], posed = yield from _sweep(scene, frames, [sources[i] for i in rest], armatures, poses)
+        out[:, rest], posed, probed = yield from _sweep(scene, frames, [sources[i] for i in rest], armatures, poses,
+                                                        probe)
     else:  # nothing needs a frame set: the rest are armatures whose matrix cannot change
         for i in rest:
             out[:, i] = np.array(sources[i][0].matrix_basis, dtype=np.float64)
@@ -197,10 +199,10 @@ def sample(scene, frames, sources, armatures=(), poses=()):
         out[:, i] = fcurve_sampling.world_matrices(sources[i][0], frames)
         if not sweep:  # the progress is these then
             yield (n + 1) / len(direct)
-    return out, posed
+    return out, posed, probed
 
 
-def _sweep(scene, frames, sources, armatures, poses):
+def _sweep(scene, frames, sources, armatures, poses, probe):
     """sample()'s frame_set sweep over the sources that need one."""
     hide, once = _hideable(armatures, sources, [o for o, _ in poses], len(frames))
     posed = [np.empty((len(frames), len(idx), 4, 4)) for _, idx in poses]
@@ -219,13 +221,15 @@ def _sweep(scene, frames, sources, armatures, poses):
                 flips.append(o)
             except (AttributeError, TypeError, RuntimeError):  # not editable (linked data): stays visible
                 pass
-        raw, flat, done = None, [], 0
+        raw, flat, done, probed = None, [], 0, []
         for f, frame in enumerate(frames):
             scene.frame_set(int(frame), subframe=float(frame - int(frame)))
             depsgraph = bpy.context.evaluated_depsgraph_get()
             _read(depsgraph, sources, fixed, flat)
             for (o, idx), buf, out in zip(poses, buffers, posed):
                 out[f] = pose_matrices(o, depsgraph, idx, buf)
+            if probe is not None:
+                probed.append(probe(depsgraph))
             if raw is None:
                 raw = np.empty((len(frames), len(flat) // 16, 4, 4))
             if f + 1 - done == CHUNK or f + 1 == len(frames):  # one numpy conversion per chunk of frames
@@ -239,4 +243,4 @@ def _sweep(scene, frames, sources, armatures, poses):
             o.select_set(True)
         for o in shown:
             o.hide_viewport = True
-    return _compose(raw, sources, fixed), posed
+    return _compose(raw, sources, fixed), posed, (np.array(probed, dtype=np.float64) if probe is not None else None)

@@ -2,7 +2,7 @@
 """Filling the target list: from the selection, or from the armature's IK constraints."""
 from dataclasses import dataclass
 
-from .dependencies import acts
+from .dependencies import acts, switches
 from .errors import PinvikError
 
 
@@ -47,15 +47,18 @@ def _bone_of(obj, name):
     return name if obj is not None and obj.type == 'ARMATURE' else ""
 
 
-def constraint_targets(obj, include_muted=False):
+def constraint_targets(obj, include_muted=False, include_switched=False):
     """(TargetSpec, constraint) for each IK constraint with a target that acts on the current frame (a
     driver on its mute or influence, as Rigify's pole switch has, has written its value by the time a
-    script or button reads it; with `include_muted`: all of them). Blender's chain_count counts from the tip; without the tail the tip is the parent (the bone's
-    head is the effector), one more bone for us."""
+    script or button reads it); with `include_switched` also those a driver switches (a bake decides
+    frame by frame), with `include_muted` all of them. Blender's chain_count counts from the tip;
+    without the tail the tip is the parent (the bone's head is the effector), one more bone for us."""
     out = []
+    switched = switches(obj) if include_switched else {}
     for pb in obj.pose.bones:
         for con in pb.constraints:
-            if con.type != 'IK' or con.target is None or (not acts(con) and not include_muted):
+            if con.type != 'IK' or con.target is None or \
+                    not (acts(con) or include_muted or (pb.name, con.name) in switched):
                 continue
             out.append((TargetSpec(
                 bone=pb.name, goal=con.target, goal_bone=_bone_of(con.target, con.subtarget),

@@ -351,20 +351,54 @@ def test_from_ik_constraints_enables_only_the_constraints_that_act_now():
     assert pinvik.targets.from_constraints(obj)[1] == ["B2: IK (muted)", "B2: IK.001 (influence 0)"]
 
 
-def test_a_bake_from_constraints_solves_the_one_that_acts_and_refuses_a_driven_switch():
+def test_a_bake_from_constraints_follows_a_driven_switch_frame_by_frame():
     obj = rigs.chain("Arm", n=3)
     (ik, ik_pole), (a, b) = _two_ik_constraints(obj)
-    # A driver that may switch the constraints during the bake is refused by name: switching the
-    # target frame by frame with it is not built yet (the production-rigs issue).
-    with pytest.raises(PinvikError, match="a driver switches its constraint 'IK.001' \\(mute\\)"):
-        pinvik.api.bake(obj, 1, 3, source="constraints", after="mute")
+    for frame, value in ((1, 0.0), (3, 0.0), (4, 1.0)):  # IK (GoalA) on frames 1-3, IK.001 (GoalB) from 4 on
+        obj["pole"] = value
+        obj.keyframe_insert('["pole"]', frame=frame)
+    report = pinvik.api.bake(obj, 1, 6, source="constraints", after="mute")
+    assert report.targets == ["B2", "B2"]
+    assert report.active.tolist() == [[True, False]] * 3 + [[False, True]] * 3
+    assert report.residuals.max() <= 1e-5 and not report.flips  # the switch is a cut, not a pop
+    assert ik.mute and ik_pole.mute and ik.influence == 0.0 and ik_pole.influence == 0.0  # the drivers unmute
+    for f, goal in ((1, a), (3, a), (4, b), (6, b)):
+        bpy.context.scene.frame_set(f)
+        assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.location)) <= 1e-5, f
+
+
+def test_a_switch_the_target_list_does_not_follow_is_refused_by_name():
+    obj = rigs.chain("Arm", n=3)
+    _two_ik_constraints(obj)
+    pinvik.targets.from_constraints(obj)  # IK enabled, IK.001 disabled: the list cannot switch
+    with pytest.raises(PinvikError, match="a driver switches its constraint 'IK.001' \\(mute\\).*bake from the IK "
+                                          "constraints"):
+        pinvik.api.bake(obj, 1, 3)
+
+
+def test_of_two_ik_constraints_acting_on_one_bone_the_first_is_solved_as_in_blender():
+    obj = rigs.chain("Arm", n=3)
+    (ik, ik_pole), (a, b) = _two_ik_constraints(obj)
     for con in (ik, ik_pole):
         con.driver_remove("mute")
-    ik.mute, ik.influence, ik_pole.mute = False, 0.0, False  # IK does nothing, IK.001 (GoalB) acts
+        con.mute = False
+    bpy.context.view_layer.update()
+    blender = tail_world(obj, "B2")  # what Blender's IK makes of both: the first one alone
+    assert np.linalg.norm(blender - rigs.f64(a.location)) <= 1e-3
     report = pinvik.api.bake(obj, 1, 3, source="constraints", after="mute")
-    assert report.targets == ["B2"] and report.residuals.max() <= 1e-5
+    assert report.active.tolist() == [[True, False]] * 3
     bpy.context.scene.frame_set(2)
-    assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(b.location)) <= 1e-5
+    assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(a.location)) <= 1e-5
+
+
+def test_a_partial_ik_influence_is_refused_by_constraint_and_frame():
+    obj = rigs.chain("Arm", n=3)
+    con = obj.pose.bones["B2"].constraints.new('IK')
+    con.target, con.influence = rigs.empty("Goal", (0.4, 0.3, 2.2)), 0.5
+    before = snapshot(obj)
+    with pytest.raises(PinvikError, match="'IK' has influence 0.5 at frame 1; Blender blends"):
+        pinvik.api.bake(obj, 1, 3, source="constraints")
+    assert snapshot(obj) == before and con.influence == 0.5 and not con.mute
 
 
 def _torso_above(obj, constraint=True):

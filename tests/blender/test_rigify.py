@@ -1,0 +1,120 @@
+"""The rig Rigify generates, baked from its own IK constraints as a drop-in: chains where Blender's live
+IK puts them, its pole switch followed frame by frame, its rig still working afterwards."""
+import bpy
+import numpy as np
+import pytest
+
+import pinvik
+import rigs
+from pinvik.errors import PinvikError
+
+CHAINS = [name for root, tip, _, _ in rigs.RIGIFY_LIMBS.values() for name in (root, tip)]
+TIPS = {tip: control for control, (_, tip, _, _) in rigs.RIGIFY_LIMBS.items()}
+# What the generated rig deforms with: they copy the IK chains while IK is on.
+ORG = ["ORG-upper_arm.L", "ORG-forearm.L", "ORG-upper_arm.R", "ORG-forearm.R",
+       "ORG-thigh.L", "ORG-shin.L", "ORG-thigh.R", "ORG-shin.R"]
+FRAMES = range(1, 251)
+
+
+def _goal_of(rig, tip):
+    """The head of the bone the tip's IK constraints pull to (Rigify's MCH-*_ik_target)."""
+    return rigs.f64(rig.pose.bones[rig.pose.bones[tip].constraints["IK"].subtarget].head)
+
+
+@pytest.mark.parametrize("poles", [False, True], ids=["no-pole", "pole"])
+def test_a_bake_from_the_ik_constraints_puts_the_chains_where_blenders_ik_does(poles):
+    rig = rigs.rigify_rig()
+    rigs.animate_rigify_limbs(rig, np.random.default_rng(3 + poles), poles=poles)
+    live = rigs.heads_tails(rig, CHAINS + ORG, FRAMES)
+    report = pinvik.api.bake(rig, 1, 250, source="constraints", after="mute")
+    # Both constraints of each limb are read; on every frame the one the switch leaves on is solved.
+    assert sorted(report.targets) == sorted(list(TIPS) * 2)
+    which = 1 if poles else 0  # IK.001 is the one with the pole
+    assert all(report.active[:, i].all() == (i % 2 == which) for i in range(8))
+    assert report.residuals.max() <= 1e-5 and report.target_converged.all()
+    for tip in TIPS:  # muted for good: influence 0 too, as a driver sets their mute
+        for con in rig.pose.bones[tip].constraints:
+            assert con.mute and con.influence == 0.0
+    baked = rigs.heads_tails(rig, CHAINS + ORG, FRAMES)
+    gap = np.linalg.norm(baked - live, axis=-1).max(axis=(0, 2))
+    print("largest head/tail gap to Blender's live IK per bone (m):", dict(zip(CHAINS + ORG, gap.round(7))))
+    assert gap.max() <= 1e-4
+    # The keys are on the chain bones, in their own rotation modes (ZXY Euler roots, quaternion tips).
+    fcurves = {fc.data_path for fc in rig.animation_data.action.fcurves} if hasattr(
+        rig.animation_data.action, "fcurves") else set()
+    for root, tip, _, _ in rigs.RIGIFY_LIMBS.values():
+        assert rig.pose.bones[root].rotation_mode == 'ZXY' and rig.pose.bones[tip].rotation_mode == 'QUATERNION'
+        if fcurves:
+            assert f'pose.bones["{root}"].rotation_euler' in fcurves
+            assert f'pose.bones["{tip}"].rotation_quaternion' in fcurves
+
+
+def test_the_pole_switch_animated_during_the_shot_switches_the_target_with_it():
+    rig = rigs.rigify_rig()
+    rigs.animate_rigify_limbs(rig, np.random.default_rng(5), poles=True)
+    for _, _, _, switch in rigs.RIGIFY_LIMBS.values():  # pole off, on from frame 100 to 179, off again
+        props = rig.pose.bones[switch]
+        for frame, on in ((1, False), (99, False), (100, True), (179, True), (180, False)):  # 3.4: an int, eased
+            props["pole_vector"] = on
+            props.keyframe_insert('["pole_vector"]', frame=frame)
+    live = rigs.heads_tails(rig, CHAINS, FRAMES)
+    report = pinvik.api.bake(rig, 1, 250, source="constraints", after="mute")
+    frames = np.asarray(report.frames)
+    with_pole = (frames >= 100) & (frames < 180)
+    for i, name in enumerate(report.targets):
+        assert np.array_equal(report.active[:, i], with_pole if i % 2 else ~with_pole), name
+    assert report.residuals.max() <= 1e-5
+    gap = np.linalg.norm(rigs.heads_tails(rig, CHAINS, FRAMES) - live, axis=-1).max(axis=(0, 2))
+    print("largest gap per bone (m):", dict(zip(CHAINS, gap.round(7))))
+    assert gap.max() <= 1e-4
+    assert not report.flips  # the switch turns the chains on its frames: a cut, not a pop
+
+
+def test_with_ik_stretch_every_effector_reaches_its_goal_where_blenders_does():
+    rig = rigs.rigify_rig()
+    rigs.animate_rigify_limbs(rig, np.random.default_rng(7), ik_stretch=0.1)  # Rigify's own setting
+    frames = range(1, 251, 3)
+    live = rigs.heads_tails(rig, CHAINS, frames)
+    blender_miss = []
+    for f in frames:
+        bpy.context.scene.frame_set(f)
+        blender_miss.append([np.linalg.norm(rigs.f64(rig.pose.bones[t].tail) - _goal_of(rig, t)) for t in TIPS])
+    report = pinvik.api.bake(rig, 1, 250, source="constraints", after="mute")
+    ours = []
+    for f in frames:
+        bpy.context.scene.frame_set(f)
+        ours.append([np.linalg.norm(rigs.f64(rig.pose.bones[t].tail) - _goal_of(rig, t)) for t in TIPS])
+    blender_miss, ours = np.array(blender_miss), np.array(ours)
+    reached = blender_miss <= 1e-3
+    assert reached.all()  # the paths are reachable: Blender's IK gets there on every frame
+    assert ours[reached].max() <= 1e-5 and report.residuals.max() <= 1e-5
+    middle = rigs.heads_tails(rig, CHAINS, frames)[:, 1::2, 0] - live[:, 1::2, 0]  # knees and elbows
+    print("Blender's own miss (m): max", blender_miss.max(), "; PinvIK's:", ours.max())
+    print("knees and elbows from Blender's (m): max", np.linalg.norm(middle, axis=-1).max(),
+          "median", np.median(np.linalg.norm(middle, axis=-1)))
+
+
+def test_from_ik_constraints_and_solve_on_the_generated_rig():
+    rig = rigs.rigify_rig()
+    rigs.animate_rigify_limbs(rig, np.random.default_rng(9), frames=(1, 2))
+    bpy.context.scene.frame_set(1)
+    n, off = pinvik.targets.from_constraints(rig)
+    assert n == 8 and sorted(off) == sorted(f"{tip}: IK.001 (muted)" for tip in TIPS)
+    report = pinvik.api.solve(rig)  # the torso above (AVERAGE scale, constraints) no longer refuses it
+    assert report.converged and set(report.bones) <= set(CHAINS)
+    for tip in TIPS:
+        for con in rig.pose.bones[tip].constraints:
+            con.influence = 0.0  # Blender now shows PinvIK's pose alone
+    bpy.context.view_layer.update()
+    for tip in TIPS:
+        assert np.linalg.norm(rigs.f64(rig.pose.bones[tip].tail) - _goal_of(rig, tip)) <= 1e-5, tip
+
+
+def test_a_goal_that_follows_the_chain_is_refused_by_name():
+    rig = rigs.rigify_rig()
+    rigs.animate_rigify_limbs(rig, np.random.default_rng(11), frames=(1, 2))
+    t = rig.pinvik.targets.add()
+    t.bone, t.goal, t.goal_bone, t.chain_count = "MCH-shin_ik.L", rig, "ORG-foot.L", 2  # ORG-foot follows the shin
+    t.constraint = "IK"  # stands in for the limb's acting IK constraint
+    with pytest.raises(PinvikError, match="'ORG-foot.L' follows the bone '(thigh_ik|MCH-shin_ik).L'"):
+        pinvik.api.solve(rig)
