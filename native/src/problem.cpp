@@ -136,7 +136,10 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
       d.beta = opt.beta.empty() ? 1.0 / (1.0 - ik.stiffness[a]) : opt.beta[3 * b + a];
       dofs_.push_back(d);
     }
-    if (opt.use_stretch && ik.stretch > 0) dofs_.push_back(Dof{b, DofKind::Stretch, 1e-3, 1e3, ik.stretch, 1.0, 1.0});
+    // Blender's stretch: a uniform scale of the bone (and so of all below it), weighted ik_stretch^2
+    // (its solver's stiffness 1 - ik_stretch^2).
+    if (opt.use_stretch && ik.stretch > 0)
+      dofs_.push_back(Dof{b, DofKind::Stretch, 1e-3, 1e3, ik.stretch * ik.stretch, 1.0, 1.0});
     if (opt.root_translation && skel.parent(b) < 0)
       for (int a = 0; a < 3; ++a)
         dofs_.push_back(Dof{b, static_cast<DofKind>(4 + a), -kInf, kInf, 1.0, 1.0, rest_location[a]});
@@ -483,7 +486,6 @@ void Problem::jacobian(MatX& J, MatX* coupling) const {
     const Vec3 head = pose_[b].block<3, 1>(0, 3);
     const Mat3 W = hat(Vec3(angles_[b].x(), 0.0, angles_[b].z()));
     const Mat3 Jl = Mat3::Identity() + jl_[b][0] * W + jl_[b][1] * W * W;  // so3_left_jacobian(swing)
-    const Mat3& R = rotation_[b];
     // A rotation times a uniform scale turns angular velocities into angular velocities unchanged.
     const Mat3 AtA = A.transpose() * A;
     const double c2 = AtA.trace() / 3.0;
@@ -502,15 +504,14 @@ void Problem::jacobian(MatX& J, MatX* coupling) const {
         const Vec3 u = A_inv * (effector_[t] - head);
         Vec3 dp;
         if (rot) dp = A * v_local.cross(u);
-        else if (kind == DofKind::Stretch) dp = A * R.col(1) * (R.col(1).dot(u) / stretch_[b]);
+        else if (kind == DofKind::Stretch) dp = (effector_[t] - head) / stretch_[b];  // all below scale with it
         else dp = A.col(static_cast<int>(kind) - 4);
         out->block<3, 1>(row_of[t], j) = dp * (tg.weight / scale_);
         if (tg.use_rotation && rot && A_uniform && M_uniform[t]) {
           out->block<3, 1>(row_of[t] + 3, j) = (A * v_local) * (tg.weight * tg.rotation_weight / std::sqrt(c2));
-        } else if (tg.use_rotation && static_cast<int>(kind) < 4) {
-          // dM = K M with K = A [v]x A^-1 (rotation) or A R e_y e_y^T R^T A^-1 / stretch.
-          const Mat3 K = rot ? Mat3(A * hat(v_local) * A_inv)
-                             : Mat3(A * R.col(1) * R.col(1).transpose() * A_inv / stretch_[b]);
+        } else if (tg.use_rotation && rot) {
+          // dM = K M with K = A [v]x A^-1. A stretch scales M by a number: its rotation rows stay zero.
+          const Mat3 K = A * hat(v_local) * A_inv;
           const Mat3 dM = K * M_eff[t];
           const Mat3 S = R_eff[t].transpose() * dM - dM.transpose() * R_eff[t];
           const Vec3 w = G_eff[t] * Vec3(S(2, 1), S(0, 2), S(1, 0));

@@ -107,11 +107,9 @@ BasisParts split_basis(const Mat4& basis) {
   return p;
 }
 
-Mat4 replace_rotation(const Mat4& original, const BasisParts& parts, const Mat3& R, double y_stretch) {
+Mat4 replace_rotation(const Mat4& original, const BasisParts& parts, const Mat3& R, double stretch) {
   Mat4 out = original;
-  Vec3 s = parts.scale;
-  s.y() *= y_stretch;
-  out.topLeftCorner<3, 3>() = R * s.asDiagonal();
+  out.topLeftCorner<3, 3>() = R * (parts.scale * stretch).asDiagonal();
   return out;
 }
 

@@ -92,8 +92,9 @@ TEST(Preservation, RootChainsAndRootTranslation) {
   }
 }
 
-// Stretch changes the Y scale of stretchy bones only; X and Z scale and location stay.
-TEST(Preservation, StretchOnlyScalesY) {
+// Stretch scales stretchy bones uniformly, as Blender's IK does (its basis change times the stretch on
+// all three axes); their location stays.
+TEST(Preservation, StretchScalesUniformly) {
   Rng g(1003);
   Skeleton s = random_chain(g, 3, 0.3, 0.0);
   pinvik::JointSettings j;
@@ -110,9 +111,9 @@ TEST(Preservation, StretchOnlyScalesY) {
   double stretched = 0;
   for (int b = 0; b < 3; ++b) {
     EXPECT_TRUE(r.basis[b].col(3) == in[b].col(3));
-    EXPECT_NEAR(r.basis[b].col(0).head<3>().norm(), in[b].col(0).head<3>().norm(), 1e-12);
-    EXPECT_NEAR(r.basis[b].col(2).head<3>().norm(), in[b].col(2).head<3>().norm(), 1e-12);
-    stretched = std::max(stretched, r.basis[b].col(1).head<3>().norm() / in[b].col(1).head<3>().norm());
+    const double f = r.basis[b].col(1).head<3>().norm() / in[b].col(1).head<3>().norm();
+    for (int c : {0, 2}) EXPECT_NEAR(r.basis[b].col(c).head<3>().norm() / in[b].col(c).head<3>().norm(), f, 1e-12);
+    stretched = std::max(stretched, f);
   }
   EXPECT_GT(stretched, 1.1);
   Options rigid = options_for(Method::Dls);

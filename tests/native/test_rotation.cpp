@@ -172,11 +172,10 @@ TEST(Rotation, ReplaceRotationKeepsLocationAndScale) {
     EXPECT_EQ((out.topLeftCorner<3, 3>().determinant() < 0), negative);
     for (int c = 0; c < 3; ++c) EXPECT_NEAR(out.col(c).head<3>().norm(), std::abs(scale[c]), 1e-12);
 
-    // Y stretch multiplies the Y column's length only.
+    // Stretch multiplies every column's length (Blender's IK stretch is uniform), keeps the rotation.
     const Mat4 st = replace_rotation(B, p, q.toRotationMatrix(), 1.5);
-    EXPECT_NEAR(st.col(1).head<3>().norm(), 1.5 * std::abs(scale[1]), 1e-12);
-    EXPECT_NEAR(st.col(0).head<3>().norm(), std::abs(scale[0]), 1e-12);
-    EXPECT_NEAR(st.col(2).head<3>().norm(), std::abs(scale[2]), 1e-12);
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(st.col(c).head<3>().norm(), 1.5 * std::abs(scale[c]), 1e-12);
+    EXPECT_NEAR(std::abs(split_basis(st).rotation.dot(q)), 1.0, 1e-12);
     EXPECT_TRUE(st.col(3) == B.col(3));
   }
 }

@@ -16,7 +16,7 @@ struct Dof {
   int bone;
   DofKind kind;
   double lower, upper;  // bounds on theta (+-inf when free)
-  double weight;        // column weight: 1 - stiffness, ik_stretch, or 1
+  double weight;        // column weight: 1 - stiffness, ik_stretch^2, or 1
   double beta;          // secondary-objective weight
   double rest;          // theta0 of the secondary objective
 };

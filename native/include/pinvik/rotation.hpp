@@ -25,9 +25,10 @@ struct BasisParts {
   Vec3 scale;
 };
 BasisParts split_basis(const Mat4& basis);
-// Rebuilds a basis from `original` with its rotation replaced by R and the Y scale multiplied by
-// y_stretch: translation column and bottom row are copied bit for bit.
-Mat4 replace_rotation(const Mat4& original, const BasisParts& parts, const Mat3& R, double y_stretch);
+// Rebuilds a basis from `original` with its rotation replaced by R and its scale multiplied by
+// `stretch` (Blender's IK stretch scales a bone uniformly): translation column and bottom row are
+// copied bit for bit.
+Mat4 replace_rotation(const Mat4& original, const BasisParts& parts, const Mat3& R, double stretch);
 
 // The orthonormal rotation nearest a (possibly scaled) 3x3 matrix.
 Mat3 orthonormalize(const Mat3& A);

@@ -28,7 +28,7 @@ struct Options {
   double rest_weight = 0.0;
   Mat4List preferred;
   std::vector<double> beta;
-  bool use_stretch = true;           // bones with ik stretch > 0 may scale along Y
+  bool use_stretch = true;           // bones with ik stretch > 0 may scale (uniformly, as in Blender)
   bool root_translation = false;     // a root bone in a chain may also translate
   // Restarts when a solve does not converge and some target that missed is within its own chain's
   // reach: seeded (deterministic) starts around the seed, widening with each; of the solutions that
