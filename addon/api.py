@@ -12,7 +12,7 @@ import numpy as np
 
 from . import compat, dependencies, goals, keyframes, native, pole, pose_write, sampling
 from .errors import PinvikError
-from .rig_model import basis_from_pose, build_skeleton, check_inheritance
+from .rig_model import basis_from_pose, build_skeleton, named
 from .rig_read import check_armature, read_rig
 
 
@@ -60,9 +60,8 @@ def native_targets(depsgraph, obj, rig, targets, frame_only=False):
                              chain=t.chain_count, use_tail=t.use_tail))
         poles.append(goals.armature_space(depsgraph, obj, t.pole, t.pole_bone, f"{what} pole")[:3, 3]
                      if t.pole is not None else None)
-    # Only the bones the solver turns need its model of inheritance; the bones above them are taken as
-    # Blender evaluates them (held_pose, and the bake's sampled poses).
-    check_inheritance(rig, [b for t in out for b in rig.chain_bones(t)])
+    # The native FK composes every inheritance mode as Blender does; the bones above the chains are
+    # taken as Blender evaluates them all the same (held_pose, and the bake's sampled poses).
     moving = {rig.names[b] for t in out for b in rig.chain_bones(t)}
     replaced = {(t.bone, t.constraint) for t in targets if getattr(t, "constraint", "")}
     dependencies.check_chains(obj, moving | {rig.names[t.bone] for t in out}, replaced, frame_only)
@@ -75,13 +74,12 @@ def native_targets(depsgraph, obj, rig, targets, frame_only=False):
 
 
 def held_pose(depsgraph, obj, rig, moving):
-    """The basis to solve from: rig.basis, except that when a bone above the chains inherits in a way
-    the solver's FK does not model (Rigify's torso: average scale; a bone that does not inherit
-    rotation) or has an acting constraint, every bone above the chains gets the basis that makes the
-    solver's FK give Blender's evaluated pose."""
+    """The basis to solve from: rig.basis, except that when a bone above the chains has an acting
+    constraint (Rigify's torso and the MCH bones under it), every bone above the chains gets the basis
+    that makes the solver's FK give Blender's evaluated pose."""
     held = sorted({a for b in moving for a in rig.ancestors(b)} - set(moving))
     names = [rig.names[b] for b in held]
-    if not any(n in rig.unsupported or any(dependencies.acts(c) for c in obj.pose.bones[n].constraints) for n in names):
+    if not any(any(dependencies.acts(c) for c in obj.pose.bones[n].constraints) for n in names):
         return rig.basis
     source = rig.source if rig.source is not None else np.arange(len(rig.names))
     buf = np.empty(len(obj.pose.bones) * 16, dtype=np.float32)
@@ -113,7 +111,7 @@ def solve(armature_object, targets=None, options=None, insert_keyframes=None):
         skel = build_skeleton(rig)
         result = pk.solve(skel, start, core_targets, opt)
     except ValueError as exc:
-        raise PinvikError(f"Armature '{obj.name}': {exc}") from None
+        raise PinvikError(f"Armature '{obj.name}': {named(rig, str(exc))}") from None
     basis = result.basis
     for t, p, item in zip(core_targets, poles, targets):
         if p is not None:

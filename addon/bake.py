@@ -13,7 +13,7 @@ from . import api, compat, flips, goals, key_reduction, keyframes, native, pole,
 from . import switching as switching_mod
 from . import targets as targets_mod
 from .errors import PinvikError
-from .rig_model import basis_from_pose, build_skeleton
+from .rig_model import basis_from_pose, build_skeleton, named
 from .rig_read import check_armature, read_rig
 
 
@@ -131,9 +131,9 @@ class _Job:
         bones as they are, the location and scale of the others)."""
         try:
             self.poses = basis_from_pose(self.rig, pose, range(len(self.rig.names)))
-        except np.linalg.LinAlgError:
-            raise PinvikError(f"Armature '{self.obj.name}': a bone above the baked chains is scaled to zero "
-                              "on some frame") from None
+        except PinvikError as exc:
+            raise PinvikError(f"Armature '{self.obj.name}': a bone above the baked chains is scaled to zero on some "
+                              f"frame ({exc})") from None
 
 
 def _prepare(job, depsgraph):
@@ -146,11 +146,8 @@ def _prepare(job, depsgraph):
     # Sampled on every frame when keys, drivers or constraints move the bones above the chains, or
     # locate or scale the chain bones: the solve follows them (it turns the chains only).
     names = job.rig.names
-    # Bones above the chains that inherit in a way the solver's FK does not model are sampled too, so
-    # the solve stands on their evaluated pose.
     job.posed = (bool(still) and not sampling.fixed_bones(job.obj, [names[b] for b in still])) or \
-        not sampling.fixed_bones(job.obj, [names[b] for b in job.moving], ("location", "scale")) or \
-        any(names[b] in job.rig.unsupported for b in still)
+        not sampling.fixed_bones(job.obj, [names[b] for b in job.moving], ("location", "scale"))
 
 
 def _sources(jobs):
@@ -347,7 +344,7 @@ def _solve(pk, job, frames, options):
             start = basis[b - 1]
             yield b / n_frames
     except ValueError as exc:
-        raise PinvikError(f"Armature '{obj.name}': {exc}") from None
+        raise PinvikError(f"Armature '{obj.name}': {named(rig, str(exc))}") from None
     poles = [i for i, item in enumerate(job.targets) if item.pole is not None]
     if poles:
         pole_positions = np.linalg.solve(job.arm_world[:, None], job.pole_world)[:, :, :3, 3]

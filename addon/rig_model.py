@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """An armature as plain arrays, and the native skeleton built from them (no bpy here)."""
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -19,8 +20,9 @@ class Rig:
     lengths: np.ndarray         # (n,) Bone.length
     basis: np.ndarray           # (n, 4, 4) PoseBone.matrix_basis
     ik: dict = field(default_factory=dict)  # name -> (n, ...) arrays of the pose bones' IK settings
-    # Bones whose inheritance FK does not model: name -> reason.
-    unsupported: dict = field(default_factory=dict)
+    # Bones that inherit otherwise than fully: name -> (use_inherit_rotation, inherit_scale,
+    # use_local_location), composed by the native FK as Blender does.
+    inherit: dict = field(default_factory=dict)
     source: list = None  # for a subset: each bone's index in the armature
 
     def index(self, bone_name, what="bone"):
@@ -52,34 +54,40 @@ class Rig:
         parents = self.parents[keep]
         return Rig(names=[self.names[i] for i in keep], parents=np.where(parents >= 0, where[parents], -1),
                    rest=self.rest[keep], lengths=self.lengths[keep], basis=self.basis[keep],
-                   ik={k: v[keep] for k, v in self.ik.items()}, unsupported=self.unsupported, source=keep)
+                   ik={k: v[keep] for k, v in self.ik.items()}, inherit=self.inherit, source=keep)
 
 
-def basis_from_pose(rig, pose, bones):
+def basis_from_pose(rig, pose, bones, skel=None):
     """(F, len(bones), 4, 4) matrix_basis that makes FK give `pose` (F, n, 4, 4) PoseBone.matrix for
-    `bones`, given the poses of their parents: whatever moved them in Blender (keys, drivers,
-    constraints) becomes a basis the solver can hold still."""
-    out = np.empty((len(pose), len(bones), 4, 4))
-    for j, b in enumerate(bones):
-        p = int(rig.parents[b])
-        offset = rig.rest[b] if p < 0 else np.linalg.solve(rig.rest[p], rig.rest[b])
-        frame = offset[None] if p < 0 else pose[:, p] @ offset
-        out[:, j] = np.linalg.solve(frame, pose[:, b])
-    return out
+    `bones`, given the poses of their parents, each bone as it inherits: whatever moved them in Blender
+    (keys, drivers, constraints) becomes a basis the solver can hold still. PinvikError when a frame
+    is singular (a scale of 0 above a bone)."""
+    skel = _bare_skeleton(rig) if skel is None else skel
+    try:
+        return skel.basis_from_pose(np.asarray(pose, dtype=np.float64), [int(b) for b in bones])
+    except ValueError as exc:
+        raise PinvikError(named(rig, str(exc))) from None
 
 
-def check_inheritance(rig, bones):
-    """Refuses, naming the bone, when a bone the targets depend on inherits in a way FK ignores."""
-    for b in sorted(set(bones)):
-        reason = rig.unsupported.get(rig.names[b])
-        if reason:
-            raise PinvikError(f"Bone '{rig.names[b]}' {reason}; PinvIK solves bones with full inheritance only")
+def named(rig, message):
+    """A native message with its "bone N" written as the bone's name."""
+    return re.sub(r"\bbone (\d+)", lambda m: f"bone '{rig.names[int(m.group(1))]}'"
+                  if int(m.group(1)) < len(rig.names) else m.group(0), message)
+
+
+def _bare_skeleton(rig):
+    """pinvik_core.Skeleton of the bones and how each inherits (no IK settings)."""
+    skel = native.require().Skeleton(rig.parents, rig.rest, rig.lengths)
+    index = {name: i for i, name in enumerate(rig.names)}
+    for name, (rotation, scale, local) in rig.inherit.items():
+        if name in index:  # a subset's dict still names the whole armature's bones
+            skel.set_inheritance(index[name], inherit_rotation=rotation, inherit_scale=scale, local_location=local)
+    return skel
 
 
 def build_skeleton(rig):
-    """pinvik_core.Skeleton with every pose bone's IK settings applied."""
-    pk = native.require()
-    skel = pk.Skeleton(rig.parents, rig.rest, rig.lengths)
+    """pinvik_core.Skeleton with every bone's inheritance and every pose bone's IK settings applied."""
+    skel = _bare_skeleton(rig)
     ik = rig.ik
     if not ik:
         return skel

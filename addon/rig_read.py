@@ -47,17 +47,12 @@ def read_rig(obj):
 
     inherit_rotation = _get(bones, "use_inherit_rotation", n, bool)
     local_location = _get(bones, "use_local_location", n, bool)
-    unsupported = {}
-    for i, b in enumerate(bones):
-        if b.inherit_scale != 'FULL':
-            unsupported[b.name] = f"inherits scale as '{b.inherit_scale}'"
-        elif not inherit_rotation[i]:
-            unsupported[b.name] = "does not inherit rotation"
-        elif not local_location[i]:
-            unsupported[b.name] = "has Local Location off"
+    inherit = {b.name: (bool(inherit_rotation[i]), b.inherit_scale, bool(local_location[i]))
+               for i, b in enumerate(bones)
+               if b.inherit_scale != 'FULL' or not inherit_rotation[i] or not local_location[i]}
 
     ik = {p: _get(pose_bones, p, n, bool) for p in IK_BOOLS}
     ik.update({p: _get(pose_bones, p, n, np.float64) for p in IK_FLOATS})
     return Rig(names=names, parents=parents, rest=matrices(bones, "matrix_local", n),
                lengths=_get(bones, "length", n, np.float64), basis=matrices(pose_bones, "matrix_basis", n),
-               ik=ik, unsupported=unsupported)
+               ik=ik, inherit=inherit)

@@ -32,6 +32,20 @@ Skeleton make_skeleton(const py::handle& parents, const py::handle& rest, const 
   return Skeleton(std::move(par), std::move(r), std::vector<double>(l.data(), l.data() + n));
 }
 
+const char* const kScaleNames[] = {"FULL", "FIX_SHEAR", "ALIGNED", "AVERAGE", "NONE", "NONE_LEGACY"};
+
+InheritScale scale_mode(const std::string& name) {
+  for (int i = 0; i < 6; ++i)
+    if (name == kScaleNames[i]) return static_cast<InheritScale>(i);
+  throw py::value_error("inherit_scale must be one of 'FULL', 'FIX_SHEAR', 'ALIGNED', 'AVERAGE', 'NONE', "
+                        "'NONE_LEGACY', not '" + name + "'");
+}
+
+void check_bone(const Skeleton& s, int bone) {
+  if (bone < 0 || bone >= s.bone_count())
+    throw py::value_error("bone " + std::to_string(bone) + " is out of range [0, " + std::to_string(s.bone_count()) + ")");
+}
+
 }  // namespace
 
 void bind_skeleton(py::module_& m) {
@@ -74,6 +88,54 @@ void bind_skeleton(py::module_& m) {
             return d;
           },
           py::arg("bone"), "The IK settings of one bone as a dict.")
+      .def(
+          "set_inheritance",
+          [](Skeleton& s, int bone, bool inherit_rotation, const std::string& inherit_scale, bool local_location) {
+            check_bone(s, bone);
+            s.set_inheritance(bone, Inheritance{inherit_rotation, scale_mode(inherit_scale), local_location});
+          },
+          py::arg("bone"), py::arg("inherit_rotation") = true, py::arg("inherit_scale") = "FULL",
+          py::arg("local_location") = true,
+          "Blender's Bone.use_inherit_rotation, Bone.inherit_scale and Bone.use_local_location.")
+      .def(
+          "get_inheritance",
+          [](const Skeleton& s, int bone) {
+            check_bone(s, bone);
+            const Inheritance& h = s.inheritance(bone);
+            py::dict d;
+            d["inherit_rotation"] = h.rotation;
+            d["inherit_scale"] = kScaleNames[static_cast<int>(h.scale)];
+            d["local_location"] = h.local_location;
+            return d;
+          },
+          py::arg("bone"), "How one bone inherits from its parent, as a dict.")
+      .def(
+          "basis_from_pose",
+          [](const Skeleton& s, const py::handle& pose, const std::vector<int>& bones) {
+            const py::ssize_t n = s.bone_count();
+            FloatArray a = as_float_array(pose, "pose");
+            const bool many = a.ndim() == 4;
+            if (!many) a = a.reshape({py::ssize_t{1}, n, py::ssize_t{4}, py::ssize_t{4}});
+            require_shape(a, {-1, n, 4, 4}, "pose", "(n, 4, 4) or (frames, " + std::to_string(n) + ", 4, 4)");
+            for (int b : bones) check_bone(s, b);
+            const py::ssize_t frames = a.shape(0), m = static_cast<py::ssize_t>(bones.size());
+            const Mat4List all = to_mat4_list(a.reshape({frames * n, py::ssize_t{4}, py::ssize_t{4}}), "pose", -1);
+            Mat4List out(static_cast<size_t>(frames * m));
+            for (py::ssize_t f = 0; f < frames; ++f)
+              for (py::ssize_t j = 0; j < m; ++j) {
+                const int b = bones[j], p = s.parent(b);
+                const ParentFrame fr = s.frame(b, p < 0 ? nullptr : &all[f * n + p]);
+                const Mat4 basis = basis_in_frame(fr, all[f * n + b]);
+                if (!basis.allFinite())
+                  throw py::value_error("bone " + std::to_string(b) + " has a singular frame in pose[" +
+                                        std::to_string(f) + "] (a scale of 0 above it?)");
+                out[f * m + j] = basis;
+              }
+            return many ? from_mat4_list(out, {frames, m}) : from_mat4_list(out, {m});
+          },
+          py::arg("pose"), py::arg("bones"),
+          "matrix_basis of `bones` that gives PoseBone.matrix `pose` (n,4,4) or (F,n,4,4) under their parents' "
+          "poses, each bone as it inherits: what keys, drivers or constraints made of a bone becomes a basis.")
       .def(
           "fk",
           [](const Skeleton& s, const py::handle& basis) {

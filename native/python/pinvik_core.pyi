@@ -34,6 +34,14 @@ class Skeleton:
     ) -> None:
         """Blender's lock_ik_*, use_ik_limit_*, ik_min_*/ik_max_* (radians), ik_stiffness_*, ik_stretch."""
     def get_ik(self, bone: int) -> dict: ...
+    def set_inheritance(
+        self, bone: int, inherit_rotation: bool = True, inherit_scale: str = "FULL", local_location: bool = True
+    ) -> None:
+        """Blender's Bone.use_inherit_rotation, inherit_scale ('FULL', 'FIX_SHEAR', 'ALIGNED', 'AVERAGE',
+        'NONE', 'NONE_LEGACY') and use_local_location, composed as Blender does."""
+    def get_inheritance(self, bone: int) -> dict: ...
+    def basis_from_pose(self, pose: npt.ArrayLike, bones: Sequence[int]) -> FloatArray:
+        """matrix_basis of `bones` that gives PoseBone.matrix `pose` (n,4,4) -> (m,4,4), or (F,n,4,4) -> (F,m,4,4)."""
     def fk(self, basis: npt.ArrayLike) -> FloatArray:
         """PoseBone.matrix of every bone from matrix_basis: (n,4,4) -> (n,4,4), or (F,n,4,4) -> (F,n,4,4)."""
 

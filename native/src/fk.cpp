@@ -16,7 +16,8 @@ void forward_kinematics(const Skeleton& skel, const Mat4List& basis, Mat4List& p
   pose.resize(n);
   for (int i = 0; i < n; ++i) {
     const int p = skel.parent(i);
-    pose[i].noalias() = (p < 0 ? skel.offset(i) : Mat4(pose[p] * skel.offset(i))) * basis[i];
+    if (skel.all_full()) pose[i].noalias() = (p < 0 ? skel.offset(i) : Mat4(pose[p] * skel.offset(i))) * basis[i];
+    else pose[i] = skel.compose(i, p < 0 ? nullptr : &pose[p], basis[i]);
   }
 }
 

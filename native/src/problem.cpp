@@ -94,6 +94,20 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
       if (targets_[t].use_tail || a != targets_[t].bone) moves_[t * n_ + a] = 1;
   for (int i = 0; i < n_; ++i)
     if (needed[i]) needed_.push_back(i);
+  if (!skel.all_full()) {
+    anchor_.assign(static_cast<size_t>(k) * n_, -1);
+    partial_below_.assign(static_cast<size_t>(k) * n_, 0);
+    for (int t = 0; t < k; ++t) {
+      int hinge = -1;
+      bool partial = false;
+      for (int a = targets_[t].bone; a >= 0; a = skel.parent(a)) {
+        anchor_[t * n_ + a] = hinge;
+        partial_below_[t * n_ + a] = partial;
+        if (!skel.inheritance(a).rotation) hinge = a;
+        if (!skel.inheritance(a).full()) partial = true;
+      }
+    }
+  }
 
   // Length scale: makes damping and step limits independent of the armature's units.
   scale_ = 0.0;
@@ -167,6 +181,7 @@ void Problem::reset(const Mat4List& basis) {
     stretch_[b] = 1.0;
     location_[b] = parts_[b].location;
   }
+  if (!skel_.all_full()) check_differentiable();
   for (int j = 0; j < dof_count(); ++j) {
     const Dof& dof = dofs_[j];
     const int k = static_cast<int>(dof.kind);
@@ -186,6 +201,53 @@ void Problem::reset(const Mat4List& basis) {
     }
   }
   project(theta0_);
+}
+
+// The Jacobian below is exact for a DOF whose frame is a rotation times a uniform scale: turning it is
+// then a rigid motion, and every inheritance mode below follows a rigid motion rigidly (Blender's
+// orthogonalising, normalising and volume scale commute with rotations). A frame with non-uniform
+// scale or shear turns the bones below it non-rigidly, which only full inheritance follows linearly;
+// stretch scales what is below, which the scale-removing modes undo. Those cases are refused here.
+void Problem::check_differentiable() const {
+  // Whether each needed bone's pose (u_pose) and frame (u_frame) are rotations times a uniform scale,
+  // for any rotations the solver may set (they keep basis scales; stretch is uniform).
+  std::vector<char> u_pose(n_, 1), u_frame(n_, 1);
+  auto uniform = [](const Vec3& s) {
+    const Vec3 a = s.cwiseAbs();
+    return a.maxCoeff() - a.minCoeff() <= 1e-5 * a.maxCoeff();  // float32 data: near enough to differentiate
+  };
+  auto rigid_times_scale = [](const Mat3& m) {
+    const Mat3 g = m.transpose() * m;
+    const double c = g.trace() / 3.0;
+    return (g - c * Mat3::Identity()).cwiseAbs().maxCoeff() <= 1e-5 * c;
+  };
+  for (int b : needed_) {
+    const int p = skel_.parent(b);
+    const Inheritance& how = skel_.inheritance(b);
+    const bool up = p < 0 ? true : static_cast<bool>(u_pose[p]);
+    bool frame = up;
+    if (p < 0) frame = rigid_times_scale(skel_.offset(b).topLeftCorner<3, 3>());
+    else if (how.rotation && (how.scale == InheritScale::None || how.scale == InheritScale::Average ||
+                              how.scale == InheritScale::Aligned)) frame = true;
+    else if (!how.rotation && how.scale != InheritScale::Full && how.scale != InheritScale::FixShear) frame = true;
+    u_frame[b] = frame;
+    const bool post = how.scale != InheritScale::Aligned || up;
+    u_pose[b] = frame && post && uniform(split_basis(basis_in_[b]).scale);
+  }
+  for (int t = 0; t < static_cast<int>(targets_.size()); ++t) {
+    for (int b = targets_[t].bone; b >= 0; b = skel_.parent(b)) {
+      if (first_dof_[b] < 0 || !moves_[t * n_ + b] || !partial_below_[t * n_ + b]) continue;
+      bool stretch = false;
+      for (int j = first_dof_[b]; j < dof_count() && dofs_[j].bone == b; ++j) stretch |= dofs_[j].kind == DofKind::Stretch;
+      require(u_frame[b] && !stretch, [&] {
+        return "bone " + std::to_string(b) + (stretch ? " may stretch" : " turns in a non-uniformly scaled frame") +
+               " above bones of targets[" + std::to_string(t) +
+               "] that inherit scale or rotation otherwise than fully, which PinvIK cannot differentiate exactly; " +
+               (stretch ? "set its ik_stretch to 0" : "give the bones above it uniform scale") +
+               " or those below full inheritance";
+      });
+    }
+  }
 }
 
 void Problem::set_goal(int t, const Vec3& position, const Mat3* rotation) {
@@ -271,7 +333,8 @@ void Problem::evaluate(const VecX& theta) {
   apply(theta);
   for (int i : needed_) {
     const int p = skel_.parent(i);
-    pose_[i].noalias() = (p < 0 ? skel_.offset(i) : Mat4(pose_[p] * skel_.offset(i))) * work_basis_[i];
+    if (skel_.all_full()) pose_[i].noalias() = (p < 0 ? skel_.offset(i) : Mat4(pose_[p] * skel_.offset(i))) * work_basis_[i];
+    else pose_[i] = skel_.compose(i, p < 0 ? nullptr : &pose_[p], work_basis_[i]);
   }
   for (size_t t = 0; t < targets_.size(); ++t) {
     const Target& tg = targets_[t];
@@ -477,9 +540,7 @@ void Problem::jacobian(MatX& J, MatX* coupling) const {
   int j = 0;
   while (j < d) {
     const int b = dofs_[j].bone;
-    const int p = skel_.parent(b);
-    const Mat3 off = skel_.offset(b).topLeftCorner<3, 3>();
-    const Mat3 A = p < 0 ? off : Mat3(pose_[p].topLeftCorner<3, 3>() * off);
+    const Mat3 A = frame_linear(b);
     const double det = A.determinant();
     const bool invertible = std::isfinite(det) && std::abs(det) > 1e-300;
     const Mat3 A_inv = invertible ? Mat3(A.inverse()) : Mat3::Zero();
@@ -501,12 +562,16 @@ void Problem::jacobian(MatX& J, MatX* coupling) const {
         MatX* out = in_chain(t, b) ? &J : (coupling && moves_[t * n_ + b]) ? coupling : nullptr;
         if (!out) continue;
         const Target& tg = targets_[t];
-        const Vec3 u = A_inv * (effector_[t] - head);
+        // Below a bone that does not inherit rotation the effector only moves with that bone's head.
+        const int anchor = anchor_.empty() ? -1 : anchor_[t * n_ + b];
+        const Vec3 point = anchor < 0 ? effector_[t] : Vec3(pose_[anchor].block<3, 1>(0, 3));
+        const Vec3 u = A_inv * (point - head);
         Vec3 dp;
         if (rot) dp = A * v_local.cross(u);
-        else if (kind == DofKind::Stretch) dp = (effector_[t] - head) / stretch_[b];  // all below scale with it
+        else if (kind == DofKind::Stretch) dp = (point - head) / stretch_[b];  // all below scale with it
         else dp = A.col(static_cast<int>(kind) - 4);
         out->block<3, 1>(row_of[t], j) = dp * (tg.weight / scale_);
+        if (anchor >= 0) continue;  // the effector's axes do not turn with it
         if (tg.use_rotation && rot && A_uniform && M_uniform[t]) {
           out->block<3, 1>(row_of[t] + 3, j) = (A * v_local) * (tg.weight * tg.rotation_weight / std::sqrt(c2));
         } else if (tg.use_rotation && rot) {
@@ -520,6 +585,15 @@ void Problem::jacobian(MatX& J, MatX* coupling) const {
       }
     }
   }
+}
+
+Mat3 Problem::frame_linear(int b) const {
+  const int p = skel_.parent(b);
+  if (skel_.inheritance(b).full() || p < 0) {
+    const Mat3 off = skel_.offset(b).topLeftCorner<3, 3>();
+    return p < 0 ? off : Mat3(pose_[p].topLeftCorner<3, 3>() * off);
+  }
+  return skel_.frame(b, &pose_[p]).rotscale.topLeftCorner<3, 3>();
 }
 
 const Mat4List& Problem::basis_for(const VecX& theta) {

@@ -30,6 +30,25 @@ Skeleton::Skeleton(std::vector<int> parents, Mat4List rest, std::vector<double> 
     offset_[i] = p < 0 ? rest_[i] : Mat4(rest_[p].inverse() * rest_[i]);
   }
   ik_.assign(n, JointSettings{});
+  inherit_.assign(n, Inheritance{});
+}
+
+void Skeleton::set_inheritance(int bone, const Inheritance& how) {
+  require(bone >= 0 && bone < bone_count(),
+          "bone " + std::to_string(bone) + " is out of range [0, " + std::to_string(bone_count()) + ")");
+  inherit_[bone] = how;
+  all_full_ = std::all_of(inherit_.begin(), inherit_.end(), [](const Inheritance& i) { return i.full(); });
+}
+
+ParentFrame Skeleton::frame(int bone, const Mat4* parent_pose) const {
+  const int p = parents_[bone];
+  return parent_frame(inherit_[bone], offset_[bone], p < 0 ? nullptr : &rest_[p], p < 0 ? nullptr : parent_pose);
+}
+
+Mat4 Skeleton::compose(int bone, const Mat4* parent_pose, const Mat4& basis) const {
+  const int p = parents_[bone];
+  if (inherit_[bone].full()) return (p < 0 ? offset_[bone] : Mat4(*parent_pose * offset_[bone])) * basis;
+  return apply_frame(frame(bone, parent_pose), basis);
 }
 
 void Skeleton::set_ik(int bone, const JointSettings& s) {

@@ -14,13 +14,6 @@ Quat turned(const Mat3& P_lin, const Quat& R, const Mat3& Q) {
   return Quat(orthonormalize(M)).normalized();
 }
 
-Mat3 parent_linear(const Problem& P, int b) {
-  const Skeleton& sk = P.skeleton();
-  const Mat3 off = sk.offset(b).topLeftCorner<3, 3>();
-  const int p = sk.parent(b);
-  return p < 0 ? off : Mat3(P.pose()[p].topLeftCorner<3, 3>() * off);
-}
-
 void write_angles(const Problem& P, int bone, const Quat& q, VecX& theta) {
   const Vec3 a = swing_twist_angles(q);
   const int first = P.first_dof(bone);
@@ -39,6 +32,9 @@ void check_two_bone(const Problem& P) {
     require(c.size() == 2 && P.skeleton().parent(c[0]) == c[1],
             "method 'analytic' solves two-bone chains: targets[" + std::to_string(t) + "] moves " +
                 std::to_string(c.size()) + " bone(s); give it chain=2 (chain=3 with use_tail=False)");
+    require(P.skeleton().inheritance(c[0]).rotation,
+            "method 'analytic' bends a lower bone that turns with the upper one: targets[" + std::to_string(t) +
+                "]'s bone " + std::to_string(c[0]) + " does not inherit rotation");
   }
 }
 
@@ -83,8 +79,8 @@ void run_two_bone(Problem& P, VecX& theta) {
     }
     const Quat r1 = swing_twist_quat(P.angles(b1));
     const Quat r2 = swing_twist_quat(P.angles(b2));
-    write_angles(P, b1, turned(parent_linear(P, b1), r1, swing), theta);
-    write_angles(P, b2, turned(parent_linear(P, b2), r2, bend), theta);
+    write_angles(P, b1, turned(P.frame_linear(b1), r1, swing), theta);
+    write_angles(P, b2, turned(P.frame_linear(b2), r2, bend), theta);
     P.project(theta);
   }
   P.evaluate(theta);

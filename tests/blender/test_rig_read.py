@@ -46,13 +46,39 @@ def test_ik_settings_are_read():
     assert skel.get_ik(0)["lock"] == (False, False, False)
 
 
-def test_unsupported_inheritance_is_named():
-    obj = rigs.chain(n=3)
-    obj.data.bones["B1"].inherit_scale = 'NONE'
-    rig = rig_read.read_rig(obj)
-    with pytest.raises(PinvikError, match="Bone 'B1' inherits scale as 'NONE'"):
-        rig_model.check_inheritance(rig, rig.ancestors(2))
-    rig_model.check_inheritance(rig, rig.ancestors(0))  # B1 is not on B0's path: no objection
+MODES = ['FULL', 'FIX_SHEAR', 'ALIGNED', 'AVERAGE', 'NONE', 'NONE_LEGACY']
+
+
+def _scaled_random_pose(obj, rng):
+    """Random rotations, locations and non-unit, non-uniform scales on every bone."""
+    rigs.random_pose(obj, rng, angle=0.8, location=0.3)
+    for pb in obj.pose.bones:
+        pb.scale = rng.uniform(0.5, 1.8, 3)
+    bpy.context.view_layer.update()
+
+
+def test_fk_composes_every_inheritance_mode_as_blender_does():
+    obj = rigs.chain(n=8)
+    rng = np.random.default_rng(41)
+    bpy.ops.object.mode_set(mode='EDIT')
+    for i, eb in enumerate(obj.data.edit_bones):  # most off their parent's tail: their location applies
+        if i and i != 5:
+            eb.use_connect = False
+            eb.head.x += 0.1
+    bpy.ops.object.mode_set(mode='POSE')
+    for i, b in enumerate(obj.data.bones):  # every mode, with and without rotation and local location
+        b.inherit_scale = MODES[i % 6]
+        b.use_inherit_rotation = i % 3 != 2
+        b.use_local_location = i % 4 != 3
+    for trial in range(6):
+        _scaled_random_pose(obj, rng)
+        rig = rig_read.read_rig(obj)
+        assert rig.inherit["B2"] == (False, 'ALIGNED', True)
+        skel = rig_model.build_skeleton(rig)
+        np.testing.assert_allclose(skel.fk(rig.basis), rigs.pose_matrices(obj), atol=1e-5)
+        # and back: the basis of each bone from Blender's pose, as it inherits
+        back = rig_model.basis_from_pose(rig, rigs.pose_matrices(obj), range(len(rig.names)))
+        np.testing.assert_allclose(back, rig.basis, atol=1e-4)
 
 
 def test_edit_mode_and_non_armature_are_refused():

@@ -118,3 +118,24 @@ def test_a_goal_that_follows_the_chain_is_refused_by_name():
     t.constraint = "IK"  # stands in for the limb's acting IK constraint
     with pytest.raises(PinvikError, match="'ORG-foot.L' follows the bone '(thigh_ik|MCH-shin_ik).L'"):
         pinvik.api.solve(rig)
+
+
+def test_fk_of_the_whole_generated_rig_matches_blender_with_its_constraints_muted():
+    from pinvik import rig_model, rig_read
+    rig = rigs.rigify_rig()
+    for pb in rig.pose.bones:
+        for con in pb.constraints:
+            con.mute, con.influence = True, 0.0  # influence too: drivers set some mutes
+    modes = {(b.inherit_scale, b.use_inherit_rotation, b.use_local_location) for b in rig.data.bones}
+    assert {m for m, _, _ in modes} >= {'FULL', 'FIX_SHEAR', 'ALIGNED', 'AVERAGE', 'NONE'}
+    rng = np.random.default_rng(13)
+    for trial in range(3):
+        rigs.random_pose(rig, rng, angle=0.5, location=0.05)
+        for pb in rig.pose.bones:
+            pb.scale = rng.uniform(0.7, 1.4, 3)
+        bpy.context.view_layer.update()
+        model = rig_read.read_rig(rig)
+        fk = rig_model.build_skeleton(model).fk(model.basis)
+        blender = rigs.pose_matrices(rig)
+        worst = np.abs(fk - blender).max(axis=(1, 2))
+        assert worst.max() <= 1e-5, model.names[int(worst.argmax())]

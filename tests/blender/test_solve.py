@@ -450,12 +450,37 @@ def test_bones_above_the_chain_are_taken_as_blender_evaluates_them(constraint):
         assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.matrix_world.translation)) <= 1e-5, f
 
 
-def test_a_chain_bone_that_inherits_otherwise_is_still_refused_by_name():
+INHERIT = [('FULL', True), ('FIX_SHEAR', True), ('ALIGNED', True), ('AVERAGE', True), ('NONE', True),
+           ('NONE_LEGACY', True), ('FULL', False), ('AVERAGE', False)]
+
+
+@pytest.mark.parametrize("scale,rotation", INHERIT, ids=[f"{s}{'' if r else '-no-rotation'}" for s, r in INHERIT])
+def test_chains_across_every_inheritance_mode_solve_exactly_as_blender_shows_them(scale, rotation):
+    obj = rigs.chain("Arm", n=5)
+    for name in ("B1", "B3"):  # two bones of the chain inherit otherwise; scales above and inside it
+        obj.data.bones[name].inherit_scale = scale
+        obj.data.bones[name].use_inherit_rotation = rotation
+    obj.data.bones["B2"].use_local_location = False
+    for name, s in (("B0", (1.3, 1.3, 1.3)), ("B1", (0.8, 0.8, 0.8)), ("B2", (1.2, 1.2, 1.2)), ("B4", (0.7, 1.4, 0.9))):
+        obj.pose.bones[name].scale = s
+    goal = rigs.empty("Goal", (0.0, 0.0, 0.0))
+    bpy.context.view_layer.update()
+    goal.location = rigs.f64(obj.pose.bones["B4"].tail) + np.array([0.4, -0.5, -0.6])
+    add_target(obj, "B4", goal, chain=4)
+    report = pinvik.api.solve(obj)
+    assert report.converged, report.residuals
+    assert np.linalg.norm(tail_world(obj, "B4") - rigs.f64(goal.location)) <= 1e-5  # as Blender evaluates it
+
+
+def test_a_non_uniform_frame_above_a_bone_that_drops_scale_is_refused_by_name():
     obj = rigs.chain("Arm", n=3)
-    obj.data.bones["B1"].inherit_scale = 'AVERAGE'
+    obj.data.bones["B2"].inherit_scale = 'ALIGNED'
+    obj.pose.bones["B0"].scale = (1.0, 2.0, 0.5)  # B1 turns in a sheared, non-uniform frame
     add_target(obj, "B2", rigs.empty("Goal", (0.5, 0.3, 2.0)), chain=2)
-    with pytest.raises(PinvikError, match="Bone 'B1' inherits scale as 'AVERAGE'"):
+    before = snapshot(obj)
+    with pytest.raises(PinvikError, match="bone 'B1' turns in a non-uniformly scaled frame"):
         pinvik.api.solve(obj)
+    assert snapshot(obj) == before
 
 
 def pose_of(obj, names):

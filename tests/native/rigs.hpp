@@ -132,12 +132,14 @@ inline Vec3 tail_of(const Mat4& pose, double length) {
 }
 
 // Blender's FK written with explicit inverses: root pose = rest @ basis,
-// child pose = pose_parent @ inv(rest_parent) @ rest @ basis.
+// child pose = pose_parent @ inv(rest_parent) @ rest @ basis. Bones that inherit otherwise go through
+// Skeleton::compose (checked against Blender itself in tests/blender).
 inline Mat4List reference_fk(const Skeleton& s, const Mat4List& basis) {
   Mat4List pose(s.bone_count());
   for (int i = 0; i < s.bone_count(); ++i) {
     const int p = s.parent(i);
-    pose[i] = p < 0 ? Mat4(s.rest(i) * basis[i]) : Mat4(pose[p] * s.rest(p).inverse() * s.rest(i) * basis[i]);
+    if (!s.inheritance(i).full()) pose[i] = s.compose(i, p < 0 ? nullptr : &pose[p], basis[i]);
+    else pose[i] = p < 0 ? Mat4(s.rest(i) * basis[i]) : Mat4(pose[p] * s.rest(p).inverse() * s.rest(i) * basis[i]);
   }
   return pose;
 }

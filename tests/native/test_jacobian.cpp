@@ -275,6 +275,64 @@ TEST(Jacobian, StretchDofRotationTargetBelow) {
   }
 }
 
+// Every way a bone can inherit from its parent (Blender's inherit_scale modes, no rotation, no local
+// location), down chains and a tree with uniform scales: the rotation columns stay exact, including
+// below a bone that does not inherit rotation (only its head follows) and for coupled DOFs.
+void random_inheritance(Rng& g, Skeleton& s) {
+  for (int b = 0; b < s.bone_count(); ++b) {
+    pinvik::Inheritance how;
+    how.scale = static_cast<pinvik::InheritScale>(static_cast<int>(uniform(g, 0, 5.999)));
+    how.rotation = uniform(g, 0, 1) > 0.3;
+    how.local_location = uniform(g, 0, 1) > 0.3;
+    s.set_inheritance(b, how);
+  }
+}
+
+TEST(Jacobian, EveryInheritanceMode) {
+  Rng g(309);
+  for (int trial = 0; trial < 12; ++trial) {
+    Skeleton s = random_chain(g, 7);
+    random_inheritance(g, s);
+    std::vector<Target> targets{rot_target(g, 6), target(3, random_vec(g, 1), 2), target(5, random_vec(g, 1), 3, false)};
+    check_jacobian(s, random_basis(g, s), targets, Options{}, g);
+  }
+  Tree tree = humanoid_tree();
+  for (int trial = 0; trial < 6; ++trial) {
+    random_inheritance(g, tree.skel);
+    std::vector<Target> targets{rot_target(g, tree.effectors[0]), target(tree.effectors[1], random_vec(g, 1)),
+                                target(tree.effectors[2], random_vec(g, 1), 3)};
+    check_jacobian(tree.skel, random_basis(g, tree.skel), targets, Options{}, g);
+  }
+}
+
+// Where the derivative would not be exact, the problem is refused, naming the bone: a bone turning in
+// a non-uniformly scaled frame above one that drops or evens out scale, or a stretchy bone above it.
+TEST(Jacobian, InexactInheritanceIsRefusedByBone) {
+  Rng g(310);
+  Skeleton s = random_chain(g, 3);
+  pinvik::Inheritance aligned;
+  aligned.scale = pinvik::InheritScale::Aligned;
+  s.set_inheritance(2, aligned);
+  Mat4List basis = random_basis(g, s);
+  basis[0] = trs(Vec3::Zero(), random_rotation(g), Vec3(1.0, 2.0, 0.5));
+  const std::vector<Target> targets{target(2, random_vec(g, 1), 2)};
+  try {
+    Problem P(s, basis, targets, Options{});
+    FAIL() << "accepted a non-uniform frame above an ALIGNED bone";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("bone 1 turns in a non-uniformly scaled frame"), std::string::npos) << e.what();
+  }
+  basis[0] = trs(Vec3::Zero(), random_rotation(g), Vec3(1.5, 1.5, 1.5));  // uniform: exact, accepted
+  EXPECT_NO_THROW(Problem(s, basis, targets, Options{}));
+  pinvik::JointSettings stretchy;
+  stretchy.stretch = 0.5;
+  s.set_ik(1, stretchy);
+  EXPECT_THROW(Problem(s, basis, targets, Options{}), std::invalid_argument);
+  Options rigid;
+  rigid.use_stretch = false;
+  EXPECT_NO_THROW(Problem(s, basis, targets, rigid));
+}
+
 // Root translation DOFs: columns are the root's rest axes.
 TEST(Jacobian, RootTranslation) {
   Rng g(308);

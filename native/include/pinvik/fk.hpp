@@ -4,7 +4,8 @@
 
 namespace pinvik {
 
-// pose[i] = pose[parent] * offset(i) * basis[i]; a root's pose is rest(i) * basis[i].
+// pose[i] = pose[parent] * offset(i) * basis[i]; a root's pose is rest(i) * basis[i] (with full
+// inheritance; other modes as Skeleton::compose).
 void forward_kinematics(const Skeleton& skel, const Mat4List& basis, Mat4List& pose);
 Mat4List forward_kinematics(const Skeleton& skel, const Mat4List& basis);
 

@@ -79,6 +79,9 @@ class Problem {
   // that still move its effector (a shared ancestor such as a chest under head and arm chains).
   void jacobian(MatX& J, MatX* coupling = nullptr) const;
   bool has_coupling() const { return has_coupling_; }
+  // The linear part of the frame bone b's basis is applied in, at the last evaluate: pose(parent) *
+  // offset with full inheritance, else what Blender's mode makes of the parent (inheritance.hpp).
+  Mat3 frame_linear(int b) const;
 
   // The basis the solver returns for theta: rotation (and stretch, root location) replaced,
   // bones without DOFs copied bit for bit.
@@ -90,6 +93,7 @@ class Problem {
  private:
   void apply(const VecX& theta);
   void cache_rotation(int bone);
+  void check_differentiable() const;
 
   const Skeleton& skel_;
   Mat4List basis_in_;
@@ -103,6 +107,11 @@ class Problem {
   std::vector<char> member_;
   std::vector<char> moves_;   // per target and bone: the bone's DOFs move the effector point
   bool has_coupling_ = false;
+  // With other inheritance than full (empty otherwise), per target and bone on its path: the topmost
+  // bone below it that does not inherit rotation (its subtree only translates as the bone turns), or
+  // -1; and whether any bone below it inherits otherwise than fully.
+  std::vector<int> anchor_;
+  std::vector<char> partial_below_;
   std::vector<int> needed_;        // bones whose pose FK must compute, parents first
   std::vector<int> first_dof_;     // per bone: index of its first DOF or -1
   std::vector<BasisParts> parts_;  // split of the input basis per bone

@@ -4,6 +4,7 @@
 #include <array>
 #include <vector>
 
+#include "pinvik/inheritance.hpp"
 #include "pinvik/types.hpp"
 
 namespace pinvik {
@@ -34,12 +35,22 @@ class Skeleton {
   void set_ik(int bone, const JointSettings& settings);  // validates, names the bone
   const JointSettings& ik(int bone) const { return ik_[bone]; }
 
+  // How the bone inherits from its parent (default: fully, as pose(parent) * offset).
+  void set_inheritance(int bone, const Inheritance& how);
+  const Inheritance& inheritance(int bone) const { return inherit_[bone]; }
+  bool all_full() const { return all_full_; }
+  // PoseBone.matrix of `bone` for its basis, given its parent's pose (ignored for a root).
+  Mat4 compose(int bone, const Mat4* parent_pose, const Mat4& basis) const;
+  ParentFrame frame(int bone, const Mat4* parent_pose) const;
+
  private:
   std::vector<int> parents_;
   Mat4List rest_;
   std::vector<double> lengths_;
   Mat4List offset_;
   std::vector<JointSettings> ik_;
+  std::vector<Inheritance> inherit_;
+  bool all_full_ = true;
 };
 
 }  // namespace pinvik
