@@ -85,6 +85,14 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       } catch (const std::invalid_argument&) {
       }
     }
+    for (int b = 0; b < n; ++b) {
+      if (in.ConsumeIntegralInRange(0, 3) != 0) continue;
+      pinvik::Inheritance how;
+      how.rotation = in.ConsumeIntegralInRange(0, 3) != 0;
+      how.scale = static_cast<pinvik::InheritScale>(in.ConsumeIntegralInRange(0, 5));
+      how.local_location = in.ConsumeIntegralInRange(0, 3) != 0;
+      skel.set_inheritance(b, how);
+    }
     std::vector<Target> targets(in.ConsumeIntegralInRange(1, 4));
     for (Target& t : targets) {
       t.bone = in.ConsumeIntegralInRange(-1, n);

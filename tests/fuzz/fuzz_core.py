@@ -86,6 +86,9 @@ def chain_of(parents, bone, chain, use_tail):
     return out
 
 
+INHERIT = ["FULL", "FIX_SHEAR", "ALIGNED", "AVERAGE", "NONE", "NONE_LEGACY"]
+
+
 def draw_case(rng, pk):
     n = int(rng.integers(1, 12))
     parents, rest, lengths = draw_skeleton(rng, n)
@@ -99,6 +102,9 @@ def draw_case(rng, pk):
                 ik[b] = settings
             except ValueError:  # x and z limits with no swing below pi: refused, as promised
                 pass
+        if rng.random() < 0.3:  # Blender's other ways to inherit from the parent
+            skel.set_inheritance(b, inherit_rotation=bool(rng.random() < 0.7), inherit_scale=str(rng.choice(INHERIT)),
+                                 local_location=bool(rng.random() < 0.7))
     basis = draw_basis(rng, n)
     method = str(rng.choice(METHODS))
     targets = []
@@ -124,8 +130,10 @@ def check_case(pk, case):
     try:
         r = pk.solve(skel, basis, targets, opt)
     except ValueError as exc:  # refusals the generator cannot foresee: analytic chains that are not two
-        # bones, and a locked swing angle whose other swing limits leave no swing below pi
-        refused = opt.method == "analytic" or "allow no swing below pi" in str(exc)
+        # bones, a locked swing angle whose other swing limits leave no swing below pi, and a bone turning
+        # in a non-uniform frame above one that drops scale (no exact derivative)
+        refused = opt.method == "analytic" or "allow no swing below pi" in str(exc) or \
+            "cannot differentiate exactly" in str(exc)
         return [] if refused else [f"ValueError on valid input: {exc}"]
     again = pk.solve(skel, basis, targets, opt)
     broken = []
@@ -202,6 +210,8 @@ def malformed_calls(rng, pk):
         lambda: pk.solve_sequence(skel, basis, [pk.Target(0, [0, 0, 0])], np.full((2, 1, 3), rng.choice(bad))),
         lambda: skel.set_ik(0, use_limit=(True, False, False), min=(1.0, 0, 0), max=(0.5, 0, 0)),
         lambda: skel.set_ik(0, stiffness=(1.0, 0, 0)),
+        lambda: skel.set_inheritance(0, inherit_scale="HALF"),
+        lambda: skel.set_inheritance(n, inherit_scale="NONE"),
         lambda: skel.fk(np.zeros((n + 1, 4, 4))),
     ]
     broken = []
