@@ -36,7 +36,11 @@ class PINVIK_OT_solve(_ArmatureOperator):
     bl_options = {'REGISTER', 'UNDO'}
 
     def run(self, context, obj):
-        report = api.solve(obj, api.enabled_targets(obj, selected_only=True))
+        chosen = api.enabled_targets(obj, selected_only=True)
+        if not chosen and api.enabled_targets(obj):
+            raise PinvikError(f"None of the bones selected in '{obj.name}' is the effector of an enabled target; "
+                              "select effector bones, or deselect all to solve every enabled target")
+        report = api.solve(obj, chosen)
         worst = max(report.residuals) if len(report.residuals) else 0.0
         missed = [t.bone for t, ok in zip(report.targets, report.target_converged) if not ok]
         level = {'INFO'} if report.converged else {'WARNING'}

@@ -139,3 +139,42 @@ def test_fk_of_the_whole_generated_rig_matches_blender_with_its_constraints_mute
         blender = rigs.pose_matrices(rig)
         worst = np.abs(fk - blender).max(axis=(1, 2))
         assert worst.max() <= 1e-5, model.names[int(worst.argmax())]
+
+
+def test_the_buttons_read_solve_and_bake_the_generated_rig():
+    rig = rigs.rigify_rig()
+    rigs.animate_rigify_limbs(rig, np.random.default_rng(15), frames=(1, 20, 40))
+    live = rigs.heads_tails(rig, CHAINS, range(1, 41))
+    bpy.context.scene.frame_set(1)
+    from pinvik import compat
+    for b in rig.data.bones:  # Rigify leaves bones selected: Solve would take only their targets
+        compat.select_bone(rig, b.name, False)
+    assert bpy.ops.pinvik.targets_from_constraints() == {'FINISHED'}
+    assert [t.enabled for t in rig.pinvik.targets].count(True) == 4
+    compat.select_bone(rig, "torso", True)  # a selection with no effector in it: said so, nothing solved
+    with pytest.raises(RuntimeError, match="None of the bones selected in 'rig' is the effector"):
+        bpy.ops.pinvik.solve()
+    compat.select_bone(rig, "torso", False)
+    assert bpy.ops.pinvik.solve() == {'FINISHED'}
+    assert all(t.residual <= 1e-5 for t in rig.pinvik.targets if t.enabled)
+    assert bpy.ops.pinvik.bake(frame_start=1, frame_end=40, source='constraints', after='mute') == {'FINISHED'}
+    gap = np.linalg.norm(rigs.heads_tails(rig, CHAINS, range(1, 41)) - live, axis=-1).max()
+    assert gap <= 1e-4, gap
+
+
+def test_the_command_line_bakes_the_generated_rig(tmp_path, capsys):
+    import json
+    from pinvik import cli
+    rig = rigs.rigify_rig()
+    rigs.animate_rigify_limbs(rig, np.random.default_rng(17), frames=(1, 30, 60))
+    live = rigs.heads_tails(rig, CHAINS, range(1, 61))
+    scene, out, report = tmp_path / "rigify.blend", tmp_path / "baked.blend", tmp_path / "report.json"
+    bpy.ops.wm.save_as_mainfile(filepath=str(scene), copy=True)
+    assert cli.main(["--armature", "rig", "--frames", "1-60", "--source", "constraints", "--output", str(out),
+                     "--report", str(report)]) == 0
+    assert "frames_not_converged: 0" in capsys.readouterr().out
+    data = json.loads(report.read_text())
+    assert len(data["targets"]) == 8 and np.array(data["residuals"]).max() <= 1e-5
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    gap = np.linalg.norm(rigs.heads_tails(bpy.data.objects["rig"], CHAINS, range(1, 61)) - live, axis=-1).max()
+    assert gap <= 1e-4, gap
