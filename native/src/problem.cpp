@@ -16,6 +16,7 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kSwingCap = M_PI - 1e-9;  // swings beyond pi would decompose to other angles
+constexpr double kTwistCap = M_PI - 1e-9;  // a twist of exactly pi reads back as -pi, outside [a, pi]
 
 void validate_options(const Options& o, int n) {
   require(o.max_iterations >= 0 && o.max_iterations <= 100000000, "options.max_iterations must be >= 0");
@@ -143,9 +144,10 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
       if (ik.lock[a]) continue;
       Dof d{b, static_cast<DofKind>(a), -kInf, kInf, 1.0 - ik.stiffness[a], 0.0, rest_angles[a]};
       if (ik.use_limit[a]) d.lower = ik.min[a], d.upper = ik.max[a];
-      if (ik.use_limit[a] && a != 1) {  // swings stop short of pi (project() caps them there)
-        d.lower = std::clamp(d.lower, -kSwingCap, kSwingCap);
-        d.upper = std::clamp(d.upper, -kSwingCap, kSwingCap);
+      if (ik.use_limit[a]) {  // swings stop short of pi (project() caps them there), and so do twists
+        const double cap = a == 1 ? kTwistCap : kSwingCap;
+        d.lower = std::clamp(d.lower, -cap, cap);
+        d.upper = std::clamp(d.upper, -cap, cap);
       }
       d.beta = opt.beta.empty() ? 1.0 / (1.0 - ik.stiffness[a]) : opt.beta[3 * b + a];
       dofs_.push_back(d);

@@ -13,6 +13,15 @@ def test_every_promise_holds_on_seeded_random_cases():
     assert passed == 2000
 
 
+def test_cases_that_once_broke_a_promise_hold():
+    """Regressions `make fuzz` found, replayed by their seeds: an analytic solve that pushed a root's
+    twist against a limit of pi and returned it as -pi (the same turn, read back outside [2.39, pi])."""
+    import numpy as np
+    import pinvik_core as pk
+    for seed, case in [(1154, 910)]:
+        assert fuzz_core.check_case(pk, fuzz_core.draw_case(np.random.default_rng([seed, case]), pk)) == []
+
+
 def test_a_crashing_batch_is_counted_not_lost(monkeypatch, tmp_path):
     """The harness itself: a batch whose process dies counts all its cases as failed and names its seed."""
     crash = tmp_path / "crash.py"

@@ -218,3 +218,4 @@ def test_independent_groups_and_per_target_convergence():
     seq = pk.solve_sequence(skel, identity(5), [near, far], np.array([[near.position, far.position]] * 3))
     assert seq.target_converged.shape == (3, 2) and seq.target_converged[:, 0].all()
     assert not seq.target_converged[:, 1].any()
+
