@@ -39,6 +39,14 @@ def test_a_bake_from_the_ik_constraints_puts_the_chains_where_blenders_ik_does(p
     gap = np.linalg.norm(baked - live, axis=-1).max(axis=(0, 2))
     print("largest head/tail gap to Blender's live IK per bone (m):", dict(zip(CHAINS + ORG, gap.round(7))))
     assert gap.max() <= 1e-4
+    # Rigify's switches still drive the rig: with a limb in FK its ORG bones leave the baked chain.
+    props = rig.pose.bones["upper_arm_parent.L"]
+    props["IK_FK"] = 1.0
+    rig.update_tag()
+    bpy.context.view_layer.update()
+    assert np.linalg.norm(rigs.f64(rig.pose.bones["ORG-forearm.L"].tail - rig.pose.bones["forearm_fk.L"].tail)) <= 1e-5
+    props["IK_FK"] = 0.0
+    rig.update_tag()
     # The keys are on the chain bones, in their own rotation modes (ZXY Euler roots, quaternion tips).
     fcurves = {fc.data_path for fc in rig.animation_data.action.fcurves} if hasattr(
         rig.animation_data.action, "fcurves") else set()
@@ -178,3 +186,27 @@ def test_the_command_line_bakes_the_generated_rig(tmp_path, capsys):
     bpy.ops.wm.open_mainfile(filepath=str(out))
     gap = np.linalg.norm(rigs.heads_tails(bpy.data.objects["rig"], CHAINS, range(1, 61)) - live, axis=-1).max()
     assert gap <= 1e-4, gap
+
+
+def test_the_fk_controls_solve_across_average_and_aligned_scale_as_blender_shows_them():
+    from mathutils import Vector
+    rig = rigs.rigify_rig()
+    rig.pose.bones["upper_arm_parent.L"]["IK_FK"] = 1.0  # the arm in FK: ORG bones copy the FK controls
+    rig.pose.bones["upper_arm_fk.L"].scale = (1.2, 1.2, 1.2)  # non-unit scale above the ALIGNED forearm
+    rig.update_tag()
+    bpy.context.view_layer.update()
+    assert rig.data.bones["upper_arm_fk.L"].inherit_scale == 'AVERAGE'
+    assert rig.data.bones["forearm_fk.L"].inherit_scale == 'ALIGNED'
+    goal = rigs.empty("Goal", (0.0, 0.0, 0.0))
+    goal.location = rig.matrix_world @ rig.pose.bones["forearm_fk.L"].tail + Vector((-0.1, -0.15, 0.1))
+    t = rig.pinvik.targets.add()
+    t.bone, t.goal, t.chain_count = "forearm_fk.L", goal, 2
+    report = pinvik.api.solve(rig)
+    bpy.context.view_layer.update()
+    assert report.converged and report.bones == ["upper_arm_fk.L", "forearm_fk.L"]
+    assert np.linalg.norm(rigs.f64(rig.matrix_world @ rig.pose.bones["forearm_fk.L"].tail) - rigs.f64(goal.location)) <= 1e-5
+    assert np.linalg.norm(rigs.f64(rig.pose.bones["ORG-forearm.L"].tail - rig.pose.bones["forearm_fk.L"].tail)) <= 1e-5
+    # The hand's FK control hangs from a bone with Copy Scale, which PinvIK does not model: refused by name.
+    t.bone, t.chain_count = "hand_fk.L", 4
+    with pytest.raises(PinvikError, match="'MCH-hand_fk.L' of 'rig' has the constraint 'Copy Scale'"):
+        pinvik.api.solve(rig)
