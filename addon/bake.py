@@ -300,7 +300,7 @@ def _solve(pk, job, frames, options):
     (yields the fraction of frames solved after each), poles applied; returns (skeleton, stats, basis)."""
     obj, rig = job.obj, job.rig
     try:
-        local = np.linalg.solve(job.arm_world[:, None], job.goal_world)
+        local = _in_armature_space(job.arm_world, job.goal_world)
     except np.linalg.LinAlgError:
         raise PinvikError(f"Armature '{obj.name}' has a singular object transform (a zero scale?)") from None
     bad = np.argwhere(~np.isfinite(local).all(axis=(2, 3)))
@@ -347,7 +347,7 @@ def _solve(pk, job, frames, options):
         raise PinvikError(f"Armature '{obj.name}': {named(rig, str(exc))}") from None
     poles = [i for i, item in enumerate(job.targets) if item.pole is not None]
     if poles:
-        pole_positions = np.linalg.solve(job.arm_world[:, None], job.pole_world)[:, :, :3, 3]
+        pole_positions = _in_armature_space(job.arm_world, job.pole_world)[:, :, :3, 3]
         for j, i in enumerate(poles):  # all the frames it acts on in one batch
             on = np.flatnonzero(job.active[:, i])
             if len(on):
@@ -360,6 +360,14 @@ def _solve(pk, job, frames, options):
     stats["flips"] = {bone: kept for bone, hits in stats["flips"].items()
                       if (kept := [f for f in hits if f not in cuts])}
     return skel, stats, basis
+
+
+def _in_armature_space(arm_world, world):
+    """inv(arm_world[f]) @ world[f, i] for (F, 4, 4) and (F, k, 4, 4); one inverse when the armature
+    stands still (the usual case: a tenth of the cost of a solve per frame)."""
+    if len(arm_world) and (arm_world == arm_world[0]).all():
+        return np.einsum("ij,fkjl->fkil", np.linalg.inv(arm_world[0]), world)
+    return np.linalg.solve(arm_world[:, None], world)
 
 
 def _runs(active, chunk):

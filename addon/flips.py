@@ -13,10 +13,9 @@ GOAL_MOVE = 0.05  # of the chain's length between the same two frames
 
 
 def _turns(R):
-    """(F-1,) angle between consecutive rotations of (F, 3, 3)."""
-    rel = np.einsum("fji,fjk->fik", R[:-1], R[1:])  # R_f^T R_{f+1}
-    cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-    return np.arccos(cos)
+    """(F-1, B) angle between consecutive rotations of (F, B, 3, 3)."""
+    trace = np.einsum("fbji,fbji->fb", R[:-1], R[1:])  # tr(R_f^T R_{f+1})
+    return np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0))
 
 
 def find(frames, basis, bones, names, chains, lengths, goals):
@@ -31,14 +30,15 @@ def find(frames, basis, bones, names, chains, lengths, goals):
     bones = list(bones)
     A = basis[:, bones, :3, :3]  # only the baked bones' rotations are compared
     R = A / np.maximum(np.linalg.norm(A, axis=-2, keepdims=True), 1e-300)  # scale out of each column
+    turns = _turns(R)  # (F-1, B), all bones at once
     moved = np.linalg.norm(np.diff(goals, axis=0), axis=-1)  # (F-1, k)
+    small = np.stack([moved[:, t] < GOAL_MOVE * max(float(np.sum(lengths[c])), 1e-9) for t, c in enumerate(chains)],
+                     axis=1) if chains else np.zeros((len(frames) - 1, 0), dtype=bool)
     for j, b in enumerate(bones):
         holders = [t for t, chain in enumerate(chains) if b in chain]
         if not holders:
             continue
-        still = np.all(np.stack([moved[:, t] < GOAL_MOVE * max(float(np.sum(lengths[chains[t]])), 1e-9)
-                                 for t in holders]), axis=0)
-        hits = np.flatnonzero((_turns(R[:, j]) > ANGLE) & still)
+        hits = np.flatnonzero((turns[:, j] > ANGLE) & small[:, holders].all(axis=1))
         if len(hits):
             out[names[b]] = [float(frames[f + 1]) for f in hits]
     return out

@@ -193,6 +193,16 @@ def _replace_range(fc, frames, values, interp):
     new_co = np.empty((n_new, 2), np.float32)
     new_co[:, 0] = frames
     new_co[:, 1] = values
+    if n_keep == 0:  # a curve of new keys only (a bake into a new action): set, nothing to read back
+        flat = new_co.ravel()
+        for prop in ("co", "handle_left", "handle_right"):  # update() computes the auto handles from here
+            kp.foreach_set(prop, flat)
+        for prop, default in _NEW_KEY_DEFAULTS:
+            kp.foreach_set(prop, np.full(total, default, np.float32))
+        if interp is not None:
+            kp.foreach_set("interpolation", np.full(total, interp, np.int32))
+        fc.update()
+        return
     for prop in ("co", "handle_left", "handle_right"):
         buf = np.empty((total, 2), np.float32)
         kp.foreach_get(prop, buf.ravel())

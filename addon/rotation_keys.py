@@ -12,8 +12,10 @@ EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 def rotations(basis):
     """(F, 3, 3) rotation of (F, 4, 4) bases (columns divided by their scale)."""
     lin = basis[:, :3, :3]
-    scale = np.linalg.norm(lin, axis=1)  # (F, 3): column norms
-    sign = np.where(np.linalg.det(lin) < 0, -1.0, 1.0)[:, None]
+    scale = np.sqrt(np.einsum("fij,fij->fj", lin, lin))  # (F, 3): column norms
+    # det as the triple product of the columns: np.linalg.det costs 30x more on many 3x3s
+    det = np.einsum("fi,fi->f", lin[:, :, 0], np.cross(lin[:, :, 1], lin[:, :, 2]))
+    sign = np.where(det < 0, -1.0, 1.0)[:, None]
     return lin / (scale * sign)[:, None, :], scale * sign
 
 

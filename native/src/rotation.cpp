@@ -89,6 +89,19 @@ Mat3 orthonormalize(const Mat3& A) {
     if (R.determinant() < 0) R = -R;
     return R;
   }
+  // Nearly so (Blender's float32 matrices: 1e-7 off): Newton's iteration for the polar factor,
+  // R <- (R + R^-T) / 2, converges quadratically to the same U V^T, at a tenth of an SVD's cost.
+  if ((AtA - c2 * Mat3::Identity()).cwiseAbs().maxCoeff() <= 1e-4 * c2) {
+    Mat3 R = A / std::sqrt(c2);
+    for (int i = 0; i < 8; ++i) {
+      const Mat3 next = 0.5 * (R + Mat3(R.inverse().transpose()));
+      const double change = (next - R).cwiseAbs().maxCoeff();
+      R = next;
+      if (change <= 4e-16) break;
+    }
+    if (R.determinant() < 0) R = -R;
+    return R;
+  }
   Eigen::JacobiSVD<Mat3> svd(A, Eigen::ComputeFullU | Eigen::ComputeFullV);
   Mat3 R = svd.matrixU() * svd.matrixV().transpose();
   if (R.determinant() < 0) R = -R;
