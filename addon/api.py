@@ -115,7 +115,8 @@ def solve(armature_object, targets=None, options=None, insert_keyframes=None):
     basis = result.basis
     for t, p, item in zip(core_targets, poles, targets):
         if p is not None:
-            basis = pole.apply_pole(skel, rig.rest, basis, rig.chain_bones(t)[-1], t.position, p, item.pole_angle)
+            root = rig.chain_bones(t)[-1]
+            basis = pole.apply_pole(skel, basis, root, t.position, p, item.pole_angle, rig.names[root])
 
     changed = [b for b in moving if np.any(basis[b] != rig.basis[b])]  # held bones are never written
     pose_bones = obj.pose.bones

@@ -219,7 +219,7 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
         probe = (lambda dg: [x for job in switched for x in job.switching.probe(dg)]) if switched else None
         world, poses, probed = yield from _scaled(
             sampling.sample(scene, frames, sources, [job.obj for job in jobs],
-                            [(job.obj, job.rig.source) for job in posed_jobs], probe),
+                            [(job.obj, job.rig.source) for job in posed_jobs], probe, [job.obj for job in switched]),
             0.0, SAMPLING_SHARE, clock, "sample")
     finally:
         for job in jobs:
@@ -351,8 +351,9 @@ def _solve(pk, job, frames, options):
         for j, i in enumerate(poles):  # all the frames it acts on in one batch
             on = np.flatnonzero(job.active[:, i])
             if len(on):
-                basis[on] = pole.apply_pole(skel, rig.rest, basis[on], rig.chain_bones(job.core_targets[i])[-1],
-                                            positions[on, i], pole_positions[on, j], job.targets[i].pole_angle)
+                root = rig.chain_bones(job.core_targets[i])[-1]
+                basis[on] = pole.apply_pole(skel, basis[on], root, positions[on, i], pole_positions[on, j],
+                                            job.targets[i].pole_angle, rig.names[root])
     stats["flips"] = flips.find(frames, basis, job.moving, rig.names, [rig.chain_bones(t) for t in job.core_targets],
                                 rig.lengths, positions)
     # A switch is the animator's cut: the turn it makes on its frame is not a pop.

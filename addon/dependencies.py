@@ -61,11 +61,25 @@ def _driven(obj):
 _SWITCH = re.compile(r'constraints\["((?:[^"\\]|\\.)*)"\]\.(mute|influence|enabled)$')
 
 
+def _keyed(obj):
+    """(bone name, property path) of every F-curve of the armature object's action on its pose bones."""
+    ad = obj.animation_data
+    if ad is None or ad.action is None:
+        return []
+    from .keyframes import object_fcurves  # bpy-side module; dependencies stays importable without it
+    out = []
+    for fc in object_fcurves(obj, ad.action):
+        m = _BONE_PATH.match(fc.data_path)
+        if m:
+            out.append((_unescape(m.group(1)), m.group(2)))
+    return out
+
+
 def switches(obj):
     """{(bone name, constraint name): {"mute", "influence", ...}}: the constraints whose mute, influence
-    or enabled flag a driver sets (Rigify's pole switch), so that they may act on some frames only."""
+    or enabled flag a driver (Rigify's pole switch) or keys set, so that they may act on some frames only."""
     out = {}
-    for name, prop in _driven(obj):
+    for name, prop in _driven(obj) + _keyed(obj):
         m = _SWITCH.match(prop)
         if m:
             out.setdefault((name, _unescape(m.group(1))), set()).add(m.group(2))

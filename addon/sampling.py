@@ -172,7 +172,7 @@ def _check_sources(view_layer, sources, armatures, fixed):
     return [o for o in objects if o.hide_viewport and not _animated_visibility(o)], not pulled
 
 
-def sample(scene, frames, sources, armatures=(), poses=(), probe=None):
+def sample(scene, frames, sources, armatures=(), poses=(), probe=None, probed_armatures=()):
     """Generator: steps `scene` through `frames` (F,), yields the fraction done after each frame and
     returns (F, len(sources), 4, 4) world matrices of `sources`, (object, bone name or None) pairs, a
     bone's matrix being object world @ PoseBone.matrix (the bones must exist), and a list with the
@@ -180,7 +180,8 @@ def sample(scene, frames, sources, armatures=(), poses=(), probe=None):
     `armatures` may be disabled in the viewport as described above. Goals moved only by their own
     F-curves are evaluated from those (fcurve_sampling) and need no sweep; when every source is such
     a goal and no pose is read, no frame is set at all. `probe(depsgraph)`, if given, is called on every
-    frame set and returns a list of floats; the (F, m) array of them is returned third (else None)."""
+    frame set and returns a list of floats; the (F, m) array of them is returned third (else None). The
+    `probed_armatures` it reads stay evaluated (never disabled)."""
     enabled = _enabled_objects(bpy.context.view_layer)
     direct = [i for i, (o, bone) in enumerate(sources)
               if not bone and o not in armatures and fcurve_sampling.direct(o, scene, enabled)]
@@ -191,7 +192,7 @@ def sample(scene, frames, sources, armatures=(), poses=(), probe=None):
     posed, probed = [], None
     if sweep:
         out[:, rest], posed, probed = yield from _sweep(scene, frames, [sources[i] for i in rest], armatures, poses,
-                                                        probe)
+                                                        probe, probed_armatures)
     else:  # nothing needs a frame set: the rest are armatures whose matrix cannot change
         for i in rest:
             out[:, i] = np.array(sources[i][0].matrix_basis, dtype=np.float64)
@@ -202,9 +203,9 @@ def sample(scene, frames, sources, armatures=(), poses=(), probe=None):
     return out, posed, probed
 
 
-def _sweep(scene, frames, sources, armatures, poses, probe):
+def _sweep(scene, frames, sources, armatures, poses, probe, probed_armatures):
     """sample()'s frame_set sweep over the sources that need one."""
-    hide, once = _hideable(armatures, sources, [o for o, _ in poses], len(frames))
+    hide, once = _hideable(armatures, sources, [o for o, _ in poses] + list(probed_armatures), len(frames))
     posed = [np.empty((len(frames), len(idx), 4, 4)) for _, idx in poses]
     buffers = [np.empty(len(o.pose.bones) * 16, dtype=np.float32) for o, _ in poses]
     # Without parent or constraints the world matrix is matrix_basis, current even when not evaluated.

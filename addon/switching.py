@@ -30,8 +30,14 @@ class Switching:
         for bone, con, _, _ in self.saved:
             props = self.driven.get((bone, con.name), set())
             if "influence" in props and props & {"mute", "enabled"}:
-                raise PinvikError(f"Bone '{bone}' of '{obj.name}': drivers set both the mute and the influence "
+                raise PinvikError(f"Bone '{bone}' of '{obj.name}': drivers or keys set both the mute and the influence "
                                   f"of its IK constraint '{con.name}'; PinvIK can follow one switch, not both")
+        # A constraint no driver or key switches gates nothing: its target acts on every frame (a target
+        # list item read from a constraint muted since still solves), at the constraint's influence.
+        self.fixed = [1.0 if c is None or self._props(i) else (float(c.influence) if acts(c) else 1.0)
+                      for i, c in enumerate(self.constraints)]
+        # Those Blender itself solves on some frame (switched, or acting now): only they yield to each other.
+        self.live = [c is not None and (bool(self._props(i)) or acts(c)) for i, c in enumerate(self.constraints)]
         # Stack positions: of a bone's IK constraints that act, Blender solves the first.
         self.order = [list(obj.pose.bones[b].constraints).index(c) if c is not None else 0
                       for b, c in zip(self.bones, self.constraints)]
@@ -42,7 +48,7 @@ class Switching:
 
     @property
     def any(self):
-        """Whether a driver switches any of them (then the bake reads them on every frame)."""
+        """Whether a driver or keys switch any of them (then the bake reads them on every frame)."""
         return any(self._props(i) for i in range(len(self.bones)))
 
     def silence(self):
@@ -63,10 +69,11 @@ class Switching:
         before = {id(con): (mute, influence) for _, con, mute, influence in self.saved}
         out = []
         for i, con in enumerate(self.constraints):
-            if con is None:
-                out.append(1.0)
+            props = self._props(i)
+            if not props:
+                out.append(self.fixed[i])
                 continue
-            props, (mute, influence) = self._props(i), before[id(con)]
+            mute, influence = before[id(con)]
             live = pose[self.bones[i]].constraints[con.name]
             mute = live.mute if props & {"mute", "enabled"} else mute
             influence = live.influence if "influence" in props else influence
@@ -75,7 +82,8 @@ class Switching:
 
     def now(self):
         """The probe's row for the current frame, read before anything is silenced."""
-        return [1.0 if c is None else (float(c.influence) if acts(c) else 0.0) for c in self.constraints]
+        return [(float(c.influence) if acts(c) else 0.0) if self._props(i) else self.fixed[i]
+                for i, c in enumerate(self.constraints)]
 
     def active(self, frames, influence):
         """(F, k) bool from the probed influences (F, k): what acts, one constraint per bone. A partial
@@ -91,7 +99,7 @@ class Switching:
         on = influence > 0.0
         for i in range(len(self.bones)):  # a later constraint on the same bone yields to an earlier one
             for j in range(len(self.bones)):
-                if j != i and self.bones[j] == self.bones[i] and self.constraints[j] is not None \
-                        and self.constraints[i] is not None and self.order[j] < self.order[i]:
+                if j != i and self.bones[j] == self.bones[i] and self.live[i] and self.live[j] \
+                        and self.order[j] < self.order[i]:
                     on[:, i] &= ~on[:, j]
         return on

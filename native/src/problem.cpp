@@ -571,7 +571,8 @@ void Problem::jacobian(MatX& J, MatX* coupling) const {
         Vec3 dp;
         if (rot) dp = A * v_local.cross(u);
         else if (kind == DofKind::Stretch) dp = (point - head) / stretch_[b];  // all below scale with it
-        else dp = A.col(static_cast<int>(kind) - 4);
+        else if (skel_.inheritance(b).local_location) dp = A.col(static_cast<int>(kind) - 4);
+        else dp = Vec3::Unit(static_cast<int>(kind) - 4);  // a root's location in armature axes
         out->block<3, 1>(row_of[t], j) = dp * (tg.weight / scale_);
         if (anchor >= 0) continue;  // the effector's axes do not turn with it
         if (tg.use_rotation && rot && A_uniform && M_uniform[t]) {

@@ -247,6 +247,38 @@ def test_bake_honours_the_pole_on_every_frame():
         assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.matrix_world.translation)) <= 1e-5
 
 
+@pytest.mark.parametrize("scale,rotation", [('NONE', True), ('ALIGNED', True), ('AVERAGE', False), ('FULL', False)],
+                         ids=["none", "aligned", "average-no-rotation", "no-rotation-unevenly-scaled"])
+def test_the_pole_turns_a_chain_whose_root_inherits_otherwise(scale, rotation):
+    from test_solve import pole_rule_holds
+    obj = rigs.chain("Arm", n=3)
+    obj.data.bones["B1"].inherit_scale, obj.data.bones["B1"].use_inherit_rotation = scale, rotation
+    obj.pose.bones["B0"].scale = (1.4, 0.7, 1.1)  # the chain root's parent scaled unevenly and turned
+    obj.pose.bones["B0"].rotation_quaternion = (0.9, 0.3, 0.1, -0.2)
+    bpy.context.view_layer.update()
+    pb = obj.pose.bones
+    head = rigs.f64(pb["B1"].head)  # goals within the scaled chain's reach, keyed on frames 1 and 21
+    reach = np.linalg.norm(rigs.f64(pb["B1"].tail) - head) + np.linalg.norm(rigs.f64(pb["B2"].tail - pb["B2"].head))
+    goal, pole = rigs.empty("Goal", head), rigs.empty("Pole", (1.5, -1.0, 1.0))
+    for f, d in ((1, (0.6, 0.2, 0.5)), (21, (-0.3, 0.5, 0.6))):
+        goal.location = head + 0.8 * reach * np.array(d) / np.linalg.norm(d)
+        goal.keyframe_insert("location", frame=f)
+    con = obj.pose.bones["B2"].constraints.new('IK')
+    con.target, con.pole_target, con.pole_angle, con.chain_count = goal, pole, 0.4, 2
+    if (scale, rotation) == ('FULL', False):  # B1's frame takes B0's uneven scale without its rotation
+        with pytest.raises(PinvikError, match="Bone 'B1' turns in an unevenly scaled frame"):
+            pinvik.api.bake(obj, 1, 21, source="constraints", after="mute")
+        assert not con.mute  # nothing written, the constraint as it was
+        return
+    report = pinvik.api.bake(obj, 1, 21, source="constraints", after="mute")
+    assert report.residuals.max() <= 1e-5
+    for f in (1, 11, 21):
+        bpy.context.scene.frame_set(f)
+        pole_rule_holds(obj, "B1", rigs.f64(goal.matrix_world.translation), rigs.f64(pole.matrix_world.translation),
+                        0.4)
+        assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.matrix_world.translation)) <= 1e-5
+
+
 def test_a_pole_on_the_second_target_only_is_honoured():
     from test_solve import pole_rule_holds
     obj = rigs.chain("Arm", n=3)

@@ -245,13 +245,14 @@ def test_pole_target_bends_like_blender(pole_angle):
 
 
 def pole_rule_holds(obj, root_bone, goal, pole, pole_angle):
-    """Blender's rule, exactly: the root's X cos(a) + Z sin(a), seen along root->goal, points at the pole
+    """Blender's rule, exactly: the root's unit X cos(a) + Z sin(a), seen along root->goal, points at the pole
     (armature at the origin). Returns the projection onto the plane across that axis."""
     root = obj.pose.bones[root_bone].matrix
     head = rigs.f64(root.translation)
     axis = (goal - head) / np.linalg.norm(goal - head)
     flat = lambda v: (v - axis * axis.dot(v)) / np.linalg.norm(v - axis * axis.dot(v))  # noqa: E731
-    up = rigs.f64(root.col[0][:3]) * math.cos(pole_angle) + rigs.f64(root.col[2][:3]) * math.sin(pole_angle)
+    unit = lambda v: rigs.f64(v) / np.linalg.norm(rigs.f64(v))  # noqa: E731 (Blender's IK normalises the axes)
+    up = unit(root.col[0][:3]) * math.cos(pole_angle) + unit(root.col[2][:3]) * math.sin(pole_angle)
     assert flat(up).dot(flat(pole - head)) > 1 - 1e-9
     return flat
 
@@ -365,6 +366,35 @@ def test_a_bake_from_constraints_follows_a_driven_switch_frame_by_frame():
     for f, goal in ((1, a), (3, a), (4, b), (6, b)):
         bpy.context.scene.frame_set(f)
         assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.location)) <= 1e-5, f
+
+
+def test_a_keyed_switch_is_followed_frame_by_frame_as_a_driven_one():
+    obj = rigs.chain("Arm", n=3)
+    (ik, ik_pole), (a, b) = _two_ik_constraints(obj)
+    for con in (ik, ik_pole):
+        con.driver_remove("mute")
+        con.mute = False
+    for frame, on in ((1, 1.0), (3, 1.0), (4, 0.0)):  # IK's influence keyed: 1 on frames 1-3, 0 after
+        ik.influence, ik_pole.influence = on, 1.0 - on
+        ik.keyframe_insert("influence", frame=frame)
+        ik_pole.keyframe_insert("influence", frame=frame)
+    report = pinvik.api.bake(obj, 1, 6, source="constraints", after="mute")
+    assert report.active.tolist() == [[True, False]] * 3 + [[False, True]] * 3
+    for f, goal in ((2, a), (5, b)):
+        bpy.context.scene.frame_set(f)
+        assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.location)) <= 1e-5, f
+
+
+def test_a_target_read_from_a_constraint_muted_since_still_bakes():
+    obj = rigs.chain("Arm", n=3)
+    con = obj.pose.bones["B2"].constraints.new('IK')
+    con.target, con.chain_count = rigs.empty("Goal", (0.4, 0.3, 2.2)), 2
+    pinvik.targets.from_constraints(obj)
+    con.mute = True  # as a first bake with after="mute" leaves it
+    report = pinvik.api.bake(obj, 1, 3)
+    assert report.active.all() and report.residuals.max() <= 1e-5
+    bpy.context.scene.frame_set(2)
+    assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(con.target.location)) <= 1e-5
 
 
 def test_a_switch_the_target_list_does_not_follow_is_refused_by_name():

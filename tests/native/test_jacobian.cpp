@@ -294,7 +294,9 @@ TEST(Jacobian, EveryInheritanceMode) {
     Skeleton s = random_chain(g, 7);
     random_inheritance(g, s);
     std::vector<Target> targets{rot_target(g, 6), target(3, random_vec(g, 1), 2), target(5, random_vec(g, 1), 3, false)};
-    check_jacobian(s, random_basis(g, s), targets, Options{}, g);
+    Options opt;
+    opt.root_translation = trial % 2 == 1;  // also with the root's location free, in or out of its rest axes
+    check_jacobian(s, random_basis(g, s), targets, opt, g);
   }
   Tree tree = humanoid_tree();
   for (int trial = 0; trial < 6; ++trial) {
