@@ -194,9 +194,9 @@ def _replace_range(fc, frames, values, interp):
     new_co[:, 0] = frames
     new_co[:, 1] = values
     if n_keep == 0:  # a curve of new keys only (a bake into a new action): set, nothing to read back
-        flat = new_co.ravel()
-        for prop in ("co", "handle_left", "handle_right"):  # update() computes the auto handles from here
-            kp.foreach_set(prop, flat)
+        # update() computes the new keys' auto-clamped handles from their points alone: the same
+        # handles whether or not they were set before (measured on 3.4 and 5.3), so they are not.
+        kp.foreach_set("co", new_co.ravel())
         for prop, default in _NEW_KEY_DEFAULTS:
             kp.foreach_set(prop, np.full(total, default, np.float32))
         if interp is not None:
