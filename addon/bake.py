@@ -238,6 +238,10 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
         job.active = job.switching.active(frames, influence)
     for job, pose in zip(posed_jobs, poses):
         job.hold(pose)
+    for job in jobs:  # a stretch starts from the keyed scale on every frame, as Blender's IK does:
+        stretchy = job.rig.ik.get("ik_stretch")  # the solve then carries only rotations from frame to frame
+        if job.poses is None and stretchy is not None and np.any(stretchy[job.moving] > 0):
+            job.poses = np.repeat(job.rig.basis[None], len(frames), axis=0)
     solved, share = [], (1.0 - SAMPLING_SHARE) / len(jobs)  # everything checked before anything is written
     for j, job in enumerate(jobs):
         low = SAMPLING_SHARE + j * share

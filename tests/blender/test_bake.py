@@ -334,3 +334,24 @@ def test_a_pole_that_jumps_sides_shows_as_a_flip_and_a_smooth_bake_has_none():
     smooth = rigs.chain("Smooth", n=3)
     add_target(smooth, "B2", animated_goal())
     assert pinvik.api.bake(smooth, 1, 21).flips == {}
+
+
+def test_a_stretch_starts_from_the_keyed_scale_on_every_frame():
+    # As Blender's IK, which starts each frame from the pose: a limb stretched out of reach comes back to
+    # its own length once the goal is in reach again, rather than keeping the previous frame's stretch.
+    obj = rigs.chain("Arm", n=3)
+    for pb in obj.pose.bones:
+        pb.ik_stretch = 0.3
+    goal = rigs.empty("Goal", (0.0, 0.0, 4.2))  # beyond the 3 m chain on frames 1-5
+    goal.keyframe_insert("location", frame=1)
+    goal.keyframe_insert("location", frame=5)
+    goal.location = (0.6, 0.4, 2.2)  # in reach from frame 6 on
+    goal.keyframe_insert("location", frame=6)
+    goal.keyframe_insert("location", frame=30)
+    add_target(obj, "B2", goal, chain=3)
+    report = pinvik.api.bake(obj, 1, 30)
+    assert report.residuals.max() <= 1e-5
+    bpy.context.scene.frame_set(3)
+    assert max(pb.scale.y for pb in obj.pose.bones) > 1.05  # stretched out of reach
+    bpy.context.scene.frame_set(30)
+    assert all(abs(pb.scale.y - 1.0) <= 1e-2 for pb in obj.pose.bones), [tuple(pb.scale) for pb in obj.pose.bones]
