@@ -264,12 +264,10 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
     timings = {**clock, "other": max(0.0, seconds - sum(clock.values()))}
     reports = []
     for job, (_, stats, _), plan, action in zip(jobs, solved, plans, actions):
-        for pb, c in job.replaced:
-            if after == "mute":
-                c.mute = True
-                if job.switching.driven.get((pb.name, c.name), set()) & {"mute", "enabled"}:
-                    c.influence = 0.0  # the driver would unmute it
-            elif after == "remove":
+        if after == "mute":  # as while sampling: muted, no influence where a driver or keys set the mute
+            job.switching.silence()
+        elif after == "remove":
+            for pb, c in job.replaced:
                 pb.constraints.remove(c)
         reports.append(BakeReport(job.obj.name, frames, [t.bone for t in job.targets], stats["residuals"],
                                   stats["rotation_residuals"], stats["iterations"], stats["converged"],

@@ -47,32 +47,24 @@ def _ik_chain(pb, con):
     return out
 
 
+def _bone_props(paths):
+    """(bone name, property path) of the data paths that address a pose bone."""
+    return [(_unescape(m.group(1)), m.group(2)) for m in map(_BONE_PATH.match, paths) if m]
+
+
 def _driven(obj):
     """(bone name, property path) of every driver on the armature object's pose bones."""
     ad = obj.animation_data
-    out = []
-    for fc in (ad.drivers if ad is not None else ()):
-        m = _BONE_PATH.match(fc.data_path)
-        if m:
-            out.append((_unescape(m.group(1)), m.group(2)))
-    return out
-
-
-_SWITCH = re.compile(r'constraints\["((?:[^"\\]|\\.)*)"\]\.(mute|influence|enabled)$')
+    return _bone_props(fc.data_path for fc in (ad.drivers if ad is not None else ()))
 
 
 def _keyed(obj):
     """(bone name, property path) of every F-curve of the armature object's action on its pose bones."""
-    ad = obj.animation_data
-    if ad is None or ad.action is None:
-        return []
-    from .keyframes import object_fcurves  # bpy-side module; dependencies stays importable without it
-    out = []
-    for fc in object_fcurves(obj, ad.action):
-        m = _BONE_PATH.match(fc.data_path)
-        if m:
-            out.append((_unescape(m.group(1)), m.group(2)))
-    return out
+    from .keyframes import animated_paths  # bpy-side module; dependencies stays importable without it
+    return _bone_props(animated_paths(obj))
+
+
+_SWITCH = re.compile(r'constraints\["((?:[^"\\]|\\.)*)"\]\.(mute|influence|enabled)$')
 
 
 def switches(obj):
@@ -100,23 +92,21 @@ def check_chains(obj, solved, replaced, frame_only=False):
                 raise PinvikError(f"Bone '{name}' of '{obj.name}' has the constraint '{con.name}' ({con.type}), "
                                   "which would override PinvIK's pose; mute it or take the bone out of the chain")
     for name, prop in _driven(obj):
-        if name not in solved:
-            continue
-        if prop.startswith(_ROTATION):
+        if name in solved and prop.startswith(_ROTATION):
             raise PinvikError(f"Bone '{name}' of '{obj.name}' has a driver on {prop}, which would override "
                               "PinvIK's rotation; remove the driver or take the bone out of the chain")
-        con = _SWITCH.match(prop)
-        if con and frame_only:
-            switched = pose_bones[name].constraints.get(_unescape(con.group(1)))
-            if switched is None or not acts(switched):
+    for who, found in (("a driver switches", _driven(obj)), ("keys switch", _keyed(obj))):
+        for name, prop in found:
+            con = _SWITCH.match(prop)
+            if not con or name not in solved or (name, _unescape(con.group(1))) in replaced:
                 continue
-        if con and (name, _unescape(con.group(1))) not in replaced:
             switched = pose_bones[name].constraints.get(_unescape(con.group(1)))
+            if frame_only and (switched is None or not acts(switched)):
+                continue  # changes nothing on this frame
             hint = ("; bake from the IK constraints (source 'constraints') to follow the switch frame by frame"
                     if switched is not None and switched.type == 'IK' else "")
-            raise PinvikError(f"Bone '{name}' of '{obj.name}': a driver switches its constraint "
-                              f"'{_unescape(con.group(1))}' ({con.group(2)}), which would then override PinvIK's "
-                              f"pose{hint}")
+            raise PinvikError(f"Bone '{name}' of '{obj.name}': {who} its constraint '{_unescape(con.group(1))}' "
+                              f"({con.group(2)}), which would then override PinvIK's pose{hint}")
     for pb in pose_bones:
         for con in pb.constraints:
             if con.type not in ('IK', 'SPLINE_IK') or (pb.name, con.name) in replaced or not acts(con):

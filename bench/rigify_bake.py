@@ -19,6 +19,7 @@ Residuals after each bake: the chain tips' distance to their goal bones, IK mute
 """
 import os
 import sys
+import tempfile
 import time
 
 import bpy
@@ -41,16 +42,13 @@ CHAIN = [b for root, tip, _, _ in rigs.RIGIFY_LIMBS.values() for b in (root, tip
 
 def fresh(path=None):
     """The animated rig, from the saved file after the first call (the same data for every run)."""
+    if path is not None:
+        return rigs.open_rig(path), path
     rig = rigs.rigify_rig()
-    if path is None:
-        rigs.animate_rigify_limbs(rig, np.random.default_rng(3), frames=(1, FRAMES // 4, FRAMES // 2,
-                                                                         3 * FRAMES // 4, FRAMES))
-        path = os.path.join(os.path.dirname(rigs._GENERATED["path"]), "animated.blend")
-        bpy.ops.wm.save_as_mainfile(filepath=path, copy=True)
-    else:
-        bpy.ops.wm.open_mainfile(filepath=path)
-        rig = bpy.data.objects["rig"]
-        bpy.context.view_layer.objects.active = rig
+    rigs.animate_rigify_limbs(rig, np.random.default_rng(3), frames=(1, FRAMES // 4, FRAMES // 2,
+                                                                     3 * FRAMES // 4, FRAMES))
+    path = os.path.join(tempfile.mkdtemp(prefix="pinvik-bench-"), "animated.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path, copy=True)
     return rig, path
 
 

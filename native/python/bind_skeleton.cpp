@@ -115,8 +115,12 @@ void bind_skeleton(py::module_& m) {
             const py::ssize_t n = s.bone_count();
             FloatArray a = as_float_array(pose, "pose");
             const bool many = a.ndim() == 4;
-            if (!many) a = a.reshape({py::ssize_t{1}, n, py::ssize_t{4}, py::ssize_t{4}});
-            require_shape(a, {-1, n, 4, 4}, "pose", "(n, 4, 4) or (frames, " + std::to_string(n) + ", 4, 4)");
+            const std::string shapes = "(" + std::to_string(n) + ", 4, 4) or (frames, " + std::to_string(n) + ", 4, 4)";
+            if (!many) {
+              require_shape(a, {n, 4, 4}, "pose", shapes);
+              a = a.reshape({py::ssize_t{1}, n, py::ssize_t{4}, py::ssize_t{4}});
+            }
+            require_shape(a, {-1, n, 4, 4}, "pose", shapes);
             for (int b : bones) check_bone(s, b);
             const py::ssize_t frames = a.shape(0), m = static_cast<py::ssize_t>(bones.size());
             const Mat4List all = to_mat4_list(a.reshape({frames * n, py::ssize_t{4}, py::ssize_t{4}}), "pose", -1);

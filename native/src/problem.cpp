@@ -162,6 +162,11 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
     if (static_cast<int>(dofs_.size()) > first) first_dof_[b] = first;
   }
   for (const Target& t : targets_) rows_ += t.use_rotation ? 6 : 3;
+  // Whether any DOF moves a bone that inherits otherwise than fully: only then can reset()'s basis make
+  // the derivative inexact (check_differentiable); Rigify's IK chains, full below the torso, never do.
+  for (int t = 0; t < k && !partial_below_.empty(); ++t)
+    for (int b = targets_[t].bone; b >= 0; b = skel.parent(b))
+      if (first_dof_[b] >= 0 && moves_[t * n_ + b] && partial_below_[t * n_ + b]) check_basis_scales_ = true;
   for (int t = 0; t < k; ++t)
     for (int b = 0; b < n_; ++b)
       if (first_dof_[b] >= 0 && moves_[t * n_ + b] && !member_[t * n_ + b]) has_coupling_ = true;
@@ -183,7 +188,7 @@ void Problem::reset(const Mat4List& basis) {
     stretch_[b] = 1.0;
     location_[b] = parts_[b].location;
   }
-  if (!skel_.all_full()) check_differentiable();
+  if (check_basis_scales_) check_differentiable();
   for (int j = 0; j < dof_count(); ++j) {
     const Dof& dof = dofs_[j];
     const int k = static_cast<int>(dof.kind);
@@ -234,7 +239,7 @@ void Problem::check_differentiable() const {
     else if (!how.rotation && how.scale != InheritScale::Full && how.scale != InheritScale::FixShear) frame = true;
     u_frame[b] = frame;
     const bool post = how.scale != InheritScale::Aligned || up;
-    u_pose[b] = frame && post && uniform(split_basis(basis_in_[b]).scale);
+    u_pose[b] = frame && post && uniform(basis_in_[b].topLeftCorner<3, 3>().colwise().norm().transpose());
   }
   for (int t = 0; t < static_cast<int>(targets_.size()); ++t) {
     for (int b = targets_[t].bone; b >= 0; b = skel_.parent(b)) {

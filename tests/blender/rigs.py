@@ -97,8 +97,13 @@ def rigify_rig():
         path = os.path.join(tempfile.mkdtemp(prefix="pinvik-rigify-"), "rig.blend")
         bpy.ops.wm.save_as_mainfile(filepath=path, copy=True)
         _GENERATED["path"] = path
+    return open_rig(path)
+
+
+def open_rig(path, name="rig"):
+    """Opens a saved file and makes its armature `name` the active object."""
     bpy.ops.wm.open_mainfile(filepath=path)
-    rig = bpy.data.objects["rig"]
+    rig = bpy.data.objects[name]
     bpy.context.view_layer.objects.active = rig
     return rig
 

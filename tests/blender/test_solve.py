@@ -314,22 +314,25 @@ def test_the_restarts_setting_reaches_the_solver():
     assert none.iterations < many.iterations  # the same first run, then restarts only by default
 
 
-def _two_ik_constraints(obj):
+def _two_ik_constraints(obj, driven=True):
     """Rigify's pole switch in small: two IK constraints on the tip, a driver muting the first while the
-    object's "pole" property is on, the second muted the other way round."""
+    object's "pole" property is on, the second muted the other way round; without `driven`, both
+    unmuted and no driver."""
     obj["pole"] = 0.0
     a, b = rigs.empty("GoalA", (0.4, 0.3, 2.2)), rigs.empty("GoalB", (-0.5, 0.2, 2.0))
     made = []
     for name, goal, expression in (("IK", a, "pole > 0.5"), ("IK.001", b, "pole < 0.5")):
         con = obj.pose.bones["B2"].constraints.new('IK')
         con.name, con.target, con.chain_count = name, goal, 2
+        made.append(con)
+        if not driven:
+            continue
         drv = con.driver_add("mute").driver
         drv.type = 'SCRIPTED'
         var = drv.variables.new()
         var.name, var.type = "pole", 'SINGLE_PROP'
         var.targets[0].id, var.targets[0].data_path = obj, '["pole"]'
         drv.expression = expression
-        made.append(con)
     bpy.context.view_layer.update()
     return made, (a, b)
 
@@ -370,10 +373,7 @@ def test_a_bake_from_constraints_follows_a_driven_switch_frame_by_frame():
 
 def test_a_keyed_switch_is_followed_frame_by_frame_as_a_driven_one():
     obj = rigs.chain("Arm", n=3)
-    (ik, ik_pole), (a, b) = _two_ik_constraints(obj)
-    for con in (ik, ik_pole):
-        con.driver_remove("mute")
-        con.mute = False
+    (ik, ik_pole), (a, b) = _two_ik_constraints(obj, driven=False)
     for frame, on in ((1, 1.0), (3, 1.0), (4, 0.0)):  # IK's influence keyed: 1 on frames 1-3, 0 after
         ik.influence, ik_pole.influence = on, 1.0 - on
         ik.keyframe_insert("influence", frame=frame)
@@ -383,6 +383,22 @@ def test_a_keyed_switch_is_followed_frame_by_frame_as_a_driven_one():
     for f, goal in ((2, a), (5, b)):
         bpy.context.scene.frame_set(f)
         assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.location)) <= 1e-5, f
+
+
+def test_keys_that_switch_another_constraint_on_a_chain_bone_are_refused_by_name():
+    obj = rigs.chain("Arm", n=3)
+    add_target(obj, "B2", rigs.empty("Goal", (0.4, 0.3, 2.2)), chain=2)
+    con = obj.pose.bones["B1"].constraints.new('COPY_ROTATION')
+    con.target = rigs.empty("Turn", (0, 0, 0))
+    for frame, value in ((1, 0.0), (5, 1.0)):  # off now, on later in the range
+        con.influence = value
+        con.keyframe_insert("influence", frame=frame)
+    bpy.context.scene.frame_set(1)
+    before = snapshot(obj)
+    with pytest.raises(PinvikError, match="Bone 'B1' of 'Arm': keys switch its constraint 'Copy Rotation' \\(influence\\)"):
+        pinvik.api.bake(obj, 1, 6)
+    assert snapshot(obj) == before
+    assert pinvik.api.solve(obj).converged  # on frame 1 it does not act: a solve of this frame is exact
 
 
 def test_a_target_read_from_a_constraint_muted_since_still_bakes():
@@ -408,10 +424,7 @@ def test_a_switch_the_target_list_does_not_follow_is_refused_by_name():
 
 def test_of_two_ik_constraints_acting_on_one_bone_the_first_is_solved_as_in_blender():
     obj = rigs.chain("Arm", n=3)
-    (ik, ik_pole), (a, b) = _two_ik_constraints(obj)
-    for con in (ik, ik_pole):
-        con.driver_remove("mute")
-        con.mute = False
+    (ik, ik_pole), (a, b) = _two_ik_constraints(obj, driven=False)
     bpy.context.view_layer.update()
     blender = tail_world(obj, "B2")  # what Blender's IK makes of both: the first one alone
     assert np.linalg.norm(blender - rigs.f64(a.location)) <= 1e-3

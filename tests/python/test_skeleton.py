@@ -104,3 +104,37 @@ def test_fk_of_many_poses_equals_one_by_one(rng):
     basis[3, 2, 0, 0] = np.nan
     with pytest.raises(ValueError, match=r"basis\[2\]"):
         skel.fk(basis)
+
+
+MODES = ["FULL", "FIX_SHEAR", "ALIGNED", "AVERAGE", "NONE", "NONE_LEGACY"]
+
+
+def test_inheritance_round_trip_and_basis_from_pose_undoes_fk(rng):
+    skel = pk.Skeleton(*chain_rig(7, seed=5))
+    for b in range(1, 7):
+        skel.set_inheritance(b, inherit_rotation=b != 3, inherit_scale=MODES[b % 6], local_location=b != 5)
+    assert skel.get_inheritance(3) == {"inherit_rotation": False, "inherit_scale": "AVERAGE", "local_location": True}
+    basis = np.tile(np.eye(4), (2, 7, 1, 1))
+    for f in range(2):
+        for b in range(7):
+            basis[f, b, :3, :3] = random_rotation(rng) * rng.uniform(0.6, 1.6, 3)  # uneven scales too
+            basis[f, b, :3, 3] = rng.normal(size=3) * 0.2
+    pose = skel.fk(basis)
+    assert not np.allclose(pose[0], numpy_fk(*chain_rig(7, seed=5)[:2], basis[0]), atol=1e-6)  # modes matter
+    np.testing.assert_allclose(skel.basis_from_pose(pose, range(7)), basis, atol=1e-9)
+    np.testing.assert_allclose(skel.basis_from_pose(pose[0], [2, 4]), basis[0, [2, 4]], atol=1e-9)
+
+
+@pytest.mark.parametrize("call, text", [
+    (lambda s: s.set_inheritance(1, inherit_scale="HALF"), "inherit_scale must be one of"),
+    (lambda s: s.set_inheritance(3), "bone 3 is out of range"),
+    (lambda s: s.get_inheritance(-1), "bone -1 is out of range"),
+    (lambda s: s.basis_from_pose(np.tile(np.eye(4), (2, 1, 1)), [0]), "pose"),
+    (lambda s: s.basis_from_pose(np.tile(np.eye(4), (3, 1, 1)), [3]), "bone 3 is out of range"),
+    (lambda s: s.basis_from_pose(np.full((3, 4, 4), np.nan), [0]), "pose"),
+    (lambda s: s.basis_from_pose(np.zeros((3, 4, 4)) + np.eye(4) * [0, 0, 0, 1], [1]), "singular frame"),
+])
+def test_bad_inheritance_and_pose_input_names_the_argument(call, text):
+    skel = pk.Skeleton(*chain_rig(3))
+    with pytest.raises(ValueError, match=text):
+        call(skel)

@@ -112,6 +112,7 @@ class Problem {
   // -1; and whether any bone below it inherits otherwise than fully.
   std::vector<int> anchor_;
   std::vector<char> partial_below_;
+  bool check_basis_scales_ = false;
   std::vector<int> needed_;        // bones whose pose FK must compute, parents first
   std::vector<int> first_dof_;     // per bone: index of its first DOF or -1
   std::vector<BasisParts> parts_;  // split of the input basis per bone
