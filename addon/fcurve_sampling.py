@@ -52,9 +52,32 @@ def _channels(obj, frames):
     for fc in object_fcurves(obj, ad.action):
         if fc.data_path not in _CHANNELS or fc.mute or not 0 <= fc.array_index < _CHANNELS[fc.data_path]:
             continue
+        column = out[fc.data_path][:, fc.array_index]
+        rest = _take_keys(fc, frames, column)
         evaluate = fc.evaluate
-        out[fc.data_path][:, fc.array_index] = [evaluate(f) for f in frames]
+        column[rest] = [evaluate(frames[f]) for f in rest]
     return out
+
+
+def _take_keys(fc, frames, column):
+    """Writes into `column` the values on the frames where `fc` has a key, read in bulk: a curve passes
+    exactly through its keys, whatever their interpolation or handles (Blender returns a key's value on
+    its frame before it interpolates; checked against FCurve.evaluate in the tests). A curve with
+    modifiers, or two keys on one frame, gets none. Returns the indices of the frames left to evaluate."""
+    keys = fc.keyframe_points
+    n = len(keys)
+    if n == 0 or len(fc.modifiers):
+        return range(len(frames))
+    co = np.empty(2 * n, dtype=np.float64)
+    keys.foreach_get("co", co)
+    x, y = co[0::2], co[1::2]
+    if n > 1 and not (np.diff(x) > 0).all():
+        return range(len(frames))
+    frames = np.asarray(frames, dtype=np.float64)
+    at = np.minimum(np.searchsorted(x, frames), n - 1)
+    hit = x[at] == frames
+    column[hit] = y[at[hit]]
+    return np.flatnonzero(~hit).tolist()
 
 
 def _rotations(obj, rot, drot, frames_count):

@@ -15,5 +15,10 @@ int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max
 // Closed-form two-bone IK for every target (each must span exactly two moving bones).
 void check_two_bone(const Problem& P);
 void run_two_bone(Problem& P, VecX& theta);
+// Whether pinv and dls start from the closed form: one position target on a free two-bone chain (no
+// limit, lock, stiffness, stretch or rest objective), whose exact solutions form the circle the closed
+// form picks the nearest point of; the steps then only polish what it leaves (a frame the bones
+// cannot reach exactly, an unevenly scaled frame).
+bool closed_form_applies(const Problem& P, const Options& opt);
 
 }  // namespace pinvik::detail

@@ -178,6 +178,7 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
 }
 
 void Problem::reset(const Mat4List& basis) {
+  fresh_ = false;
   basis_in_ = basis;
   work_basis_ = basis;
   theta0_.resize(dof_count());
@@ -258,6 +259,7 @@ void Problem::check_differentiable() const {
 }
 
 void Problem::set_goal(int t, const Vec3& position, const Mat3* rotation) {
+  fresh_ = false;
   targets_[t].position = position;
   if (rotation && targets_[t].use_rotation) targets_[t].rotation = orthonormalize(*rotation);
 }
@@ -337,6 +339,7 @@ void Problem::apply(const VecX& theta) {
 }
 
 void Problem::evaluate(const VecX& theta) {
+  if (fresh_ && theta.size() == evaluated_.size() && theta == evaluated_) return;  // bit for bit the same
   apply(theta);
   for (int i : needed_) {
     const int p = skel_.parent(i);
@@ -353,6 +356,8 @@ void Problem::evaluate(const VecX& theta) {
     if (tg.use_rotation)
       rotation_error_[t] = so3_log(tg.rotation * orthonormalize(M.topLeftCorner<3, 3>()).transpose());
   }
+  evaluated_ = theta;
+  fresh_ = true;
 }
 
 void Problem::residual(VecX& e) const {
@@ -605,6 +610,8 @@ Mat3 Problem::frame_linear(int b) const {
 }
 
 const Mat4List& Problem::basis_for(const VecX& theta) {
+  if (fresh_ && theta.size() == evaluated_.size() && theta == evaluated_) return work_basis_;
+  fresh_ = false;  // the working rotations now belong to theta, the pose still to the last evaluate
   apply(theta);
   return work_basis_;
 }

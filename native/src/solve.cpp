@@ -115,9 +115,9 @@ int search(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWork& e
   if (!first_is_free) budget = std::min(budget, extra.iterations(P));
   if (P.dof_count() == 0 || budget <= 0) {
     // Every chain bone locked (or no chain at all): nothing can move, so the start is the answer.
-  } else if (opt.method == Method::Analytic) {
+  } else if (opt.method == Method::Analytic || detail::closed_form_applies(P, opt)) {
     Options polish = opt;
-    polish.method = Method::Dls;
+    if (opt.method == Method::Analytic) polish.method = Method::Dls;
     detail::run_two_bone(P, theta);
     iterations = 1;
     const int more = std::min(opt.max_iterations, budget) - 1;

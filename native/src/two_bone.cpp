@@ -38,6 +38,19 @@ void check_two_bone(const Problem& P) {
   }
 }
 
+bool closed_form_applies(const Problem& P, const Options& opt) {
+  if ((opt.method != Method::Dls && opt.method != Method::Pinv) || opt.rest_weight > 0) return false;
+  if (P.targets().size() != 1 || P.dof_count() != 6) return false;
+  const Target& tg = P.targets()[0];
+  if ((tg.use_rotation && tg.rotation_weight > 0) || tg.use_pole || !(tg.weight > 0)) return false;
+  const std::vector<int>& c = P.chain(0);
+  if (c.size() != 2 || P.skeleton().parent(c[0]) != c[1] || !P.skeleton().inheritance(c[0]).rotation) return false;
+  for (const Dof& d : P.dofs())
+    if (static_cast<int>(d.kind) >= 3 || std::isfinite(d.lower) || std::isfinite(d.upper) || d.weight != 1.0)
+      return false;
+  return true;
+}
+
 void run_two_bone(Problem& P, VecX& theta) {
   for (int t = 0; t < static_cast<int>(P.targets().size()); ++t) {
     P.evaluate(theta);

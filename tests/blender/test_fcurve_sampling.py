@@ -79,6 +79,29 @@ def test_interpolation_modifiers_and_muted_curves_match_blender():
     check_direct(obj)
 
 
+@pytest.mark.parametrize("interpolation", ['BEZIER', 'LINEAR', 'CONSTANT', 'ELASTIC', 'BACK'])
+def test_values_read_on_keys_are_what_blender_evaluates_there_bit_for_bit(interpolation):
+    """Frames on a key take its value in bulk, the others FCurve.evaluate: both must be Blender's."""
+    from pinvik import keyframes
+    obj = empty()
+    rng = np.random.default_rng(11)
+    key_frames = [1.0, 2.0, 3.0, 4.5, 6.0, 7.0, 9.0, 10.0, 10.5, 14.0]  # dense, sparse and on half frames
+    for frame in key_frames:
+        key(obj, "location", frame, rng.uniform(-2, 2, 3))
+    curves = keyframes.object_fcurves(obj, obj.animation_data.action)
+    for fc in curves:
+        for kp, handle in zip(fc.keyframe_points, ['AUTO_CLAMPED', 'VECTOR', 'FREE', 'AUTO'] * 3):
+            kp.interpolation = interpolation
+            kp.handle_left_type = kp.handle_right_type = handle
+        fc.update()
+    frames = [-2.0, 1.0, 1.5, 2.0, 3.0, 4.0, 4.5, 6.0, 7.0, 8.25, 9.0, 10.0, 10.5, 12.0, 14.0, 20.0]
+    got = fcurve_sampling._channels(obj, frames)["location"]
+    want = np.array([[curves[i].evaluate(f) for i in range(3)] for f in frames])
+    assert np.array_equal(got, want)
+    assert len(fcurve_sampling._take_keys(curves[0], frames, np.empty(len(frames)))) == 6  # off the keys
+    check_direct(obj)
+
+
 def test_an_object_with_nothing_animated_is_its_matrix():
     obj = empty()
     obj.location = (1, 2, 3)

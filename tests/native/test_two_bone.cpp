@@ -110,9 +110,10 @@ TEST(TwoBone, OutOfReachGivesStraightLimbAimedAtGoal) {
   }
 }
 
-// The analytic answer and dls agree on the effector: at the goal, or at the best reach. (Out of reach,
-// dls approaches the straight limb only linearly, so it gets 1000 iterations there.)
-TEST(TwoBone, MatchesDlsEffector) {
+// The analytic answer and an iterative method agree on the effector: at the goal, or at the best
+// reach. (lm: dls and pinv start from the closed form on these free limbs, see below. Out of reach, the
+// iterations approach the straight limb only linearly, so they get 1000 there.)
+TEST(TwoBone, MatchesIterativeEffector) {
   Rng g(704);
   for (int i = 0; i < 30; ++i) {
     const Limb L = random_limb(g, i % 2 == 0);
@@ -120,11 +121,42 @@ TEST(TwoBone, MatchesDlsEffector) {
     const double reach = reach_of(L);
     const Vec3 goal = far ? Vec3(joints(L, L.basis).root + random_unit(g) * 2 * reach) : goal_at(g, L, 0.05, 0.95);
     const Result ra = pinvik::solve(L.skel, L.basis, {limb_target(L, goal)}, analytic());
-    Options dls = options_for(Method::Dls);
+    Options dls = options_for(Method::Lm);
     if (far) dls.max_iterations = 1000;
     const Result rd = pinvik::solve(L.skel, L.basis, {limb_target(L, goal)}, dls);
     EXPECT_EQ(ra.converged, rd.converged) << "case " << i;
     EXPECT_LE((joints(L, ra.basis).tip - joints(L, rd.basis).tip).norm(), far ? 1e-4 * reach : 2e-5) << "case " << i;
+  }
+}
+
+// pinv and dls start from the closed form where it is exact and all they would do is pick a point on the
+// circle of solutions: a free two-bone limb with one position goal gets analytic's answer bit for bit
+// in one iteration. A stiffness, a limit or the rest objective makes the steps choose, as before.
+TEST(TwoBone, DlsAndPinvStartFromTheClosedFormOnFreeLimbs) {
+  Rng g(708);
+  for (int i = 0; i < 20; ++i) {
+    Limb L = random_limb(g, i % 2 == 0);
+    const Target t = limb_target(L, goal_at(g, L, 0.05, 0.95));
+    const Result ra = pinvik::solve(L.skel, L.basis, {t}, analytic());
+    for (Method m : {Method::Dls, Method::Pinv}) {
+      const Result r = pinvik::solve(L.skel, L.basis, {t}, options_for(m));
+      EXPECT_TRUE(r.converged) << "case " << i;
+      EXPECT_EQ(r.iterations, 1) << "case " << i;
+      for (int b = 0; b < L.skel.bone_count(); ++b) EXPECT_EQ(r.basis[b], ra.basis[b]) << "case " << i;
+    }
+    for (int variant = 0; variant < 3; ++variant) {
+      Limb V = L;
+      Options o = options_for(Method::Dls);
+      pinvik::JointSettings js;
+      if (variant == 0) js.stiffness = {0.5, 0.0, 0.0};
+      if (variant == 1) js.use_limit = {true, false, false}, js.min = {-3.0, 0, 0}, js.max = {3.0, 0, 0};
+      if (variant == 2) o.rest_weight = 0.1;
+      V.skel.set_ik(V.upper, js);
+      const Result r = pinvik::solve(V.skel, V.basis, {t}, o);
+      EXPECT_TRUE(r.converged) << "case " << i << " variant " << variant;
+      EXPECT_GT(r.iterations, 1) << "case " << i << " variant " << variant;
+      EXPECT_NE(r.basis[V.upper], ra.basis[V.upper]) << "case " << i << " variant " << variant;
+    }
   }
 }
 

@@ -126,6 +126,10 @@ class Problem {
   Mat4List pose_;
   std::vector<Vec3> effector_, position_error_, rotation_error_;  // of the last evaluate
   VecX theta0_;
+  // theta of the last evaluate while the state still holds it (reset, set_goal and another theta's
+  // apply clear fresh_): evaluating it again is then free.
+  VecX evaluated_;
+  bool fresh_ = false;
   // Scratch of jacobian(), kept to spare allocations per iteration.
   mutable std::vector<int> jac_rows_;
   mutable std::vector<Mat3> jac_m_, jac_r_, jac_g_;
