@@ -369,7 +369,7 @@ def _in_armature_space(arm_world, world):
     """inv(arm_world[f]) @ world[f, i] for (F, 4, 4) and (F, k, 4, 4); one inverse when the armature
     stands still (the usual case: a tenth of the cost of a solve per frame)."""
     if len(arm_world) and (arm_world == arm_world[0]).all():
-        return np.einsum("ij,fkjl->fkil", np.linalg.inv(arm_world[0]), world)
+        return np.linalg.inv(arm_world[0]) @ world  # matmul broadcasts at an eighth of einsum's cost
     return np.linalg.solve(arm_world[:, None], world)
 
 
@@ -405,7 +405,11 @@ def _plan(job, frames, skel, basis, max_error, rotation_mode):
     changed = moving[np.any(basis[:, moving] != rig.basis[None, moving], axis=(0, 2, 3))]
     given = job.poses if job.poses is not None else rig.basis[None]  # the scale the user keyed
     modes, channels, columns, per_bone = [], [], [], []
-    for b in changed:
+    # Rotations and scales of every changed bone on every frame at once (numpy's cost is per call).
+    F, m = len(basis), len(changed)
+    R_all, scale_all = (x.reshape(F, m, *x.shape[1:]) for x in rotation_keys.rotations(basis[:, changed].reshape(-1, 4, 4)))
+    given_scale = rotation_keys.rotations(given[:, changed].reshape(-1, 4, 4))[1].reshape(len(given), m, 3)
+    for i, b in enumerate(changed):
         pb = obj.pose.bones[rig.names[b]]
         mode = rotation_mode or pb.rotation_mode
         if mode != pb.rotation_mode:  # switched when written; continuity from the current pose in that mode
@@ -414,11 +418,11 @@ def _plan(job, frames, skel, basis, max_error, rotation_mode):
         else:
             current = np.array(pose_write.rotation_values(pb), dtype=np.float64)
         channels += keyframes.rotation_channels(pb.name, mode)
-        values = rotation_keys.channel_values(basis[:, b], mode, current)
+        values = rotation_keys.rotation_values(R_all[:, i], mode, current)
         columns.append(values)
         per_bone.append((mode, values))
-        _, scale = rotation_keys.rotations(basis[:, b])
-        if np.abs(scale - rotation_keys.rotations(np.broadcast_to(given[:, b], basis[:, b].shape))[1]).max() > 1e-6:
+        scale = scale_all[:, i]
+        if np.abs(scale - given_scale[:, i]).max() > 1e-6:
             channels += keyframes.pose_bone_channels(pb.name, "scale", 3)
             columns.append(scale)
     keep = np.arange(len(frames))

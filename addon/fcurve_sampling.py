@@ -44,15 +44,19 @@ def direct(obj, scene, enabled):
 
 
 def _channels(obj, frames):
-    """{data path: (F, size)} of every transform channel on `frames`."""
-    out = {path: np.tile(np.array(getattr(obj, path), dtype=np.float64), (len(frames), 1)) for path in _CHANNELS}
+    """{data path: (F, size), or (1, size) where no F-curve moves it} of every transform channel on
+    `frames` ((F,) float64)."""
+    out = {path: np.array(getattr(obj, path), dtype=np.float64)[None] for path in _CHANNELS}
     ad = obj.animation_data
     if ad is None or ad.action is None:
         return out
     for fc in object_fcurves(obj, ad.action):
-        if fc.data_path not in _CHANNELS or fc.mute or not 0 <= fc.array_index < _CHANNELS[fc.data_path]:
+        path = fc.data_path
+        if path not in _CHANNELS or fc.mute or not 0 <= fc.array_index < _CHANNELS[path]:
             continue
-        column = out[fc.data_path][:, fc.array_index]
+        if len(out[path]) == 1:
+            out[path] = np.repeat(out[path], len(frames), axis=0)
+        column = out[path][:, fc.array_index]  # a view: written in place
         rest = _take_keys(fc, frames, column)
         evaluate = fc.evaluate
         column[rest] = [evaluate(frames[f]) for f in rest]
@@ -68,16 +72,15 @@ def _take_keys(fc, frames, column):
     n = len(keys)
     if n == 0 or len(fc.modifiers):
         return range(len(frames))
-    co = np.empty(2 * n, dtype=np.float64)
+    co = np.empty(2 * n, dtype=np.float32)  # Blender's own type: a third of the cost of float64
     keys.foreach_get("co", co)
-    x, y = co[0::2], co[1::2]
-    if n > 1 and not (np.diff(x) > 0).all():
+    x, y = co[0::2].astype(np.float64), co[1::2].astype(np.float64)
+    if n > 1 and not (x[1:] > x[:-1]).all():
         return range(len(frames))
-    frames = np.asarray(frames, dtype=np.float64)
     at = np.minimum(np.searchsorted(x, frames), n - 1)
     hit = x[at] == frames
     column[hit] = y[at[hit]]
-    return np.flatnonzero(~hit).tolist()
+    return np.flatnonzero(~hit)
 
 
 def _rotations(obj, rot, drot, frames_count):
@@ -103,6 +106,7 @@ def _rotations(obj, rot, drot, frames_count):
 
     if (rot == rot[0]).all() and (drot == drot[0]).all():  # not animated: one matrix for every frame
         return np.broadcast_to(matrix(drot[0], True) @ matrix(rot[0], False), (frames_count, 3, 3))
+    rot, drot = (np.broadcast_to(v, (frames_count, v.shape[1])) for v in (rot, drot))
     out = np.empty((frames_count, 3, 3))
     for f in range(frames_count):
         out[f] = matrix(drot[f], True) @ matrix(rot[f], False)
@@ -111,14 +115,14 @@ def _rotations(obj, rot, drot, frames_count):
 
 def world_matrices(obj, frames):
     """(F, 4, 4) world matrix of a `direct` object on `frames`."""
-    frames = [float(f) for f in frames]
+    frames = np.asarray(frames, dtype=np.float64)
     ch = _channels(obj, frames)
     mode = obj.rotation_mode
     if mode == 'QUATERNION':
         rot, drot = ch["rotation_quaternion"], ch["delta_rotation_quaternion"]
     elif mode == 'AXIS_ANGLE':
         rot = ch["rotation_axis_angle"]
-        drot = np.tile([0.0, 0.0, 1.0, 0.0], (len(frames), 1))  # Blender keeps no delta axis-angle in RNA
+        drot = np.array([[0.0, 0.0, 1.0, 0.0]])  # Blender keeps no delta axis-angle in RNA
     else:
         rot, drot = ch["rotation_euler"], ch["delta_rotation_euler"]
     R = _rotations(obj, rot, drot, len(frames))

@@ -94,7 +94,11 @@ def axis_angles(q):
 
 def channel_values(basis, mode, previous=None):
     """(F, C) rotation channel values of one bone over F frames of (F, 4, 4) bases, in `mode`."""
-    R, _ = rotations(basis)
+    return rotation_values(rotations(basis)[0], mode, previous)
+
+
+def rotation_values(R, mode, previous=None):
+    """(F, C) channel values in `mode` of (F, 3, 3) rotations, continuous with `previous`."""
     if mode == 'QUATERNION':
         return quaternions(R, previous)
     if mode == 'AXIS_ANGLE':
