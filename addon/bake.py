@@ -208,10 +208,12 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
     try:
         for obj in disabled:
             obj.hide_viewport = False
+        _t0 = time.perf_counter()
         for job in jobs:  # Blender must not solve what we replace while we sample
             job.switching.silence()
-        scene.frame_set(int(frames[0]))
-        depsgraph = bpy.context.evaluated_depsgraph_get()
+        print('silence', round((time.perf_counter()-_t0)*1e3, 2))
+        _t0 = time.perf_counter(); scene.frame_set(int(frames[0])); print('fs0', round((time.perf_counter()-_t0)*1e3, 2))
+        _t0 = time.perf_counter(); depsgraph = bpy.context.evaluated_depsgraph_get(); print('dg', round((time.perf_counter()-_t0)*1e3, 2))
         for job in jobs:
             _prepare(job, depsgraph)
         sources = _sources(jobs)
@@ -226,7 +228,7 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
             job.switching.restore()
         for obj in disabled:
             obj.hide_viewport = True
-        scene.frame_set(frame_before)
+        _t0 = time.perf_counter(); scene.frame_set(frame_before); print('fs1', round((time.perf_counter()-_t0)*1e3, 2))
 
     at = 0
     for job, row in zip(jobs, now):
@@ -356,8 +358,8 @@ def _solve(pk, job, frames, options):
                 root = rig.chain_bones(job.core_targets[i])[-1]
                 basis[on] = pole.apply_pole(skel, basis[on], root, positions[on, i], pole_positions[on, j],
                                             job.targets[i].pole_angle, rig.names[root])
-    stats["flips"] = flips.find(frames, basis, job.moving, rig.names, [rig.chain_bones(t) for t in job.core_targets],
-                                rig.lengths, positions)
+    stats["flips"] = flips.find(frames, pk.frame_turns(basis, job.moving), job.moving, rig.names,
+                                [rig.chain_bones(t) for t in job.core_targets], rig.lengths, positions)
     # A switch is the animator's cut: the turn it makes on its frame is not a pop.
     cuts = {float(frames[f + 1]) for f in np.flatnonzero(np.any(job.active[1:] != job.active[:-1], axis=1))}
     stats["flips"] = {bone: kept for bone, hits in stats["flips"].items()
@@ -405,22 +407,30 @@ def _plan(job, frames, skel, basis, max_error, rotation_mode):
     changed = moving[np.any(basis[:, moving] != rig.basis[None, moving], axis=(0, 2, 3))]
     given = job.poses if job.poses is not None else rig.basis[None]  # the scale the user keyed
     modes, channels, columns, per_bone = [], [], [], []
-    # Rotations and scales of every changed bone on every frame at once (numpy's cost is per call).
-    F, m = len(basis), len(changed)
-    R_all, scale_all = (x.reshape(F, m, *x.shape[1:]) for x in rotation_keys.rotations(basis[:, changed].reshape(-1, 4, 4)))
-    given_scale = rotation_keys.rotations(given[:, changed].reshape(-1, 4, 4))[1].reshape(len(given), m, 3)
-    for i, b in enumerate(changed):
+    # Scales and rotation values of every changed bone on every frame in one native call each (per mode).
+    pk = native.require()
+    scale_all = pk.basis_scales(basis, changed)
+    given_scale = pk.basis_scales(given, changed)
+    bones, currents = [], []
+    for b in changed:
         pb = obj.pose.bones[rig.names[b]]
         mode = rotation_mode or pb.rotation_mode
         if mode != pb.rotation_mode:  # switched when written; continuity from the current pose in that mode
             modes.append((pb, mode))
-            current = rotation_keys.channel_values(rig.basis[b][None], mode)[0]
+            currents.append(pk.rotation_channels(rig.basis[None, b:b + 1], None, mode)[0, 0])
         else:
-            current = np.array(pose_write.rotation_values(pb), dtype=np.float64)
+            currents.append(np.array(pose_write.rotation_values(pb), dtype=np.float64))
+        bones.append((pb, mode))
+    rotation_of = {}  # bone's place among the changed -> (F, C) channel values; one call per mode
+    for mode in dict.fromkeys(mode for _, mode in bones):
+        same = [i for i, (_, m_) in enumerate(bones) if m_ == mode]
+        values = pk.rotation_channels(basis, changed[same], mode,
+                                      None if mode == 'AXIS_ANGLE' else np.stack([currents[i] for i in same]))
+        rotation_of.update((i, values[:, j]) for j, i in enumerate(same))
+    for i, (pb, mode) in enumerate(bones):
         channels += keyframes.rotation_channels(pb.name, mode)
-        values = rotation_keys.rotation_values(R_all[:, i], mode, current)
-        columns.append(values)
-        per_bone.append((mode, values))
+        columns.append(rotation_of[i])
+        per_bone.append((mode, rotation_of[i]))
         scale = scale_all[:, i]
         if np.abs(scale - given_scale[:, i]).max() > 1e-6:
             channels += keyframes.pose_bone_channels(pb.name, "scale", 3)

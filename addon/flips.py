@@ -12,26 +12,15 @@ ANGLE = 0.5       # radians between two consecutive frames (about 29 degrees)
 GOAL_MOVE = 0.05  # of the chain's length between the same two frames
 
 
-def _turns(R):
-    """(F-1, B) angle between consecutive rotations of (F, B, 3, 3)."""
-    trace = np.einsum("fbji,fbji->fb", R[:-1], R[1:])  # tr(R_f^T R_{f+1})
-    return np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0))
-
-
-def find(frames, basis, bones, names, chains, lengths, goals):
+def find(frames, turns, bones, names, chains, lengths, goals):
     """{bone name: [frames]} of the pops in a baked range.
 
-    frames (F,); basis (F, n, 4, 4) the baked bases; bones: the indices of the baked bones;
-    chains: per target, the bone indices its chain moves; lengths (n,); goals (F, k, 3) the goal
-    positions in the armature's space."""
+    frames (F,); turns (F-1, len(bones)) the angle each of the baked `bones` turns between frames
+    (pinvik_core.frame_turns of the baked bases); chains: per target, the bone indices its chain
+    moves; lengths (n,); goals (F, k, 3) the goal positions in the armature's space."""
     out = {}
     if len(frames) < 2:
         return out
-    bones = list(bones)
-    A = basis[:, bones, :3, :3]  # only the baked bones' rotations are compared
-    norms = np.sqrt(np.einsum("fbij,fbij->fbj", A, A))[:, :, None, :]  # a tenth of np.linalg.norm's cost
-    R = A / np.maximum(norms, 1e-300)  # scale out of each column
-    turns = _turns(R)  # (F-1, B), all bones at once
     moved = np.linalg.norm(np.diff(goals, axis=0), axis=-1)  # (F-1, k)
     small = np.stack([moved[:, t] < GOAL_MOVE * max(float(np.sum(lengths[c])), 1e-9) for t, c in enumerate(chains)],
                      axis=1) if chains else np.zeros((len(frames) - 1, 0), dtype=bool)

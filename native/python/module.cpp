@@ -5,10 +5,12 @@ namespace py = pybind11;
 
 void bind_skeleton(py::module_& m);
 void bind_solver(py::module_& m);
+void bind_channels(py::module_& m);
 
 PYBIND11_MODULE(pinvik_core, m) {
   m.doc() = "PinvIK native IK solver: Blender-convention skeletons, Jacobian and closed-form IK.";
   m.attr("__version__") = "0.1.0";
   bind_skeleton(m);
   bind_solver(m);
+  bind_channels(m);
 }

@@ -151,3 +151,14 @@ def solve_sequence(skeleton: Skeleton, basis0: npt.ArrayLike, targets: Sequence[
     """positions (F,k,3); rotations (F,k,3,3) apply to the targets created with a rotation; poses
     (F,n,4,4) is each frame's matrix_basis: the bones no target moves follow it, the others take its
     location and scale (their rotation is solved, starting from the previous frame's)."""
+
+# Baked bases as key values (basis (F, n, 4, 4); bones: indices into n, None for all).
+def rotation_channels(basis: npt.ArrayLike, bones: Optional[Sequence[int]] = None, mode: str = "QUATERNION",
+                      previous: Optional[npt.ArrayLike] = None) -> FloatArray:
+    """(F, m, C) values in Blender's rotation mode ('QUATERNION' w,x,y,z; 'AXIS_ANGLE' angle,x,y,z;
+    an Euler order x,y,z), continuous across frames from previous (m, C): quaternions keep the
+    hemisphere of the frame before, Euler angles never jump by more than pi."""
+def basis_scales(basis: npt.ArrayLike, bones: Optional[Sequence[int]] = None) -> FloatArray:
+    """(F, m, 3) column lengths, all negated on a negative determinant (Blender's scale)."""
+def frame_turns(basis: npt.ArrayLike, bones: Optional[Sequence[int]] = None) -> FloatArray:
+    """(F - 1, m) radians each bone's rotation turns from one frame to the next."""

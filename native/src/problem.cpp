@@ -179,8 +179,8 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
 
 void Problem::reset(const Mat4List& basis) {
   fresh_ = false;
-  basis_in_ = basis;
-  work_basis_ = basis;
+  if (basis_in_.size() != basis.size()) basis_in_ = work_basis_ = basis;  // built on it: every bone
+  for (int b : needed_) basis_in_[b] = work_basis_[b] = basis[b];  // no other bone is read
   theta0_.resize(dof_count());
   for (int b = 0; b < n_; ++b) {
     if (first_dof_[b] < 0) continue;

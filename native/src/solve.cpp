@@ -225,26 +225,26 @@ int prioritise(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWor
   return used;
 }
 
-void solve_problem(Problem& P, const Options& opt, Result& r) {
+// Solves P into r, all but r.basis: P.basis_for(the returned theta) holds it (P evaluated there).
+VecX solve_problem(Problem& P, const Options& opt, Result& r) {
   VecX theta;
   ExtraWork extra{opt.restart_budget};
   int iterations = search(P, opt, theta, opt.iteration_budget, extra);
   if (!P.within_tolerance() && P.dof_count() > 0)
     iterations += prioritise(P, opt, theta, opt.iteration_budget - iterations, extra);
-  r.basis = P.basis_for(theta);
-  // Last line of defence for "never NaN": should a step ever go non-finite, return the start.
+  // Last line of defence for "never NaN": should a step ever go non-finite, return the start. (The
+  // bones without DOFs are the validated input.)
   bool finite = theta.allFinite();
-  for (const Mat4& m : r.basis) finite = finite && m.allFinite();
-  if (!finite) {
-    theta = P.initial_theta();
-    r.basis = P.basis_for(theta);
-  }
+  const Mat4List& basis = P.basis_for(theta);
+  for (int b = 0; b < static_cast<int>(basis.size()); ++b) finite = finite && (P.first_dof(b) < 0 || basis[b].allFinite());
+  if (!finite) theta = P.initial_theta();
   P.evaluate(theta);
   P.residuals(r.residuals, r.rotation_residuals);
   r.target_converged.resize(r.residuals.size());
   for (size_t t = 0; t < r.residuals.size(); ++t) r.target_converged[t] = P.target_within_tolerance(static_cast<int>(t));
   r.iterations = iterations;
   r.converged = P.within_tolerance();
+  return theta;
 }
 
 // One Problem per unit of targets (Problem::solve_order: independent groups, and within a group the
@@ -288,9 +288,9 @@ class GroupedProblem {
     for (int u = 0; u < size(); ++u) {
       Problem& P = *problems_[u];
       if (units_[u].downstream) P.reset(r.basis);
-      solve_problem(P, opt, part_);
+      const Mat4List& solved = P.basis_for(solve_problem(P, opt, part_));
       for (int b = 0; b < static_cast<int>(start.size()); ++b)
-        if (P.first_dof(b) >= 0) r.basis[b] = part_.basis[b];
+        if (P.first_dof(b) >= 0) r.basis[b] = solved[b];
       for (size_t i = 0; i < units_[u].targets.size(); ++i) {
         const int t = units_[u].targets[i];
         r.residuals[t] = part_.residuals[i];
@@ -343,7 +343,7 @@ Result solve(const Skeleton& skel, const Mat4List& basis, const std::vector<Targ
   Result r;
   GroupedProblem G(skel, basis, targets, opt, P);
   if (G.size() == 1)
-    solve_problem(P, opt, r);  // the usual case: no merge needed
+    r.basis = P.basis_for(solve_problem(P, opt, r));  // the usual case: no merge needed
   else
     G.solve(basis, opt, r);
   return r;
@@ -400,7 +400,7 @@ SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, cons
       }
       G.reset(start);
     } else if (f > 0) {
-      start = r.basis;
+      std::swap(start, r.basis);  // G.solve sets r.basis afresh
       G.reset(start);  // warm start: exactly what solve() on the previous result sees
     }
     for (int t = 0; t < k; ++t)

@@ -3,6 +3,7 @@ import importlib.util
 import pathlib
 
 import numpy as np
+import pinvik_core as pk
 
 from conftest import rot
 
@@ -27,10 +28,10 @@ def test_a_jump_with_a_still_goal_is_a_pop_and_a_jump_with_a_moving_goal_is_not(
     lengths = np.array([1.0, 1.0])
     chains = [[0, 1]]
     still = np.zeros((10, 1, 3)) + 0.001 * np.arange(10)[:, None, None]
-    assert flips.find(frames, basis, [0, 1], ["elbow", "hand"], chains, lengths, still) == {"elbow": [7.0]}
+    assert flips.find(frames, pk.frame_turns(basis, [0, 1]), [0, 1], ["elbow", "hand"], chains, lengths, still) == {"elbow": [7.0]}
     jumping = still.copy()
     jumping[6:] += [0.5, 0, 0]  # the goal jumped a quarter of the chain: the turn follows it
-    assert flips.find(frames, basis, [0, 1], ["elbow", "hand"], chains, lengths, jumping) == {}
+    assert flips.find(frames, pk.frame_turns(basis, [0, 1]), [0, 1], ["elbow", "hand"], chains, lengths, jumping) == {}
     smooth = motion(0.4 * np.arange(10))  # fast but under the threshold: not a pop
-    assert flips.find(frames, smooth, [0], ["elbow", "hand"], chains, lengths, still) == {}
-    assert flips.find(frames[:1], basis[:1], [0], ["elbow", "hand"], chains, lengths, still[:1]) == {}
+    assert flips.find(frames, pk.frame_turns(smooth, [0]), [0], ["elbow", "hand"], chains, lengths, still) == {}
+    assert flips.find(frames[:1], pk.frame_turns(basis[:1], [0]), [0], ["elbow", "hand"], chains, lengths, still[:1]) == {}

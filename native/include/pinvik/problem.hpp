@@ -38,7 +38,9 @@ class Problem {
   const std::vector<int>& chain(int t) const { return chains_[t]; }
   bool in_chain(int t, int bone) const { return member_[t * n_ + bone] != 0; }
 
-  // Starts over from another basis (same layout): what a new Problem on that basis would hold.
+  // Starts over from another basis (same layout): for the bones the targets need (their chains and
+  // everything above), what a new Problem on that basis would hold; basis_for keeps every other bone
+  // as the Problem was built (solve_sequence merges only the bones with DOFs).
   void reset(const Mat4List& basis);
   void set_goal(int t, const Vec3& position, const Mat3* rotation);
   void set_weight(int t, double weight) { targets_[t].weight = weight; }  // 0 sets a target aside
