@@ -168,10 +168,19 @@ void bind_solver(py::module_& m) {
       .def_readonly("converged", &Result::converged);
 
   py::class_<SequenceResult>(m, "SequenceResult", "A solved frame sequence, frame-major.")
-      .def_property_readonly("basis",
-                             [](const SequenceResult& s) {
-                               return from_mat4_list(s.basis, {s.frames, s.bones});
-                             })
+      .def_property_readonly(
+          "basis",
+          [](py::object self) {
+            // A read-only view of the solver's own matrices (Eigen's column-major 4x4s, by strides):
+            // no copy of every bone on every frame; it keeps the result alive.
+            const SequenceResult& s = self.cast<const SequenceResult&>();
+            const py::ssize_t d = sizeof(double);
+            py::array out(py::dtype::of<double>(), {py::ssize_t{s.frames}, py::ssize_t{s.bones}, py::ssize_t{4}, py::ssize_t{4}},
+                          {s.bones * 16 * d, 16 * d, d, 4 * d}, s.basis.empty() ? nullptr : s.basis.front().data(), self);
+            out.attr("setflags")(py::arg("write") = false);
+            return out;
+          },
+          "(frames, bones, 4, 4) matrix_basis per frame and bone (a read-only view; copy it to change it)")
       .def_property_readonly("residuals", [](const SequenceResult& s) { return from_vec(s.residuals, {s.frames, s.targets}); })
       .def_property_readonly(
           "rotation_residuals",

@@ -126,7 +126,7 @@ class Result:
 
 class SequenceResult:
     @property
-    def basis(self) -> FloatArray: ...  # (F,n,4,4)
+    def basis(self) -> FloatArray: ...  # (F,n,4,4), a read-only view that keeps the result alive
     @property
     def residuals(self) -> FloatArray: ...  # (F,k)
     @property

@@ -155,6 +155,24 @@ def test_sequence_poses_move_the_bones_no_target_moves(rng):
         pk.solve_sequence(skel, identity(4), [pk.Target(3, start, chain=3)], positions, poses=poses[:2])
 
 
+def test_sequence_basis_is_a_read_only_view_that_outlives_the_result(rng):
+    import gc
+    parents, rest, lengths = chain_rig(4, seed=11)
+    skel = pk.Skeleton(parents, rest, lengths)
+    start = tail(numpy_fk(parents, rest, identity(4)), lengths, 3)
+    positions = np.array([[start + [0.05 * f, 0.0, -0.03 * f]] for f in range(5)])
+    s = pk.solve_sequence(skel, identity(4), [pk.Target(3, start, chain=3)], positions)
+    copy = np.array(s.basis)
+    view = s.basis
+    del s
+    gc.collect()
+    np.testing.assert_array_equal(view, copy)  # the solver's memory, still alive
+    for f in range(5):  # frame- and bone-major, each matrix row-major as Blender's
+        assert np.linalg.norm(tail(numpy_fk(parents, rest, view[f]), lengths, 3) - positions[f, 0]) <= 1e-5
+    with pytest.raises(ValueError, match="read-only"):
+        view[0, 0, 0, 0] = 1.0
+
+
 def test_determinism_bit_identical():
     parents, rest, lengths = chain_rig(6, seed=10)
     skel = pk.Skeleton(parents, rest, lengths)
