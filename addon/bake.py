@@ -208,12 +208,10 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
     try:
         for obj in disabled:
             obj.hide_viewport = False
-        _t0 = time.perf_counter()
         for job in jobs:  # Blender must not solve what we replace while we sample
             job.switching.silence()
-        print('silence', round((time.perf_counter()-_t0)*1e3, 2))
-        _t0 = time.perf_counter(); scene.frame_set(int(frames[0])); print('fs0', round((time.perf_counter()-_t0)*1e3, 2))
-        _t0 = time.perf_counter(); depsgraph = bpy.context.evaluated_depsgraph_get(); print('dg', round((time.perf_counter()-_t0)*1e3, 2))
+        scene.frame_set(int(frames[0]))
+        depsgraph = bpy.context.evaluated_depsgraph_get()
         for job in jobs:
             _prepare(job, depsgraph)
         sources = _sources(jobs)
@@ -228,7 +226,7 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
             job.switching.restore()
         for obj in disabled:
             obj.hide_viewport = True
-        _t0 = time.perf_counter(); scene.frame_set(frame_before); print('fs1', round((time.perf_counter()-_t0)*1e3, 2))
+        scene.frame_set(frame_before)
 
     at = 0
     for job, row in zip(jobs, now):
