@@ -127,8 +127,6 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
   location_.assign(n_, Vec3::Zero());
   first_dof_.assign(n_, -1);
   rotation_.assign(n_, Mat3::Identity());
-  swing_y_.assign(n_, Vec3::UnitY());
-  jl_.assign(n_, Eigen::Vector2d(0.5, 1.0 / 6.0));
   for (int b = 0; b < n_; ++b) {
     if (!moving[b]) continue;
     const JointSettings& ik = skel.ik(b);
@@ -170,6 +168,21 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
   for (int t = 0; t < k; ++t)
     for (int b = 0; b < n_; ++b)
       if (first_dof_[b] >= 0 && moves_[t * n_ + b] && !member_[t * n_ + b]) has_coupling_ = true;
+  for (int b = 0; b < n_; ++b) {  // the bones whose swing project() keeps below pi
+    if (first_dof_[b] < 0) continue;
+    int jx = -1, jz = -1;
+    for (int j = first_dof_[b]; j < dof_count() && dofs_[j].bone == b; ++j) {
+      if (dofs_[j].kind == DofKind::RotX) jx = j;
+      if (dofs_[j].kind == DofKind::RotZ) jz = j;
+    }
+    const auto limited = [&](int j) { return j >= 0 && (std::isfinite(dofs_[j].lower) || std::isfinite(dofs_[j].upper)); };
+    if ((jx < 0) != (jz < 0) || limited(jx) || limited(jz)) boxed_swings_.push_back({b, jx, jz});
+  }
+  follows_dofs_.assign(n_, 0);
+  for (int i : needed_) {  // parents come first
+    const int p = skel.parent(i);
+    follows_dofs_[i] = first_dof_[i] >= 0 || (p >= 0 && follows_dofs_[p]);
+  }
   pose_.assign(n_, Mat4::Identity());
   effector_.assign(k, Vec3::Zero());
   position_error_.assign(k, Vec3::Zero());
@@ -178,7 +191,7 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
 }
 
 void Problem::reset(const Mat4List& basis) {
-  fresh_ = false;
+  fresh_ = above_fresh_ = false;
   if (basis_in_.size() != basis.size()) basis_in_ = work_basis_ = basis;  // built on it: every bone
   for (int b : needed_) basis_in_[b] = work_basis_[b] = basis[b];  // no other bone is read
   theta0_.resize(dof_count());
@@ -268,18 +281,9 @@ void Problem::project(VecX& theta) const {
   const int d = dof_count();
   for (int j = 0; j < d; ++j) theta[j] = std::clamp(theta[j], dofs_[j].lower, dofs_[j].upper);
   // A limited swing must stay below pi, or the returned rotation would read back as other angles.
-  for (int b = 0; b < n_; ++b) {
-    if (first_dof_[b] < 0) continue;
-    int jx = -1, jz = -1;
-    for (int j = first_dof_[b]; j < d && dofs_[j].bone == b; ++j) {
-      if (dofs_[j].kind == DofKind::RotX) jx = j;
-      if (dofs_[j].kind == DofKind::RotZ) jz = j;
-    }
-    const auto limited = [&](int j) { return j >= 0 && (std::isfinite(dofs_[j].lower) || std::isfinite(dofs_[j].upper)); };
-    // With one swing axis locked the swing must stay below pi too, or the locked angle reads back as
-    // another value (and the next frame of a sequence starts from that).
-    const bool one_locked = (jx < 0) != (jz < 0);
-    if (!one_locked && !limited(jx) && !limited(jz)) continue;
+  // With one swing axis locked the swing must stay below pi too, or the locked angle reads back as
+  // another value (and the next frame of a sequence starts from that). Free swings are left alone.
+  for (const auto& [b, jx, jz] : boxed_swings_) {
     // The swing's box: a DOF's bounds, or a locked axis's fixed value.
     const double x0 = jx >= 0 ? theta[jx] : angles_[b].x(), z0 = jz >= 0 ? theta[jz] : angles_[b].z();
     const double xlo = jx >= 0 ? dofs_[jx].lower : x0, xhi = jx >= 0 ? dofs_[jx].upper : x0;
@@ -304,20 +308,38 @@ void Problem::project(VecX& theta) const {
 
 // R = S(x, z) T(y) from half-angle sines and cosines, plus what the Jacobian needs of the swing
 // (its Y column and the left-Jacobian coefficients), so no trigonometry is repeated there.
+namespace {
+
+// The swing S = exp([x, 0, z]) of swing-twist angles, as a quaternion; t its angle, (hs, hc) the sine
+// and cosine of t / 2.
+Quat swing_of(const Vec3& a, double& t, double& hs, double& hc) {
+  t = std::hypot(a.x(), a.z());
+  hs = std::sin(0.5 * t), hc = std::cos(0.5 * t);
+  const double k = t > 1e-300 ? hs / t : 0.5;
+  return Quat(hc, k * a.x(), 0.0, k * a.z());
+}
+
+}  // namespace
+
 void Problem::cache_rotation(int b) {
   const Vec3& a = angles_[b];
-  const double t = std::hypot(a.x(), a.z());
-  const double hs = std::sin(0.5 * t), hc = std::cos(0.5 * t);
-  const double k = t > 1e-300 ? hs / t : 0.5;
-  const Quat swing(hc, k * a.x(), 0.0, k * a.z());
+  double t, hs, hc;
+  const Quat swing = swing_of(a, t, hs, hc);
   const Quat twist(std::cos(0.5 * a.y()), 0.0, std::sin(0.5 * a.y()), 0.0);
   rotation_[b] = (swing * twist).toRotationMatrix();
-  swing_y_[b] = swing.toRotationMatrix().col(1);
+}
+
+// What the Jacobian needs of a bone's swing at angles a: S e_y, the twist axis in the parent frame, and
+// the coefficients of the swing's left Jacobian (I + c0 W + c1 W^2). Computed when a Jacobian is, not on
+// every evaluate.
+void Problem::swing_terms(int b, Vec3& swing_y, Eigen::Vector2d& jl) const {
+  double t, hs, hc;
+  swing_y = swing_of(angles_[b], t, hs, hc).toRotationMatrix().col(1);
   if (t < 1e-4) {
-    jl_[b] = Eigen::Vector2d(0.5 - t * t / 24.0, 1.0 / 6.0 - t * t / 120.0);
+    jl = Eigen::Vector2d(0.5 - t * t / 24.0, 1.0 / 6.0 - t * t / 120.0);
   } else {
     const double sin_t = 2 * hs * hc, cos_t = hc * hc - hs * hs;
-    jl_[b] = Eigen::Vector2d((1.0 - cos_t) / (t * t), (t - sin_t) / (t * t * t));
+    jl = Eigen::Vector2d((1.0 - cos_t) / (t * t), (t - sin_t) / (t * t * t));
   }
 }
 
@@ -342,6 +364,7 @@ void Problem::evaluate(const VecX& theta) {
   if (fresh_ && theta.size() == evaluated_.size() && theta == evaluated_) return;  // bit for bit the same
   apply(theta);
   for (int i : needed_) {
+    if (above_fresh_ && !follows_dofs_[i]) continue;  // above every DOF: as at the last evaluate
     const int p = skel_.parent(i);
     if (skel_.all_full()) pose_[i].noalias() = (p < 0 ? skel_.offset(i) : Mat4(pose_[p] * skel_.offset(i))) * work_basis_[i];
     else pose_[i] = skel_.compose(i, p < 0 ? nullptr : &pose_[p], work_basis_[i]);
@@ -358,6 +381,7 @@ void Problem::evaluate(const VecX& theta) {
   }
   evaluated_ = theta;
   fresh_ = true;
+  above_fresh_ = true;
 }
 
 void Problem::residual(VecX& e) const {
@@ -558,7 +582,10 @@ void Problem::jacobian(MatX& J, MatX* coupling) const {
     const Mat3 A_inv = invertible ? Mat3(A.inverse()) : Mat3::Zero();
     const Vec3 head = pose_[b].block<3, 1>(0, 3);
     const Mat3 W = hat(Vec3(angles_[b].x(), 0.0, angles_[b].z()));
-    const Mat3 Jl = Mat3::Identity() + jl_[b][0] * W + jl_[b][1] * W * W;  // so3_left_jacobian(swing)
+    Vec3 swing_y;
+    Eigen::Vector2d jl;
+    swing_terms(b, swing_y, jl);
+    const Mat3 Jl = Mat3::Identity() + jl[0] * W + jl[1] * W * W;  // so3_left_jacobian(swing)
     // A rotation times a uniform scale turns angular velocities into angular velocities unchanged.
     const Mat3 AtA = A.transpose() * A;
     const double c2 = AtA.trace() / 3.0;
@@ -568,7 +595,7 @@ void Problem::jacobian(MatX& J, MatX* coupling) const {
       Vec3 v_local = Vec3::Zero();
       if (kind == DofKind::RotX) v_local = Jl.col(0);
       if (kind == DofKind::RotZ) v_local = Jl.col(2);
-      if (kind == DofKind::RotY) v_local = swing_y_[b];
+      if (kind == DofKind::RotY) v_local = swing_y;
       const bool rot = static_cast<int>(kind) < 3;
       for (int t = 0; t < k; ++t) {
         MatX* out = in_chain(t, b) ? &J : (coupling && moves_[t * n_ + b]) ? coupling : nullptr;

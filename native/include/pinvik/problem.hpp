@@ -95,6 +95,7 @@ class Problem {
  private:
   void apply(const VecX& theta);
   void cache_rotation(int bone);
+  void swing_terms(int bone, Vec3& swing_y, Eigen::Vector2d& jl) const;
   void check_differentiable() const;
 
   const Skeleton& skel_;
@@ -122,8 +123,10 @@ class Problem {
   std::vector<double> stretch_;
   std::vector<Vec3> location_;
   std::vector<Mat3> rotation_;            // per bone: S(x, z) T(y) at the last apply
-  std::vector<Vec3> swing_y_;             //   S e_y, the twist axis in the parent frame
-  std::vector<Eigen::Vector2d> jl_;       //   left-Jacobian coefficients of the swing
+  struct BoxedSwing {
+    int bone, jx, jz;  // its RotX and RotZ DOFs (-1: locked)
+  };
+  std::vector<BoxedSwing> boxed_swings_;  // swings with a limit or one axis locked (see project)
   Mat4List work_basis_;
   Mat4List pose_;
   std::vector<Vec3> effector_, position_error_, rotation_error_;  // of the last evaluate
@@ -132,6 +135,9 @@ class Problem {
   // apply clear fresh_): evaluating it again is then free.
   VecX evaluated_;
   bool fresh_ = false;
+  // Bones above every DOF keep their pose from one evaluate to the next until a reset.
+  std::vector<char> follows_dofs_;  // per bone: it has a DOF, or an ancestor has
+  bool above_fresh_ = false;
   // Scratch of jacobian(), kept to spare allocations per iteration.
   mutable std::vector<int> jac_rows_;
   mutable std::vector<Mat3> jac_m_, jac_r_, jac_g_;
