@@ -422,7 +422,7 @@ bool Problem::beyond_own_reach(int t) const {
   // From the effector point up the heads of its ancestors, as long as anything in this problem can
   // still move them (the chain's own bones, or another target's chain above it): the segments keep
   // their lengths, so the point stays within their sum of the first head nothing moves.
-  double reach = 0.0;
+  double reach = 0.0, longest = 0.0;
   Vec3 at = effector_[t];
   int b = tg.bone;
   if (!tg.use_tail) {  // the head itself is the point
@@ -435,10 +435,15 @@ bool Problem::beyond_own_reach(int t) const {
     for (int a = skel_.parent(b); a >= 0 && !moves; a = skel_.parent(a)) moves = first_dof_[a] >= 0;
     if (!moves) break;  // neither b nor anything above it turns: b's head stays
     const Vec3 head = pose_[b].block<3, 1>(0, 3);
-    reach += (at - head).norm();
+    const double segment = (at - head).norm();
+    reach += segment;
+    longest = std::max(longest, segment);
     at = head;
   }
-  return (tg.position - at).norm() > reach + opt_.tolerance;  // `at`: that head (or the root's, fixed)
+  // `at`: that head (or the root's, fixed). The point stays within the segments' sum of it, and no
+  // nearer than the longest segment less all the others (a forearm longer than its upper arm).
+  const double distance = (tg.position - at).norm();
+  return distance > reach + opt_.tolerance || distance < 2.0 * longest - reach - opt_.tolerance;
 }
 
 bool Problem::within_tolerance() const {

@@ -238,3 +238,26 @@ TEST(Unreachable, RestartBudgetCountsTheWorkOfAnIteration) {
   none.restarts = 0;
   EXPECT_EQ(pinvik::solve(s, identity_basis(s.bone_count()), targets, none).iterations, first.iterations);
 }
+
+// A goal nearer the root than the longest segment less the others (a short upper arm, a long forearm):
+// out of reach from the inside, so no restart runs either. The limb folds as near as it can; a goal
+// just outside that inner radius is reached.
+TEST(Unreachable, GoalInsideTheInnerReachDoesNotRestart) {
+  Skeleton s = straight_chain({0.2, 1.0});  // every effector point lies 0.8 to 1.2 from the root
+  Mat4List basis = identity_basis(2);
+  basis[1].topLeftCorner<3, 3>() = axis_angle(Vec3::UnitX(), 2.0);  // bent, not singular
+  Target t;
+  t.bone = 1;
+  t.chain = 2;
+  for (Method m : {Method::Dls, Method::Lm}) {
+    Options opt = options_for(m);
+    opt.restarts = 50;
+    t.position = Vec3(0.0, 0.1, 0.25);  // 0.27 from the root
+    const Result r = pinvik::solve(s, basis, {t}, opt);
+    EXPECT_FALSE(r.converged);
+    EXPECT_LE(r.iterations, opt.max_iterations) << pinvik::method_name(m);  // the first run only
+    EXPECT_NEAR(tail_of(reference_fk(s, r.basis)[1], 1.0).norm(), 0.8, 1e-3) << pinvik::method_name(m);
+    t.position = Vec3(0.0, 0.3, 0.8);  // 0.85: reachable
+    EXPECT_TRUE(pinvik::solve(s, basis, {t}, opt).converged) << pinvik::method_name(m);
+  }
+}

@@ -60,8 +60,9 @@ class Problem {
   bool within_tolerance() const;
   bool target_within_tolerance(int t) const;  // a target of weight 0 always is
   // At the last evaluate: the goal lies farther from the first head above the effector that nothing
-  // in this problem moves than the segments up to it reach (they keep their lengths as bones turn;
-  // false when a bone may stretch or translate). No restart can reach it.
+  // in this problem moves than the segments up to it reach, or nearer than the longest of them less
+  // the others (they keep their lengths as bones turn; false when a bone may stretch or translate).
+  // No restart can reach it.
   bool beyond_own_reach(int t) const;
   // Targets in groups that cannot affect each other (see solver.hpp), each in target order.
   std::vector<std::vector<int>> independent_groups() const;
