@@ -19,7 +19,9 @@ Goals are exactly reachable: they are the effector tails of the same rig posed b
 rotations of the chain bones (a different phase per armature), recorded by Blender itself.
 Residuals are measured the same way for both after the bake: frame_set over the baked range with the
 IK constraints removed (Blender) or muted (PinvIK), distance in world space from each effector's tail
-to its goal empty. "peak MB" is how far the process's peak RSS rose above its RSS at the start of the bake
+to its goal empty. "pops" counts, in the same sweep and for both tools alike, the frames where a chain
+bone's keyed rotation turns by more than 0.5 rad while its goals move less than 5% of the chain's length
+(pinvik.flips.find, the bake report's test). "peak MB" is how far the process's peak RSS rose above its RSS at the start of the bake
 (VmHWM is reset before each bake through /proc/self/clear_refs; falls back to ru_maxrss growth).
 A bake faster than 5 s is run 3 times (fresh scene each time) and the fastest run counts, for both tools.
 """
@@ -35,7 +37,8 @@ import addon_utils  # noqa: E402 (bpy as a module puts it on the path)
 import numpy as np
 
 import pinvik
-from pinvik import compat, keyframes
+import pinvik_core as pk
+from pinvik import compat, flips, keyframes
 
 ARGS = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
 QUICK = "--quick" in ARGS
@@ -270,22 +273,38 @@ class Peak:
 
 
 def residuals(rigs, effectors, n_frames):
-    """(F, n_armatures * k) world distance effector tail -> goal, constraints already removed/muted."""
+    """(F, n_armatures * k) world distance effector tail -> goal, constraints already removed/muted, and
+    the pops in the baked motion: frames where a chain bone turns by more than pinvik.flips.ANGLE while
+    its goals move little, counted the same way for both tools (pinvik.flips.find on the keyed bases)."""
     scene = bpy.context.scene
     for obj, _ in rigs:
         live = [c.name for b, _ in effectors for c in obj.pose.bones[b].constraints if not c.mute]
         assert not live, f"{obj.name}: constraints still active after the bake: {live}"
     out = np.empty((n_frames, len(rigs) * len(effectors)))
+    bones = [chain_bones(obj, effectors) for obj, _ in rigs]
+    basis = [np.empty((n_frames, len(names), 4, 4)) for names in bones]
+    goal_at = [np.empty((n_frames, len(effectors), 3)) for _ in rigs]
     for f in range(n_frames):
         scene.frame_set(f + 1)
         col = 0
-        for obj, goals in rigs:
+        for r, (obj, goals) in enumerate(rigs):
             mw = obj.matrix_world
-            for (bone, _), goal in zip(effectors, goals):
+            for j, name in enumerate(bones[r]):
+                basis[r][f, j] = np.array(obj.pose.bones[name].matrix_basis)
+            for i, ((bone, _), goal) in enumerate(zip(effectors, goals)):
                 out[f, col] = (mw @ obj.pose.bones[bone].tail - goal.matrix_world.translation).length
+                goal_at[r][f, i] = goal.matrix_world.translation
                 col += 1
     scene.frame_set(1)
-    return out
+    pops = 0
+    frames = np.arange(1.0, n_frames + 1)
+    for r, (obj, _) in enumerate(rigs):
+        names = bones[r]
+        chains = [[names.index(b) for b in chain_bones(obj, [e])] for e in effectors]
+        lengths = np.array([obj.data.bones[n].length for n in names])
+        found = flips.find(frames, pk.frame_turns(basis[r]), range(len(names)), names, chains, lengths, goal_at[r])
+        pops += sum(len(v) for v in found.values())
+    return out, pops
 
 
 def stats(r):
@@ -313,8 +332,8 @@ def bake_blender(effectors, n_frames, n_armatures, skin=False, rig="human", meas
         seconds = time.perf_counter() - t0
     assert result == {'FINISHED'}, result
     bpy.ops.object.mode_set(mode='OBJECT')
-    return {"seconds": seconds, "peak_mb": peak.mb, "bones": n_keyed,
-            "res": residuals(rigs, effectors, n_frames) if measure else None}
+    res, pops = residuals(rigs, effectors, n_frames) if measure else (None, None)
+    return {"seconds": seconds, "peak_mb": peak.mb, "bones": n_keyed, "res": res, "pops": pops}
 
 
 def sweep_seconds(rigs, n_frames):
@@ -377,9 +396,10 @@ def bake_pinvik(effectors, n_frames, n_armatures, skin=False, rig="human", measu
         seconds = time.perf_counter() - t0
         calls.append(seconds)
     own = np.concatenate([r.residuals for r in reports], axis=1)
+    res, pops = residuals(rigs, effectors, n_frames) if measure else (None, None)
     not_conv = int(sum((~r.converged).sum() for r in reports))
     return {"seconds": seconds, "peak_mb": peak.mb, "bones": sum(len(r.bones) for r in reports),
-            "res": residuals(rigs, effectors, n_frames) if measure else None, "calls": calls, "sweep": sweep, "floor": floor,
+            "res": res, "pops": pops, "calls": calls, "sweep": sweep, "floor": floor,
             "own_max": float(own.max()), "not_converged": not_conv,
             "iterations": float(np.mean([r.iterations.mean() for r in reports])),
             "timings": reports[0].timings, "flips": sum(r.summary()["flips"] for r in reports)}
@@ -426,7 +446,7 @@ def run_row(label, effectors, n_frames, n_armatures, blender=True, skin=False, r
 
 
 HEAD_CMP = ["case", "frames", "rigs", "bones", "tool", "runs", "bake s", "ms/frame", "median m", "p99 m", "max m",
-            "peak MB", "ratio"]
+            "pops", "peak MB", "ratio"]
 
 
 def compare_rows(rows):
@@ -435,12 +455,12 @@ def compare_rows(rows):
         p, b = r["p"], r["b"]
         for tool, d in (("Blender", b), ("PinvIK", p)):
             if d is None:
-                out.append([r["label"], r["frames"], r["armatures"], "", tool, "", "skipped", "", "", "", "", "", ""])
+                out.append([r["label"], r["frames"], r["armatures"], "", tool, "", "skipped", "", "", "", "", "", "", ""])
                 continue
             med, p99, mx = stats(d["res"])
             ratio = f"{b['seconds'] / p['seconds']:.1f}x" if (tool == "PinvIK" and b is not None) else ""
             out.append([r["label"], r["frames"], r["armatures"], d["bones"], tool, d["runs"], f"{d['seconds']:.3f}",
-                        f"{1000 * d['seconds'] / r['frames']:.3f}", e(med), e(p99), e(mx),
+                        f"{1000 * d['seconds'] / r['frames']:.3f}", e(med), e(p99), e(mx), d["pops"],
                         f"{max(0.0, d['peak_mb']):.1f}", ratio])
     return table(HEAD_CMP, out)
 
@@ -473,7 +493,8 @@ def main():
              run_row("body 5 to root", BODY, BODY_FRAMES, 1),
              run_row("limbs 4x2, skinned", LIMBS, LIMB_FRAMES, 1, skin=True),
              run_row("cat: ear, eye, 2 fingers", ANIMAL, LIMB_FRAMES, 1, rig="cat")]
-    print("\n(1), (2) Cases: one metarig, Blender bake vs PinvIK bake; residual = world effector-tail-to-goal distance."
+    print("\n(1), (2) Cases: one metarig, Blender bake vs PinvIK bake; residual = world effector-tail-to-goal distance;"
+          " pops = frames where a chain bone turns > 0.5 rad while its goals hardly move."
           f"\n'skinned': the limb case with a mesh deformed by the rig ({SKIN_VERTS} vertices, Armature then "
           "Subdivision level 1)")
     print(compare_rows(cases))
