@@ -191,9 +191,17 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
 }
 
 void Problem::reset(const Mat4List& basis) {
-  fresh_ = above_fresh_ = false;
-  if (basis_in_.size() != basis.size()) basis_in_ = work_basis_ = basis;  // built on it: every bone
-  for (int b : needed_) basis_in_[b] = work_basis_[b] = basis[b];  // no other bone is read
+  fresh_ = false;
+  if (basis_in_.size() != basis.size()) {  // built on it: every bone
+    basis_in_ = work_basis_ = basis;
+    above_fresh_ = false;
+  }
+  for (int b : needed_) {  // no other bone is read
+    // The poses above every DOF stay valid while those bones keep their basis (in a sequence without
+    // poses, on every frame).
+    if (above_fresh_ && !follows_dofs_[b] && basis[b] != basis_in_[b]) above_fresh_ = false;
+    basis_in_[b] = work_basis_[b] = basis[b];
+  }
   theta0_.resize(dof_count());
   for (int b = 0; b < n_; ++b) {
     if (first_dof_[b] < 0) continue;

@@ -158,58 +158,92 @@ int search(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWork& e
   return iterations;
 }
 
+VecX solve_unit(Problem& P, const Options& opt, Result& r, int budget, ExtraWork& extra);
+
 // Reachable targets before unreachable ones. When a unit does not converge, some of its targets are
-// set aside (weight 0) and the rest solved again from the seed, as if those were not there: first the
-// ones provably out of reach, else the ones that missed while others converged, else the one that
-// missed most; while the rest still miss, the one of them that missed most joins them. Once the rest
-// all converge, the ones set aside descend in the null space of the others, which stay within
-// tolerance, and that is the result; should none converge so, the joint solution stays. Returns the
-// iterations spent (within `budget`).
+// set aside and the rest solved again from the seed as a problem of their own, exactly as a solve
+// without those targets would (its own length scale, rows and restart costs): first the ones provably
+// out of reach, else the ones that missed while others converged, else the one that missed most; while
+// the rest still miss, the one of them that missed most joins them. Once the rest all converge, the
+// ones set aside descend in the null space of the others, which stay within tolerance, and that is the
+// result; should none converge so, the joint solution stays. Returns the iterations spent (within
+// `budget`).
 int prioritise(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWork& extra) {
   const int k = static_cast<int>(P.targets().size());
   if (k < 2 || budget <= 0 || extra.iterations(P) <= 0) return 0;
+  const Mat4List seed = P.start_basis();
   std::vector<char> aside(k, 0);
-  const auto worst_missed = [&] {  // among the targets not set aside
-    int worst = -1;
-    double most = -1.0;
-    std::vector<double> pos, rot;
-    P.residuals(pos, rot);
-    for (int t = 0; t < k; ++t) {
-      if (aside[t] || P.target_within_tolerance(t)) continue;
-      const double miss = pos[t] / opt.tolerance + rot[t] / opt.rotation_tolerance;
-      if (miss > most) most = miss, worst = t;
-    }
-    return worst;
-  };
   int count = 0, met = 0;
+  std::vector<int> beyond;
+  std::vector<Target> kept;
   for (int t = 0; t < k; ++t) {
-    if (!P.target_within_tolerance(t) && P.beyond_own_reach(t)) aside[t] = 1, ++count;
+    if (!P.target_within_tolerance(t) && P.beyond_own_reach(t)) aside[t] = 1, ++count, beyond.push_back(t);
+    else kept.push_back(P.targets()[t]);
     met += P.target_within_tolerance(t) && P.targets()[t].weight > 0;
+  }
+  if (count > 0 && count < k) {
+    // The others get exactly what a solve without these gives (its own priorities included); then
+    // these descend in the null space of the others, each held where that solve left it.
+    Problem Q(P.skeleton(), seed, kept, opt);
+    Result rq;
+    const VecX q = solve_unit(Q, opt, rq, budget, extra);
+    int used = rq.iterations;
+    P.reset(Q.basis_for(q));  // its bones where Q left them, every other bone as at the seed
+    VecX candidate = P.initial_theta();
+    const int more = std::min({opt.max_iterations, budget - used, extra.iterations(P)});
+    if (more > 0) {
+      const int spent = detail::run_null_space_targets(P, candidate, opt, beyond, more);
+      extra.spend(P, spent);
+      used += spent;
+    }
+    theta = candidate;
+    P.evaluate(theta);
+    return used;
   }
   if (count == 0 && met > 0)
     for (int t = 0; t < k; ++t)
       if (!P.target_within_tolerance(t)) aside[t] = 1, ++count;
+  // Among `which` targets, at residuals (pos, rot) of a problem of just them, the one that missed most.
+  const auto worst_missed = [&](const std::vector<int>& which, const Problem& Q) {
+    int worst = -1;
+    double most = -1.0;
+    std::vector<double> pos, rot;
+    Q.residuals(pos, rot);
+    for (size_t i = 0; i < which.size(); ++i) {
+      if (Q.target_within_tolerance(static_cast<int>(i))) continue;
+      const double miss = pos[i] / opt.tolerance + rot[i] / opt.rotation_tolerance;
+      if (miss > most) most = miss, worst = which[i];
+    }
+    return worst;
+  };
   if (count == 0) {
-    const int t = worst_missed();
+    std::vector<int> all(k);
+    for (int t = 0; t < k; ++t) all[t] = t;
+    const int t = worst_missed(all, P);
     if (t < 0) return 0;
     aside[t] = 1, ++count;
   }
-  std::vector<double> weights(k);
-  for (int t = 0; t < k; ++t) weights[t] = P.targets()[t].weight;
   int used = 0;
-  VecX candidate;
   bool others_met = false;
   while (count < k && used < budget) {
-    for (int t = 0; t < k; ++t) P.set_weight(t, aside[t] ? 0.0 : weights[t]);
-    used += search(P, opt, candidate, budget - used, extra, false);
-    others_met = P.within_tolerance();
-    if (others_met) break;
-    const int t = worst_missed();
+    std::vector<int> rest;
+    kept.clear();
+    for (int t = 0; t < k; ++t)
+      if (!aside[t]) rest.push_back(t), kept.push_back(P.targets()[t]);
+    Problem Q(P.skeleton(), seed, kept, opt);
+    VecX q;
+    used += search(Q, opt, q, budget - used, extra);
+    others_met = Q.within_tolerance();
+    if (others_met) {
+      P.reset(Q.basis_for(q));  // its bones where Q left them, every other bone as at the seed
+      break;
+    }
+    const int t = worst_missed(rest, Q);
     if (t < 0) break;
     aside[t] = 1, ++count;
   }
-  for (int t = 0; t < k; ++t) P.set_weight(t, weights[t]);
   if (others_met) {
+    VecX candidate = P.initial_theta();
     std::vector<int> secondary;
     for (int t = 0; t < k; ++t)
       if (aside[t]) secondary.push_back(t);
@@ -226,12 +260,12 @@ int prioritise(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWor
 }
 
 // Solves P into r, all but r.basis: P.basis_for(the returned theta) holds it (P evaluated there).
-VecX solve_problem(Problem& P, const Options& opt, Result& r) {
+// Within `budget` iterations, the restarts and the rest paid from `extra`.
+VecX solve_unit(Problem& P, const Options& opt, Result& r, int budget, ExtraWork& extra) {
   VecX theta;
-  ExtraWork extra{opt.restart_budget};
-  int iterations = search(P, opt, theta, opt.iteration_budget, extra);
+  int iterations = search(P, opt, theta, budget, extra);
   if (!P.within_tolerance() && P.dof_count() > 0)
-    iterations += prioritise(P, opt, theta, opt.iteration_budget - iterations, extra);
+    iterations += prioritise(P, opt, theta, budget - iterations, extra);
   // Last line of defence for "never NaN": should a step ever go non-finite, return the start. (The
   // bones without DOFs are the validated input.)
   bool finite = theta.allFinite();
@@ -245,6 +279,11 @@ VecX solve_problem(Problem& P, const Options& opt, Result& r) {
   r.iterations = iterations;
   r.converged = P.within_tolerance();
   return theta;
+}
+
+VecX solve_problem(Problem& P, const Options& opt, Result& r) {
+  ExtraWork extra{opt.restart_budget};
+  return solve_unit(P, opt, r, opt.iteration_budget, extra);
 }
 
 // One Problem per unit of targets (Problem::solve_order: independent groups, and within a group the

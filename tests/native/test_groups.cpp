@@ -167,3 +167,36 @@ TEST(Groups, AReachableTargetStillReachesBesideAnUnreachableOneOnSharedBones) {
     EXPECT_LT(r.residuals[1], (tail_of(alone_pose[9], tree.skel.length(9)) - all[1].position).norm());
   }
 }
+
+// An unreachable target on shared bones leaves the others where a solve without it leaves them, also
+// the one that misses for its limits: that solve (its own priorities included) comes first, and only
+// then does the far target descend in the null space of all the others, each held where it was.
+TEST(Groups, AFarTargetLeavesTheOthersInItsGroupAsTheyAreWithoutIt) {
+  const Tree tree = humanoid_tree();
+  Skeleton skel = tree.skel;
+  const int n = skel.bone_count();
+  pinvik::JointSettings tight;  // the right arm's chain may turn 0.05 rad per axis: its goal stays out of it
+  tight.use_limit = {true, true, true};
+  tight.min = Vec3::Constant(-0.05);
+  tight.max = Vec3::Constant(0.05);
+  for (int b : {0, 1, 2, 7, 8, 9}) skel.set_ik(b, tight);
+  Rng g(905);
+  int cases = 0;
+  for (int i = 0; i < 6; ++i) {
+    const Mat4List goal_pose = reference_fk(tree.skel, random_pose(g, tree.skel, 0.4, 0.3));
+    const std::vector<Target> all{at(6, 0, tail_of(goal_pose[6], skel.length(6))),
+                                  at(9, 0, tail_of(goal_pose[9], skel.length(9))), at(12, 0, Vec3(30, 0, 0))};
+    for (Method m : {Method::Pinv, Method::Dls, Method::Lm}) {
+      const Options o = options_for(m);
+      const Result without = pinvik::solve(skel, identity_basis(n), only(all, {0, 1}), o);
+      if (without.target_converged[1]) continue;  // the limits happened to allow it
+      ++cases;
+      const Result with = pinvik::solve(skel, identity_basis(n), all, o);
+      EXPECT_EQ(with.target_converged[0], without.target_converged[0]) << pinvik::method_name(m) << " case " << i;
+      if (without.target_converged[0]) EXPECT_LE(with.residuals[0], o.tolerance);
+      EXPECT_LE(with.residuals[1], without.residuals[1] * (1 + 1e-12)) << pinvik::method_name(m) << " case " << i;
+      EXPECT_FALSE(with.target_converged[2]);
+    }
+  }
+  EXPECT_GE(cases, 6);
+}

@@ -45,6 +45,7 @@ class Problem {
   void set_goal(int t, const Vec3& position, const Mat3* rotation);
   void set_weight(int t, double weight) { targets_[t].weight = weight; }  // 0 sets a target aside
   const VecX& initial_theta() const { return theta0_; }
+  const Mat4List& start_basis() const { return basis_in_; }  // the basis of the last reset (its needed bones)
   void project(VecX& theta) const;  // clamp to bounds, wrap swings past pi
 
   // FK of the bones the targets need at theta; then the quantities below refer to it.
