@@ -4,6 +4,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "pinvik/rotation.hpp"
+
 namespace pinvik {
 namespace {
 
@@ -24,7 +26,12 @@ Eigen::Vector4d quaternion_of(const Mat3& R) {
     q[1 + j] = (R(j, i) + R(i, j)) / s;
     q[1 + l] = (R(l, i) + R(i, l)) / s;
   }
-  return q / q.norm();
+  q /= q.norm();
+  if (!q.allFinite()) {  // a sheared or degenerate basis: the rotation nearest it
+    const Quat e(orthonormalize(R));
+    q << e.w(), e.x(), e.y(), e.z();
+  }
+  return q;
 }
 
 // x, y, z angles for Blender's order "ijk" (R = R_k R_j R_i).
@@ -71,6 +78,7 @@ Mat3 basis_rotation(const Mat4& basis, Vec3* scale) {
   Vec3 s = A.colwise().norm().transpose();
   if (A.col(0).dot(A.col(1).cross(A.col(2))) < 0) s = -s;
   if (scale) *scale = s;
+  if (!(s.cwiseAbs().minCoeff() > 1e-300)) return orthonormalize(A);  // a zero scale: no rotation to divide out
   return A * s.cwiseInverse().asDiagonal();
 }
 

@@ -102,3 +102,16 @@ def test_bad_input_names_the_argument(call, match):
     basis = np.tile(np.eye(4), (5, 2, 1, 1))
     with pytest.raises(ValueError, match=match):
         call(basis)
+
+
+def test_degenerate_and_sheared_bases_give_finite_values():
+    """The core never returns NaN: a zero scale, a flattened or a sheared basis still give finite keys."""
+    zero = np.eye(4)
+    zero[:3, 0] = 0.0  # X scaled to 0
+    flat = np.diag([1.0, 0.0, 0.0, 1.0])
+    shear = np.eye(4)
+    shear[0, 1] = 5.0
+    basis = np.stack([zero, flat, shear, -np.eye(4) + 2 * np.diag([0, 0, 0, 1.0])])[:, None]  # (4 frames, 1 bone)
+    for mode in ['QUATERNION', 'AXIS_ANGLE', *rk.EULER_ORDERS]:
+        assert np.isfinite(pk.rotation_channels(basis, None, mode)).all(), mode
+    assert np.isfinite(pk.basis_scales(basis)).all() and np.isfinite(pk.frame_turns(basis)).all()

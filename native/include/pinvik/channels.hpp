@@ -15,7 +15,8 @@ RotationMode parse_rotation_mode(const std::string& name);  // Blender's names: 
 int channel_count(RotationMode mode);                       // 4 (w, x, y, z / angle, x, y, z) or 3
 
 // The rotation of a basis: its columns divided by their lengths, all negated on a negative determinant
-// (Blender negates all three sizes); `scale` gets those signed lengths.
+// (Blender negates all three sizes); `scale` gets those signed lengths. A zero scale leaves no
+// rotation to divide out: the nearest rotation then (orthonormalize), so every output stays finite.
 Mat3 basis_rotation(const Mat4& basis, Vec3* scale = nullptr);
 
 // basis: frames x bones matrices, frame-major. Returns frames x bones x channel_count(mode) values,
