@@ -124,6 +124,14 @@ def draw_case(rng, pk):
     return skel, parents, lengths, ik, basis, targets, opt
 
 
+MODES = ("QUATERNION", "AXIS_ANGLE", "XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
+
+
+def rng_mode(i):
+    """A rotation mode picked from a case's own numbers (the case stays reproducible from its seed)."""
+    return MODES[i % len(MODES)]
+
+
 def check_case(pk, case):
     """The promises for one well-formed case; returns a list of what broke."""
     skel, parents, lengths, ik, basis, targets, opt = case
@@ -179,6 +187,15 @@ def check_case(pk, case):
                 broken.append(f"solve_sequence frame {f} differs from solve()")
                 break
             start = one.basis
+    # The bases become keys: finite channel values in any rotation mode, sign-continuous quaternions.
+    mode = str(rng_mode(r.iterations))
+    both = np.stack([basis, r.basis])
+    values = pk.rotation_channels(both, None, mode)
+    if values.shape != (2, len(parents), 3 if len(mode) == 3 else 4) or not np.isfinite(values).all() \
+            or not (np.isfinite(pk.basis_scales(both)).all() and np.isfinite(pk.frame_turns(both)).all()):
+        broken.append(f"rotation_channels/basis_scales/frame_turns gave {values.shape} or non-finite values ({mode})")
+    elif mode == "QUATERNION" and np.any(np.einsum("bi,bi->b", values[0], values[1]) < -1e-12):
+        broken.append("quaternions not sign-continuous across frames")
     if r.converged and (np.any(r.residuals[counted] > opt.tolerance)
                         or np.any(r.rotation_residuals[turned] > opt.rotation_tolerance)):
         broken.append(f"converged with residuals {r.residuals[counted].max():.3e}, "
@@ -213,6 +230,10 @@ def malformed_calls(rng, pk):
         lambda: skel.set_inheritance(0, inherit_scale="HALF"),
         lambda: skel.set_inheritance(n, inherit_scale="NONE"),
         lambda: skel.fk(np.zeros((n + 1, 4, 4))),
+        lambda: pk.rotation_channels(basis[None], None, "EULER"),
+        lambda: pk.rotation_channels(basis[None], [n], "XYZ"),
+        lambda: pk.basis_scales(basis[None] * rng.choice([np.nan, np.inf])),
+        lambda: pk.frame_turns(basis),
     ]
     broken = []
     for i in rng.permutation(len(calls))[:4]:
