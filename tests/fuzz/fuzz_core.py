@@ -13,6 +13,7 @@ case it checks every promise of the core:
   - the same input twice gives bit-identical output;
   - `converged` honest: every residual within tolerance when it says so, and the residuals are the
     distances FK of the result gives (recomputed here, not taken from the core);
+  - the bases as keys (rotation_channels, basis_scales, frame_turns): finite, quaternions continuous;
 and for a malformed call that it raises ValueError and nothing else.
 Prints one line per failure and a last line "N passed, M failed" (cases); exits 1 on any failure.
 """
