@@ -161,13 +161,14 @@ int search(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWork& e
 VecX solve_unit(Problem& P, const Options& opt, Result& r, int budget, ExtraWork& extra);
 
 // Reachable targets before unreachable ones. When a unit does not converge, some of its targets are
-// set aside and the rest solved again from the seed as a problem of their own, exactly as a solve
-// without those targets would (its own length scale, rows and restart costs): first the ones provably
-// out of reach, else the ones that missed while others converged, else the one that missed most; while
-// the rest still miss, the one of them that missed most joins them. Once the rest all converge, the
-// ones set aside descend in the null space of the others, which stay within tolerance, and that is the
-// result; should none converge so, the joint solution stays. Returns the iterations spent (within
-// `budget`).
+// set aside and the rest solved again from the seed as a problem of their own, as a solve without
+// those targets would run (its own length scale, rows and restart costs; the budget is what is left
+// of this one's). The ones provably out of reach go first, and the rest then get the whole of such a
+// solve, its own priorities included. Otherwise: the ones that missed while others converged, else
+// the one that missed most; while the rest still miss, the one of them that missed most joins them.
+// Once the rest all converge, the ones set aside descend in the null space of the others, which stay
+// within max(their residual, half the tolerance), and that is the result; should none converge so,
+// the joint solution stays. Returns the iterations spent (within `budget`).
 int prioritise(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWork& extra) {
   const int k = static_cast<int>(P.targets().size());
   if (k < 2 || budget <= 0 || extra.iterations(P) <= 0) return 0;
