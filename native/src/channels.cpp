@@ -93,7 +93,7 @@ std::vector<double> rotation_channels(const Mat4List& basis, int frames, Rotatio
   const auto at = [&](int f, int b) { return out.data() + (static_cast<size_t>(f) * bones + b) * C; };
   if (mode == RotationMode::Quaternion || mode == RotationMode::AxisAngle) {
     for (int b = 0; b < bones; ++b) {
-      Eigen::Vector4d last;
+      Eigen::Vector4d last = Eigen::Vector4d::Zero();
       bool have = mode == RotationMode::Quaternion && !previous.empty();
       if (have) last = Eigen::Map<const Eigen::Vector4d>(previous.data() + static_cast<size_t>(b) * C);
       for (int f = 0; f < frames; ++f) {
@@ -117,7 +117,7 @@ std::vector<double> rotation_channels(const Mat4List& basis, int frames, Rotatio
   static const int orders[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2}, {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
   const int* axes = orders[static_cast<int>(mode) - static_cast<int>(RotationMode::XYZ)];
   for (int b = 0; b < bones; ++b) {  // as numpy.unwrap: each angle plus the corrections summed so far
-    Vec3 before, shift = Vec3::Zero();
+    Vec3 before = Vec3::Zero(), shift = Vec3::Zero();
     bool have = !previous.empty();
     if (have) before = Eigen::Map<const Vec3>(previous.data() + static_cast<size_t>(b) * C);
     for (int f = 0; f < frames; ++f) {

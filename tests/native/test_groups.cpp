@@ -193,7 +193,9 @@ TEST(Groups, AFarTargetLeavesTheOthersInItsGroupAsTheyAreWithoutIt) {
       ++cases;
       const Result with = pinvik::solve(skel, identity_basis(n), all, o);
       EXPECT_EQ(with.target_converged[0], without.target_converged[0]) << pinvik::method_name(m) << " case " << i;
-      if (without.target_converged[0]) EXPECT_LE(with.residuals[0], o.tolerance);
+      if (without.target_converged[0]) {
+        EXPECT_LE(with.residuals[0], o.tolerance);
+      }
       EXPECT_LE(with.residuals[1], without.residuals[1] * (1 + 1e-12)) << pinvik::method_name(m) << " case " << i;
       EXPECT_FALSE(with.target_converged[2]);
     }

@@ -50,7 +50,9 @@ TEST(Inheritance, BasisInFrameInvertsApplyFrame) {
     const Mat4 basis = sheared(g);
     const Mat4 pose = pinvik::apply_frame(f, basis);
     EXPECT_LE((pinvik::basis_in_frame(f, pose) - basis).cwiseAbs().maxCoeff(), 1e-9) << i;
-    if (how.full()) EXPECT_LE((pose - parent_pose * offset * basis).cwiseAbs().maxCoeff(), 1e-12);
+    if (how.full()) {
+      EXPECT_LE((pose - parent_pose * offset * basis).cwiseAbs().maxCoeff(), 1e-12);
+    }
   }
 }
 
