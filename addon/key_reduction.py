@@ -8,7 +8,7 @@ effector paths, measured through FK of the interpolated channels).
 """
 import numpy as np
 
-from . import rotation_keys
+from . import native, rotation_keys
 
 
 def effector_points(skel, basis, targets, lengths):
@@ -21,11 +21,11 @@ def effector_points(skel, basis, targets, lengths):
 def interpolated_basis(basis, bones, columns, keys, frames_idx):
     """Bases at `frames_idx` with each bone's channels linearly interpolated between `keys`."""
     out = basis[frames_idx].copy()
-    for b, (mode, values) in zip(bones, columns):
+    scales = native.require().basis_scales(out, bones)  # (F, bones, 3), kept as baked
+    for j, (b, (mode, values)) in enumerate(zip(bones, columns)):
         interp = np.stack([np.interp(frames_idx, keys, values[keys, c]) for c in range(values.shape[1])], 1)
         R = rotation_keys.matrices(interp, mode)
-        _, scale = rotation_keys.rotations(basis[frames_idx, b])
-        out[:, b, :3, :3] = R * scale[:, None, :]
+        out[:, b, :3, :3] = R * scales[:, j, None, :]
     return out
 
 

@@ -1,23 +1,13 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Rotation channels back to matrices, and the rotation and scale of bases (numpy, no bpy).
+"""Rotation channels back to matrices (numpy, no bpy).
 
-The other way, bases to continuous channel values, is native (pinvik_core.rotation_channels): a bake
-converts every key it writes.
+The other way, bases to continuous channel values and scales, is native (pinvik_core.rotation_channels,
+basis_scales): a bake converts every key it writes.
 """
 import numpy as np
 
 EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
-
-
-def rotations(basis):
-    """(F, 3, 3) rotation of (F, 4, 4) bases (columns divided by their scale)."""
-    lin = basis[:, :3, :3]
-    scale = np.sqrt(np.einsum("fij,fij->fj", lin, lin))  # (F, 3): column norms
-    # det as the triple product of the columns: np.linalg.det costs 30x more on many 3x3s
-    det = np.einsum("fi,fi->f", lin[:, :, 0], np.cross(lin[:, :, 1], lin[:, :, 2]))
-    sign = np.where(det < 0, -1.0, 1.0)[:, None]
-    return lin / (scale * sign)[:, None, :], scale * sign
 
 
 def _quaternion_matrices(q):

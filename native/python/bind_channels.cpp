@@ -21,8 +21,14 @@ Mat4List selected(const py::handle& basis, const py::handle& bones, py::ssize_t&
   if (bones.is_none()) {
     for (py::ssize_t b = 0; b < n; ++b) which.push_back(b);
   } else {
+    if (!py::isinstance<py::iterable>(bones)) throw py::value_error("bones must be a sequence of bone indices or None");
     for (const py::handle& h : bones) {
-      const py::ssize_t b = py::cast<py::ssize_t>(h);
+      py::ssize_t b;
+      try {
+        b = py::cast<py::ssize_t>(h);
+      } catch (const py::cast_error&) {
+        throw py::value_error("bones must hold bone indices (integers), not " + std::string(py::repr(h)));
+      }
       if (b < 0 || b >= n)
         throw py::value_error("bones: " + std::to_string(b) + " is out of range [0, " + std::to_string(n) + ")");
       which.push_back(b);

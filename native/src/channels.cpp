@@ -75,8 +75,7 @@ int channel_count(RotationMode mode) {
 
 Mat3 basis_rotation(const Mat4& basis, Vec3* scale) {
   const Mat3 A = basis.topLeftCorner<3, 3>();
-  Vec3 s = A.colwise().norm().transpose();
-  if (A.col(0).dot(A.col(1).cross(A.col(2))) < 0) s = -s;
+  const Vec3 s = signed_scale(A);
   if (scale) *scale = s;
   if (!(s.cwiseAbs().minCoeff() > 1e-300)) return orthonormalize(A);  // a zero scale: no rotation to divide out
   return A * s.cwiseInverse().asDiagonal();
@@ -146,9 +145,11 @@ std::vector<double> frame_turns(const Mat4List& basis, int frames) {
   if (frames <= 0 || basis.size() % frames != 0)
     throw std::invalid_argument("basis must hold frames x bones matrices");
   const size_t bones = basis.size() / frames;
+  std::vector<Mat3> R(basis.size());
+  for (size_t i = 0; i < basis.size(); ++i) R[i] = basis_rotation(basis[i]);
   std::vector<double> out(frames > 1 ? (frames - 1) * bones : 0);
   for (size_t i = 0; i < out.size(); ++i) {
-    const double trace = (basis_rotation(basis[i]).transpose() * basis_rotation(basis[i + bones])).trace();
+    const double trace = (R[i].transpose() * R[i + bones]).trace();  // tr(R_f^T R_f+1) = 1 + 2 cos(angle)
     out[i] = std::acos(std::clamp((trace - 1.0) / 2.0, -1.0, 1.0));
   }
   return out;

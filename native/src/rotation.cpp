@@ -108,12 +108,17 @@ Mat3 orthonormalize(const Mat3& A) {
   return R;
 }
 
+Vec3 signed_scale(const Mat3& A) {
+  Vec3 s = A.colwise().norm().transpose();
+  if (A.determinant() < 0) s = -s;  // Blender negates all three sizes
+  return s;
+}
+
 BasisParts split_basis(const Mat4& basis) {
   BasisParts p;
   p.location = basis.block<3, 1>(0, 3);
   const Mat3 A = basis.topLeftCorner<3, 3>();
-  for (int c = 0; c < 3; ++c) p.scale[c] = A.col(c).norm();
-  if (A.determinant() < 0) p.scale = -p.scale;  // Blender negates all three sizes
+  p.scale = signed_scale(A);
   Mat3 R = Mat3::Identity();
   if (p.scale.cwiseAbs().minCoeff() > 1e-300) R = orthonormalize(A * p.scale.cwiseInverse().asDiagonal());
   p.rotation = Quat(R).normalized();

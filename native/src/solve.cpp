@@ -160,6 +160,18 @@ int search(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWork& e
 
 VecX solve_unit(Problem& P, const Options& opt, Result& r, int budget, ExtraWork& extra);
 
+// The targets set aside descend in the null space of the others from P's start (where the solve
+// without them left the bones); theta gets the result. Returns the iterations spent (within `budget`).
+int descend_set_aside(Problem& P, const Options& opt, const std::vector<int>& aside, int budget, ExtraWork& extra,
+                      VecX& theta) {
+  theta = P.initial_theta();
+  const int more = std::min({opt.max_iterations, budget, extra.iterations(P)});
+  if (more <= 0) return 0;
+  const int spent = detail::run_null_space_targets(P, theta, opt, aside, more);
+  extra.spend(P, spent);
+  return spent;
+}
+
 // Reachable targets before unreachable ones. When a unit does not converge, some of its targets are
 // set aside and the rest solved again from the seed as a problem of their own, as a solve without
 // those targets would run (its own length scale, rows and restart costs; the budget is what is left
@@ -188,16 +200,8 @@ int prioritise(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWor
     Problem Q(P.skeleton(), seed, kept, opt);
     Result rq;
     const VecX q = solve_unit(Q, opt, rq, budget, extra);
-    int used = rq.iterations;
     P.reset(Q.basis_for(q));  // its bones where Q left them, every other bone as at the seed
-    VecX candidate = P.initial_theta();
-    const int more = std::min({opt.max_iterations, budget - used, extra.iterations(P)});
-    if (more > 0) {
-      const int spent = detail::run_null_space_targets(P, candidate, opt, beyond, more);
-      extra.spend(P, spent);
-      used += spent;
-    }
-    theta = candidate;
+    const int used = rq.iterations + descend_set_aside(P, opt, beyond, budget - rq.iterations, extra, theta);
     P.evaluate(theta);
     return used;
   }
@@ -244,17 +248,10 @@ int prioritise(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWor
     aside[t] = 1, ++count;
   }
   if (others_met) {
-    VecX candidate = P.initial_theta();
     std::vector<int> secondary;
     for (int t = 0; t < k; ++t)
       if (aside[t]) secondary.push_back(t);
-    const int more = std::min({opt.max_iterations, budget - used, extra.iterations(P)});
-    if (more > 0) {
-      const int spent = detail::run_null_space_targets(P, candidate, opt, secondary, more);
-      extra.spend(P, spent);
-      used += spent;
-    }
-    theta = candidate;
+    used += descend_set_aside(P, opt, secondary, budget - used, extra, theta);
   }
   P.evaluate(theta);
   return used;

@@ -204,3 +204,37 @@ TEST(Redundancy, PreferredPoseIsTheRestObjective) {
   }
   EXPECT_GE(closer, 18);
 }
+
+// Problem::evaluate skips work it has done (same theta, same goals, same basis above the DOFs); what
+// it then reports must still be what a fresh Problem reports: after set_goal, after basis_for of another
+// theta, and after a reset that moves a bone above every DOF.
+TEST(Problem, EvaluateAfterChangesIsWhatAFreshProblemGives) {
+  Rng g(611);
+  const Skeleton s = random_chain(g, 4);
+  Target t;
+  t.bone = 3;
+  t.chain = 2;  // bones 2 and 3 move; 0 and 1 sit above every DOF
+  t.position = random_vec(g, 1.0);
+  Mat4List basis = random_pose(g, s, 0.5, 0.5);
+  const Options opt = options_for(Method::Dls);
+  pinvik::Problem P(s, basis, {t}, opt);
+  VecX theta = P.initial_theta();
+  const auto expect_fresh = [&](const Mat4List& b, const Target& goal, const VecX& th, const char* what) {
+    pinvik::Problem fresh(s, b, {goal}, opt);
+    fresh.evaluate(th);
+    P.evaluate(th);
+    EXPECT_EQ(P.effector(0), fresh.effector(0)) << what;
+    EXPECT_EQ(P.position_error(0), fresh.position_error(0)) << what;
+  };
+  P.evaluate(theta);
+  t.position = random_vec(g, 1.0);
+  P.set_goal(0, t.position, nullptr);
+  expect_fresh(basis, t, theta, "after set_goal");
+  VecX other = theta;
+  other.array() += 0.3;
+  P.basis_for(other);  // turns the working rotations to another theta, without FK
+  expect_fresh(basis, t, theta, "after basis_for of another theta");
+  basis[0] = random_pose(g, s, 0.5, 0.5)[0];  // the bone above every DOF moves
+  P.reset(basis);
+  expect_fresh(basis, t, P.initial_theta(), "after a reset that moves the root");
+}

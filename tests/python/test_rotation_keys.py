@@ -93,6 +93,8 @@ def test_many_bones_in_one_call_are_each_bone_alone_and_scales_and_turns_follow_
 @pytest.mark.parametrize("call, match", [
     (lambda b: pk.rotation_channels(b, [0], 'EULER'), "mode must be"),
     (lambda b: pk.rotation_channels(b, [3], 'XYZ'), "bones: 3 is out of range"),
+    (lambda b: pk.rotation_channels(b, ["hand"], 'XYZ'), "bones must hold bone indices"),
+    (lambda b: pk.frame_turns(b, 1), "bones must be a sequence"),
     (lambda b: pk.rotation_channels(b, [0], 'XYZ', np.zeros((1, 4))), r"previous must have shape \(1, 3\)"),
     (lambda b: pk.rotation_channels(b[0], [0], 'XYZ'), r"basis must have shape \(frames, bones, 4, 4\)"),
     (lambda b: pk.basis_scales(np.where(np.isnan(b), 0, np.nan), [0]), r"basis\[0, 0\] is not finite"),

@@ -25,6 +25,8 @@ struct BasisParts {
   Vec3 scale;
 };
 BasisParts split_basis(const Mat4& basis);
+// Blender's scale of a linear part: its column lengths, all three negated on a negative determinant.
+Vec3 signed_scale(const Mat3& A);
 // Rebuilds a basis from `original` with its rotation replaced by R and its scale multiplied by
 // `stretch` (Blender's IK stretch scales a bone uniformly): translation column and bottom row are
 // copied bit for bit.
