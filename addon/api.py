@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import bpy
 import numpy as np
 
-from . import compat, dependencies, goals, keyframes, native, pole, pose_write, sampling
+from . import compat, dependencies, goals, keyframes, native, pins, pole, pose_write, sampling
 from .errors import PinvikError
 from .rig_model import basis_from_pose, build_skeleton, named
 from .rig_read import check_armature, read_rig
@@ -127,23 +127,32 @@ def solve(armature_object, targets=None, options=None, insert_keyframes=None):
     for b in changed:
         pose_write.write_rotation(pose_bones[int(b)], basis[b])
     if key:
-        _key_current_frame(obj, [pose_bones[int(b)] for b in changed])
+        keyframes.key_rotations_now(obj, [pose_bones[int(b)] for b in changed])
     for t, r, rr in zip(targets, result.residuals, result.rotation_residuals):
         t.residual, t.rotation_residual = float(r), float(rr)
     return SolveReport(targets, result.residuals, result.rotation_residuals, result.iterations, result.converged,
                        [rig.names[b] for b in changed], result.target_converged)
 
 
-def _key_current_frame(obj, pose_bones):
-    if not pose_bones:
-        return
-    channels, values = [], []
-    for pb in pose_bones:
-        channels += keyframes.rotation_channels(pb.name, pb.rotation_mode)
-        values += pose_write.rotation_values(pb)
-    frame = float(bpy.context.scene.frame_current)
-    action = keyframes.ensure_action(obj)
-    keyframes.write_keys(obj, action, channels, np.array([frame]), np.array([values]))
+def pin(armature_object, bone, state=True, rotation=False):
+    """Pins the bone `bone` (or unpins it, state=False): while other bones are dragged its tail, and with
+    `rotation` its rotation too, stays where it is in world space. Stored on the pose bone, in the file."""
+    pins.set_pin(armature_object, bone, state, rotation)
+
+
+def unpin_all(armature_object):
+    """Unpins every bone of the armature; returns how many were pinned."""
+    return pins.unpin_all(armature_object)
+
+
+def drag(armature_object, bone, position, use_tail=True, chain=0, insert_keyframes=None):
+    """Moves the tail (or with use_tail=False the head) of `bone` to `position` (world space), every pin
+    held, and writes the pose as plain rotations; `chain`: most bones to turn (0: up to the root, or to
+    the first bone a constraint or driver moves). Keys the bones that moved at the current frame when
+    auto-keying is on (or `insert_keyframes` says so). Returns a pinvik.drag.DragReport with the dragged
+    bone's residual and each pin's. On PinvikError nothing is written."""
+    from . import drag as _drag
+    return _drag.drag(armature_object, bone, position, use_tail, chain, insert_keyframes)
 
 
 def bake(armature_object, frame_start, frame_end, step=1, **kwargs):

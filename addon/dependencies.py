@@ -84,17 +84,25 @@ def check_chains(obj, solved, replaced, frame_only=False):
     in for; they are muted while PinvIK samples and are not counted. With `frame_only` (a solve of the
     current frame), a driver that switches a constraint which does not act now is not counted either:
     it changes nothing on this frame."""
-    solved = set(solved)
+    for _, message, _ in overridden(obj, solved, replaced, frame_only):
+        raise PinvikError(message)
+
+
+def overridden(obj, names, replaced=(), frame_only=True):
+    """(bone name, why, what) for each bone in `names` on which something besides PinvIK acts, in the
+    order check_chains reports them (a bone may come more than once); `what` is the constraint's type,
+    or 'DRIVER', 'SWITCH' or 'IK_CHAIN'."""
+    solved = set(names)
     pose_bones = obj.pose.bones
     for name in sorted(solved):
         for con in pose_bones[name].constraints:  # IK and Spline IK: by the chains they cross, below
             if con.type not in ('IK', 'SPLINE_IK') and (name, con.name) not in replaced and acts(con):
-                raise PinvikError(f"Bone '{name}' of '{obj.name}' has the constraint '{con.name}' ({con.type}), "
-                                  "which would override PinvIK's pose; mute it or take the bone out of the chain")
+                yield name, (f"Bone '{name}' of '{obj.name}' has the constraint '{con.name}' ({con.type}), "
+                             "which would override PinvIK's pose; mute it or take the bone out of the chain"), con.type
     for name, prop in _driven(obj):
         if name in solved and prop.startswith(_ROTATION):
-            raise PinvikError(f"Bone '{name}' of '{obj.name}' has a driver on {prop}, which would override "
-                              "PinvIK's rotation; remove the driver or take the bone out of the chain")
+            yield name, (f"Bone '{name}' of '{obj.name}' has a driver on {prop}, which would override "
+                         "PinvIK's rotation; remove the driver or take the bone out of the chain"), 'DRIVER'
     for who, found in (("a driver switches", _driven(obj)), ("keys switch", _keyed(obj))):
         for name, prop in found:
             con = _SWITCH.match(prop)
@@ -105,17 +113,16 @@ def check_chains(obj, solved, replaced, frame_only=False):
                 continue  # changes nothing on this frame
             hint = ("; bake from the IK constraints (source 'constraints') to follow the switch frame by frame"
                     if switched is not None and switched.type == 'IK' else "")
-            raise PinvikError(f"Bone '{name}' of '{obj.name}': {who} its constraint '{_unescape(con.group(1))}' "
-                              f"({con.group(2)}), which would then override PinvIK's pose{hint}")
+            yield name, (f"Bone '{name}' of '{obj.name}': {who} its constraint '{_unescape(con.group(1))}' "
+                         f"({con.group(2)}), which would then override PinvIK's pose{hint}"), 'SWITCH'
     for pb in pose_bones:
         for con in pb.constraints:
             if con.type not in ('IK', 'SPLINE_IK') or (pb.name, con.name) in replaced or not acts(con):
                 continue
-            crossed = solved.intersection(_ik_chain(pb, con))
-            if crossed:
-                raise PinvikError(f"Bone '{sorted(crossed)[0]}' of '{obj.name}' is in the chain of the active "
-                                  f"{con.type} constraint '{con.name}' on '{pb.name}', which would solve it again; "
-                                  "mute that constraint or shorten one of the chains")
+            for crossed in sorted(solved.intersection(_ik_chain(pb, con))):
+                yield crossed, (f"Bone '{crossed}' of '{obj.name}' is in the chain of the active "
+                                f"{con.type} constraint '{con.name}' on '{pb.name}', which would solve it again; "
+                                "mute that constraint or shorten one of the chains"), 'IK_CHAIN'
 
 
 def _follows(obj, bone_name, moving, seen=None):

@@ -13,6 +13,7 @@ Public API:
     write_keys(obj, action, channels, frames, values, interpolation=None, api=None) -> [FCurve]
     pose_bone_channels(bone_name, prop, count) -> [(data_path, index, group_name)]
     rotation_channels(bone_name, rotation_mode) -> [(data_path, index, group_name)]
+    key_rotations_now(obj, pose_bones)                 (their rotations at the current frame)
 """
 import bpy
 import numpy as np
@@ -271,6 +272,19 @@ def rotation_channels(bone_name, rotation_mode):
     if rotation_mode == "AXIS_ANGLE":
         return pose_bone_channels(bone_name, "rotation_axis_angle", 4)
     raise ValueError(f"unknown rotation_mode {rotation_mode!r}")
+
+
+def key_rotations_now(obj, pose_bones):
+    """Keys each pose bone's rotation, in its own mode, at the scene's current frame."""
+    from .pose_write import rotation_values  # mathutils-side; the writer itself needs only bpy
+    if not pose_bones:
+        return
+    channels, values = [], []
+    for pb in pose_bones:
+        channels += rotation_channels(pb.name, pb.rotation_mode)
+        values += rotation_values(pb)
+    frame = float(bpy.context.scene.frame_current)
+    write_keys(obj, ensure_action(obj), channels, np.array([frame]), np.array([values]))
 
 
 def animated_paths(obj):

@@ -171,4 +171,37 @@ class PINVIK_OT_bake(_ArmatureOperator):
                               f"largest residual {worst:.3g}")
 
 
-CLASSES = (PINVIK_OT_solve, PINVIK_OT_bake, PINVIK_OT_target_add, PINVIK_OT_targets_from_constraints, PINVIK_OT_target_remove)
+class PINVIK_OT_pin_toggle(_ArmatureOperator):
+    """Pin the selected bones (the active one when none is selected), or unpin them when all are pinned:
+    a pinned bone's tail stays where it is while other bones are dragged"""
+    bl_idname = "pinvik.pin_toggle"
+    bl_label = "Pin / Unpin"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    rotation: BoolProperty(name="Rotation Too", default=False, description="Also hold the pinned bones' rotation")
+
+    def run(self, context, obj):
+        from . import compat, pins
+        names = compat.selected_bone_names(obj) or ([context.active_pose_bone.name]
+                                                     if context.active_pose_bone is not None else [])
+        if not names:
+            raise PinvikError(f"Select the bones of '{obj.name}' to pin (or make one active)")
+        state = not all(obj.pose.bones[n].pinvik_pin.pinned for n in names)
+        for n in names:
+            pins.set_pin(obj, n, state, self.rotation)
+        self.report({'INFO'}, f"PinvIK: {'pinned' if state else 'unpinned'} {', '.join(names)}")
+        return {'FINISHED'}
+
+
+class PINVIK_OT_unpin_all(_ArmatureOperator):
+    """Unpin every bone of the armature"""
+    bl_idname = "pinvik.unpin_all"
+    bl_label = "Unpin All"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def run(self, context, obj):
+        self.report({'INFO'}, f"PinvIK: unpinned {api.unpin_all(obj)} bone(s)")
+        return {'FINISHED'}
+
+
+CLASSES = (PINVIK_OT_pin_toggle, PINVIK_OT_unpin_all, PINVIK_OT_solve, PINVIK_OT_bake, PINVIK_OT_target_add, PINVIK_OT_targets_from_constraints, PINVIK_OT_target_remove)

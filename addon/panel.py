@@ -94,6 +94,45 @@ def _draw_target(box, obj, t):
                   (f", rotation {t.rotation_residual:.3g} rad" if t.use_rotation else ""))
 
 
+class PINVIK_PT_posing(bpy.types.Panel):
+    """Drag and pins: what Pose Mode's live posing needs at hand."""
+    bl_idname = "PINVIK_PT_posing"
+    bl_label = "Drag and Pins"
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "PinvIK"
+    bl_parent_id = "PINVIK_PT_main"
+
+    @classmethod
+    def poll(cls, context):
+        return context.object is not None and context.object.type == 'ARMATURE' and native.core is not None
+
+    def draw(self, context):
+        layout = self.layout
+        obj = context.object
+        pb = context.active_pose_bone if context.mode == 'POSE' else None
+        if pb is not None and pb.id_data == obj:
+            row = layout.row(align=True)
+            row.prop(pb.pinvik_pin, "pinned", text=f"Pin '{pb.name}'", icon='PINNED' if pb.pinvik_pin.pinned
+                     else 'UNPINNED', toggle=True)
+            sub = row.row(align=True)
+            sub.active = pb.pinvik_pin.pinned
+            sub.prop(pb.pinvik_pin, "rotation", text="", icon='ORIENTATION_GIMBAL', toggle=True)
+        else:
+            layout.label(text="Pose Mode: the active bone can be pinned")
+        row = layout.row(align=True)
+        row.operator("pinvik.pin_toggle", icon='PINNED', text="Pin Selected")
+        pinned = sum(p.pinvik_pin.pinned for p in obj.pose.bones) if obj.pose else 0
+        row.operator("pinvik.unpin_all", icon='X', text=f"Unpin All ({pinned})")
+        layout.operator("pinvik.drag", icon='VIEW_PAN', text="Drag Active Bone")
+        layout.prop(obj.pinvik, "drag_preference")
+        layout.prop(obj.pinvik, "live_goals")
+        col = layout.column(align=True)
+        col.scale_y = 0.8
+        col.label(text="Shift+Alt+G drag, Shift+Alt+P pin;")
+        col.label(text="or the PinvIK Drag tool in the toolbar")
+
+
 def _wrap(text, width):
     words, lines, line = (text or "").split(), [], ""
     for w in words:
@@ -105,4 +144,4 @@ def _wrap(text, width):
     return lines + [line] if line else lines
 
 
-CLASSES = (PINVIK_UL_targets, PINVIK_PT_main)
+CLASSES = (PINVIK_UL_targets, PINVIK_PT_main, PINVIK_PT_posing)

@@ -36,6 +36,11 @@ class PINVIK_PG_target(bpy.types.PropertyGroup):
                                      description="Rotation error after the last solve (-1: not solved yet)")
 
 
+def _live_goals_switched(settings, context):
+    from . import live_goals
+    live_goals.remember(settings.id_data)
+
+
 class PINVIK_PG_settings(bpy.types.PropertyGroup):
     """Per-armature target list and solver settings."""
     targets: CollectionProperty(type=PINVIK_PG_target)
@@ -59,6 +64,13 @@ class PINVIK_PG_settings(bpy.types.PropertyGroup):
     restarts: IntProperty(name="Restarts", default=20, min=0, max=1000,
                           description="When a solve misses, retries from nearby starts (the one nearest the "
                                       "current pose wins); 0 = off, faster on goals out of reach")
+    drag_preference: FloatProperty(name="Pose Preference", default=0.1, min=0.0, max=1.0,
+                                   description="While dragging, how strongly the bones the drag does not need "
+                                               "keep the pose the drag started from (within what the dragged "
+                                               "bone and the pins leave free); 0 = off")
+    live_goals: BoolProperty(name="Live Goals", default=False, update=_live_goals_switched,
+                             description="Solve again at once whenever a goal of an enabled target moves "
+                                         "(writes plain rotations, keyed when auto-keying is on)")
     insert_keyframes: BoolProperty(name="Insert Keyframes", default=False,
                                    description="Key the solved rotations at the current frame")
 

@@ -51,7 +51,8 @@ py::object preferred_of(const Options& o) {
 void bind_solver(py::module_& m) {
   py::class_<Target>(m, "Target", "A goal for one effector bone's tail (or head), optionally with a rotation.")
       .def(py::init([](int bone, const py::handle& position, const py::handle& rotation, double weight,
-                       double rotation_weight, int chain, bool use_tail, const py::handle& pole, double pole_angle) {
+                       double rotation_weight, int chain, bool use_tail, const py::handle& pole, double pole_angle,
+                       int priority) {
              Target t;
              t.bone = bone;
              t.position = to_vec3(position, "position");
@@ -63,11 +64,12 @@ void bind_solver(py::module_& m) {
              t.use_pole = !pole.is_none();
              if (t.use_pole) t.pole = to_vec3(pole, "pole");
              t.pole_angle = pole_angle;
+             t.priority = priority;
              return t;
            }),
            py::arg("bone"), py::arg("position"), py::arg("rotation") = py::none(), py::arg("weight") = 1.0,
            py::arg("rotation_weight") = 1.0, py::arg("chain") = 0, py::arg("use_tail") = true,
-           py::arg("pole") = py::none(), py::arg("pole_angle") = 0.0)
+           py::arg("pole") = py::none(), py::arg("pole_angle") = 0.0, py::arg("priority") = 0)
       .def_readwrite("bone", &Target::bone)
       .def_property(
           "position", [](const Target& t) { return vec3_array(t.position); },
@@ -84,6 +86,7 @@ void bind_solver(py::module_& m) {
             if (t.use_pole) t.pole = to_vec3(p, "pole");
           })
       .def_readwrite("pole_angle", &Target::pole_angle)
+      .def_readwrite("priority", &Target::priority)
       .def("__repr__", [](const Target& t) {
         return "Target(bone=" + std::to_string(t.bone) + ", chain=" + std::to_string(t.chain) +
                (t.use_rotation ? ", rotation" : "") + ")";

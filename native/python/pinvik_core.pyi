@@ -58,6 +58,7 @@ class Target:
     use_tail: bool
     pole: Optional[FloatArray]
     pole_angle: float
+    priority: int  # higher first: the lowest priority's targets get what the others' null space leaves
     def __init__(
         self,
         bone: int,
@@ -69,6 +70,7 @@ class Target:
         use_tail: bool = True,
         pole: Optional[Vec3Like] = None,
         pole_angle: float = 0.0,
+        priority: int = 0,
     ) -> None: ...
 
 class Options:

@@ -234,22 +234,40 @@ int run_null_space_targets(Problem& P, VecX& theta, const Options& opt, const st
         return false;
     return true;
   };
-  const auto secondary_error = [&](const VecX& e) { return e(secondary_rows).squaredNorm(); };
+  // The task-priority step (the lecture's null space, taken one level further): what the secondary
+  // targets need, in the null space of the primary rows. A step in that null space still moves the
+  // primary effectors to second order, so each trial step is followed by Gauss-Newton corrections of
+  // the primary targets alone until they are held again (a retraction onto the poses that hold them);
+  // a step is taken when it, so corrected, lowers the secondary error.
+  constexpr int kCorrections = 4;
   const bool coupled = P.has_coupling();
-  VecX e, step, trial, w(d);
+  VecX e, step, trial, w(d), dx;
   MatX J, C;
+  const auto primary_jacobian = [&](const VecX& weights) {
+    P.jacobian(J, coupled ? &C : nullptr);
+    return MatX((coupled ? MatX(J + C) : J)(primary_rows, Eigen::all) * weights.asDiagonal());
+  };
+  const auto hold_primary = [&](VecX& x) {
+    for (int c = 0;; ++c) {
+      P.evaluate(x);
+      if (primary_met()) return true;
+      if (c == kCorrections) return false;
+      P.residual(e);
+      for (int j = 0; j < d; ++j) w[j] = P.dofs()[j].weight;
+      dls_solve(primary_jacobian(w), e(primary_rows), opt.damping * opt.damping * 1e-6, dx);
+      x += w.cwiseProduct(dx);
+      P.project(x);
+    }
+  };
   P.evaluate(theta);
   P.residual(e);
-  double E = secondary_error(e);
+  double E = e(secondary_rows).squaredNorm();
   int it = 0, stalls = 0;
-  for (; it < max_iterations; ++it) {
-    P.jacobian(J, coupled ? &C : nullptr);
-    // The primary rows move with every DOF (coupling included); the secondary targets pull their own
-    // chains only, as everywhere else.
-    const MatX Jp_all = coupled ? MatX((J + C)(primary_rows, Eigen::all)) : MatX(J(primary_rows, Eigen::all));
-    const MatX Jm_all = J(secondary_rows, Eigen::all);
-    const VecX em = e(secondary_rows);
+  for (; it < max_iterations && !P.within_tolerance(); ++it) {
     for (int j = 0; j < d; ++j) w[j] = P.dofs()[j].weight;
+    const MatX Jp_all = primary_jacobian(VecX::Ones(d));
+    const MatX Jm_all = J(secondary_rows, Eigen::all);  // the secondary targets pull their own chains only
+    const VecX em = e(secondary_rows);
     for (int pass = 0; pass <= d; ++pass) {  // the same active set as jacobian_step
       const MatX Jp = Jp_all * w.asDiagonal(), Jm = Jm_all * w.asDiagonal();
       const MatX N = MatX::Identity(d, d) - pinv_matrix(Jp) * Jp;
@@ -262,20 +280,17 @@ int run_null_space_targets(Problem& P, VecX& theta, const Options& opt, const st
       if (!changed) break;
     }
     clamp_step(P, opt, step);
-    double alpha = opt.step;
+    double alpha = opt.step, E2 = E;
     bool ok = false;
-    double E2 = E;
     for (int h = 0; h <= opt.max_halvings && !ok; ++h, alpha *= 0.5) {
       trial = theta + alpha * step;
       P.project(trial);
-      P.evaluate(trial);
+      if (!hold_primary(trial)) continue;
       P.residual(e);
-      E2 = secondary_error(e);
-      ok = E2 < E && primary_met();
+      E2 = e(secondary_rows).squaredNorm();
+      ok = E2 < E;
     }
     if (!ok) {
-      P.evaluate(theta);
-      P.residual(e);
       ++it;
       break;
     }

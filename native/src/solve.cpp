@@ -257,13 +257,38 @@ int prioritise(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWor
   return used;
 }
 
+// With targets of several priorities: all but the lowest solved as a problem of their own (their own
+// priorities in turn), then the lowest in its null space, the others held. Returns the iterations
+// spent, or -1 when every target has the same priority.
+int by_priority(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWork& extra) {
+  const std::vector<Target>& all = P.targets();
+  int lowest = all.empty() ? 0 : all[0].priority;
+  for (const Target& t : all) lowest = std::min(lowest, t.priority);
+  std::vector<Target> kept;
+  std::vector<int> aside;
+  for (int t = 0; t < static_cast<int>(all.size()); ++t)
+    if (all[t].priority > lowest) kept.push_back(all[t]);
+    else aside.push_back(t);
+  if (kept.empty()) return -1;
+  Problem Q(P.skeleton(), P.start_basis(), kept, opt);
+  Result rq;
+  const VecX q = solve_unit(Q, opt, rq, budget, extra);
+  P.reset(Q.basis_for(q));  // its bones where Q left them, every other bone as at the seed
+  const int used = rq.iterations + descend_set_aside(P, opt, aside, budget - rq.iterations, extra, theta);
+  P.evaluate(theta);
+  return used;
+}
+
 // Solves P into r, all but r.basis: P.basis_for(the returned theta) holds it (P evaluated there).
 // Within `budget` iterations, the restarts and the rest paid from `extra`.
 VecX solve_unit(Problem& P, const Options& opt, Result& r, int budget, ExtraWork& extra) {
   VecX theta;
-  int iterations = search(P, opt, theta, budget, extra);
-  if (!P.within_tolerance() && P.dof_count() > 0)
-    iterations += prioritise(P, opt, theta, budget - iterations, extra);
+  int iterations = P.dof_count() > 0 ? by_priority(P, opt, theta, budget, extra) : -1;
+  if (iterations < 0) {
+    iterations = search(P, opt, theta, budget, extra);
+    if (!P.within_tolerance() && P.dof_count() > 0)
+      iterations += prioritise(P, opt, theta, budget - iterations, extra);
+  }
   // Last line of defence for "never NaN": should a step ever go non-finite, return the start. (The
   // bones without DOFs are the validated input.)
   bool finite = theta.allFinite();

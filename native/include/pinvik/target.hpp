@@ -16,6 +16,9 @@ struct Target {
   bool use_pole = false;               // analytic method: bend plane through the chain root,
   Vec3 pole = Vec3::Zero();            //   the goal and this point (armature space),
   double pole_angle = 0.0;             //   turned by pole_angle radians about root->goal
+  // Targets of a higher priority are met first; those of the lowest then get as near as they can in
+  // the null space of all the others (a drag's pins hold while the dragged bone follows the mouse).
+  int priority = 0;
 };
 
 }  // namespace pinvik

@@ -1,0 +1,236 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""A drag: one bone's tail (or head) pulled to a point while every pin holds, posed as plain FK.
+
+The drag operator's mouse moves and pinvik.api.drag share this. A DragSession reads the rig once;
+each step solves from the pose the step before left (so the pose moves on continuously) and writes
+only the bones that turned; cancel puts every channel it wrote back as it was, bit for bit; confirm
+keys the bones that moved, in their own rotation modes, when auto-keying is on. The rest objective
+pulls, within what the goals leave free, towards the pose the drag started from, so the bones the
+drag does not need stay near where they were. Pins come before the dragged bone: when the point is
+out of reach, the pins still hold and the bone gets as near as they let it.
+"""
+from dataclasses import dataclass, field
+
+import bpy
+import numpy as np
+
+from . import dependencies, goals, keyframes, native, pins, pose_write
+from .drag_chains import drag_chains
+from .errors import PinvikError
+from .rig_model import AXES, build_skeleton, named
+from .rig_read import check_armature, read_rig
+
+EULER = {'XYZ', 'XZY', 'YXZ', 'YZX', 'ZXY', 'ZYX'}
+
+
+@dataclass
+class DragReport:
+    bone: str                   # the dragged bone
+    residual: float             # its tail (or head) to the point, armature units
+    pins: dict                  # pinned bone -> residual of its tail, armature units
+    pin_rotations: dict         # pinned bone holding its rotation -> radians
+    converged: bool             # the point reached and every pin held, within the tolerance
+    iterations: int
+    chain: list = field(default_factory=list)  # the bones the dragged chain may turn, the lowest first
+    bones: list = field(default_factory=list)  # the bones this drag has turned so far
+
+
+def blocked_bones(obj, rig, bones):
+    """({bone index: why}, {bone index}) for `bones`: those PinvIK may not turn, as a constraint or driver
+    acts on them (see dependencies.overridden), and those a chain passes through rigidly: their
+    rotation is locked on every axis (Rigify's mechanism bones), and what acts on them, if anything,
+    is a Copy Scale, which a drag that turns bones and keeps their scales leaves as it is. A rigid
+    bone keeps the basis that gives Blender's evaluated pose."""
+    locks = _transform_locks(obj, len(rig.names))
+    out, rigid = {}, set()
+    scale_only = {}
+    for name, why, what in dependencies.overridden(obj, [rig.names[b] for b in bones]):
+        b = rig.names.index(name)
+        if what == 'COPY_SCALE':
+            scale_only.setdefault(b, why)
+        else:
+            out.setdefault(b, why)
+    for b in bones:
+        if b in out:
+            continue
+        if locks[b].all():
+            rigid.add(b)
+        elif b in scale_only:
+            out[b] = scale_only[b]
+    return out, rigid
+
+
+def _transform_locks(obj, n):
+    buf = np.empty(n * 3, dtype=bool)
+    obj.pose.bones.foreach_get("lock_rotation", buf)
+    return buf.reshape(n, 3)
+
+
+def _with_transform_locks(obj, rig, bones, rigid):
+    """rig.ik with the transform locks a user set on `bones` added where the IK's axes are the same (an
+    Euler bone free about one axis only, such as Rigify's tweak bones, turns about that axis), and
+    the `rigid` bones locked on every axis."""
+    ik = {k: v.copy() for k, v in rig.ik.items()}
+    locks = _transform_locks(obj, len(rig.names))
+    pose_bones = obj.pose.bones
+    for b in bones:
+        euler_hinge = pose_bones[b].rotation_mode in EULER and locks[b].sum() == 2
+        for a, locked in zip(AXES, locks[b]):
+            ik[f"lock_ik_{a}"][b] |= (euler_hinge and locked) or b in rigid
+    return ik
+
+
+class DragSession:
+    """One drag of `bone` of the armature object; PinvikError (naming what is wrong) before any write."""
+
+    def __init__(self, obj, bone, use_tail=True, chain=0, insert_keyframes=None, context=None):
+        context = context or bpy.context
+        check_armature(obj)
+        pk = native.require()
+        self.obj = obj
+        rig = read_rig(obj)
+        if not isinstance(bone, str) or bone not in rig.names:
+            raise PinvikError(f"Armature '{obj.name}' has no bone {bone!r} to drag")
+        b = rig.names.index(bone)
+        self.bone, self.use_tail = bone, bool(use_tail)
+        pinned = pins.pinned(obj)
+        related = set(rig.ancestors(b)).union(*(rig.ancestors(rig.names.index(p)) for p in pinned))
+        blocked, rigid = blocked_bones(obj, rig, sorted(related))
+        if b in blocked:
+            raise PinvikError(f"Cannot drag '{bone}': {blocked[b]}")
+        try:
+            chains = drag_chains(rig.parents, b, self.use_tail, int(chain), [rig.names.index(p) for p in pinned],
+                                 set(blocked), rigid)
+        except ValueError as exc:
+            raise PinvikError(f"Cannot drag the head of '{bone}' in '{obj.name}': {exc}") from None
+        for p, blocker in chains.unheld.items():
+            raise PinvikError(f"Pin '{rig.names[p]}' cannot be held while '{bone}' is dragged: "
+                              f"{blocked[blocker]}, and it lies between the pin and the dragged chain")
+        self.chains, self.longest = chains, chains.longest
+        # Bones in the chains: the dragged chain, the pins' chains, and the dragged bone itself when its
+        # head is dragged and it is pinned (its tail stays by turning it); all but the rigid ones turn.
+        turning = sorted(set(chains.dragged).union(*chains.pins.values()) | {b})
+        self.rigid = sorted(rigid.intersection(turning))
+        self.key = (bpy.context.scene.tool_settings.use_keyframe_insert_auto if insert_keyframes is None
+                    else bool(insert_keyframes))
+        pose_bones = obj.pose.bones
+        if self.key:  # refusals first: nothing is written when the keys cannot be
+            keyframes.check_writable(obj, [c for i in turning for c in keyframes.rotation_channels(
+                rig.names[i], pose_bones[i].rotation_mode)])
+
+        from .api import held_pose, options_from_settings  # api imports this module's callers
+        depsgraph = context.evaluated_depsgraph_get()
+        start = held_pose(depsgraph, obj, rig, [i for i in turning if i not in rigid])
+        rig.ik = _with_transform_locks(obj, rig, turning, self.rigid)
+        sub = rig.subset(turning)
+        sub.basis = start[sub.source]
+        where = {full: i for i, full in enumerate(sub.source)}
+        self.rig, self.where = sub, where
+        try:
+            self.skeleton = build_skeleton(sub)
+        except PinvikError as exc:
+            raise PinvikError(f"Armature '{obj.name}': {exc}") from None
+        self.start = sub.basis.copy()
+        self.current = self.start.copy()
+
+        settings = obj.pinvik
+        opt = options_from_settings(settings)
+        self.options = pk.Options(method='dls' if opt.method == 'analytic' else opt.method,
+                                  max_iterations=opt.max_iterations, tolerance=opt.tolerance,
+                                  rotation_tolerance=opt.rotation_tolerance, damping=opt.damping,
+                                  rest_weight=settings.drag_preference, preferred=self.start, restarts=0,
+                                  use_stretch=False)
+        pose = self.skeleton.fk(self.start)
+        self.pin_targets, self.pin_names = [], []
+        for p, pin_chain in chains.pins.items():
+            i = where[p]
+            tail = pose[i] @ np.array([0.0, sub.lengths[i], 0.0, 1.0])
+            rotation = goals.rotation_of(pose[i]) if pinned[rig.names[p]] else None
+            self.pin_targets.append(pk.Target(i, tail[:3], rotation=rotation, chain=len(pin_chain), priority=1))
+            self.pin_names.append(rig.names[p])
+        self.still = [p for p in pinned if rig.names.index(p) not in chains.pins and p != bone]
+        self.chain_count = len(chains.dragged) + (0 if self.use_tail else 1)
+        self.effector = where[b]
+        self.to_armature = np.linalg.inv(np.array(obj.matrix_world, dtype=np.float64))
+        self.turning = [where[i] for i in turning]
+        self.saved = {i: _channels(pose_bones[rig.names[i]]) for i in turning}
+        self.written = {i: self.start[where[i]] for i in turning}
+        self.moved = set()
+        i = self.effector
+        point = pose[i] @ np.array([0.0, sub.lengths[i] if self.use_tail else 0.0, 0.0, 1.0])
+        self.grabbed = (np.array(obj.matrix_world, dtype=np.float64) @ point)[:3]  # world space, at the start
+
+    @property
+    def chain(self):
+        """The names of the bones the dragged chain may turn, the lowest first."""
+        return [self.rig.names[self.where[i]] for i in self.chains.dragged]
+
+    def step(self, position):
+        """Solves for the dragged point at `position` (world space) with every pin held and writes the
+        bones that turned; returns a DragReport."""
+        point = np.asarray(position, dtype=np.float64)
+        if point.shape != (3,) or not np.isfinite(point).all():
+            raise PinvikError(f"position must be three finite numbers (world space), got {position!r}")
+        pk = native.require()
+        local = self.to_armature @ np.append(point, 1.0)
+        dragged = pk.Target(self.effector, local[:3], chain=self.chain_count, use_tail=self.use_tail)
+        try:
+            result = pk.solve(self.skeleton, self.current, [dragged] + self.pin_targets, self.options)
+        except ValueError as exc:
+            raise PinvikError(f"Armature '{self.obj.name}': {named(self.rig, str(exc))}") from None
+        self.current = np.array(result.basis)
+        pose_bones = self.obj.pose.bones
+        for full, i in zip(self.saved, self.turning):
+            if not np.array_equal(self.current[i], self.written[full]):
+                pose_write.write_rotation(pose_bones[self.rig.names[i]], self.current[i])
+                self.written[full] = self.current[i]
+                self.moved.add(full)
+        names = self.pin_names
+        return DragReport(
+            bone=self.bone, residual=float(result.residuals[0]),
+            pins={**{n: float(r) for n, r in zip(names, result.residuals[1:])}, **{n: 0.0 for n in self.still}},
+            pin_rotations={n: float(r) for n, r, t in zip(names, result.rotation_residuals[1:], self.pin_targets)
+                           if t.rotation is not None},
+            converged=bool(result.converged), iterations=int(result.iterations), chain=self.chain,
+            bones=[self.rig.names[self.where[i]] for i in sorted(self.moved)])
+
+    def cancel(self):
+        """Every channel the drag wrote as it was before, bit for bit."""
+        pose_bones = self.obj.pose.bones
+        for full in sorted(self.moved):
+            _restore(pose_bones[self.rig.names[self.where[full]]], self.saved[full])
+        self.moved.clear()
+        self.written = {full: self.start[i] for full, i in zip(self.saved, self.turning)}
+        self.current = self.start.copy()
+
+    def confirm(self):
+        """Keys the bones that moved when auto-keying (or insert_keyframes) asked for it; returns their names."""
+        names = [self.rig.names[self.where[i]] for i in sorted(self.moved)]
+        if self.key and names:
+            keyframes.key_rotations_now(self.obj, [self.obj.pose.bones[n] for n in names])
+        return names
+
+
+def _channels(pb):
+    return (pb.rotation_mode, tuple(pb.rotation_quaternion), tuple(pb.rotation_euler),
+            tuple(pb.rotation_axis_angle), tuple(pb.scale))
+
+
+def _restore(pb, saved):
+    mode, quaternion, euler, axis_angle, scale = saved
+    pb.rotation_quaternion, pb.rotation_euler, pb.rotation_axis_angle = quaternion, euler, axis_angle
+    pb.rotation_mode = mode
+    pb.scale = scale
+
+
+def drag(obj, bone, position, use_tail=True, chain=0, insert_keyframes=None):
+    """A drag of one step (see pinvik.api.drag)."""
+    session = DragSession(obj, bone, use_tail=use_tail, chain=chain, insert_keyframes=insert_keyframes)
+    try:
+        report = session.step(position)
+    except PinvikError:
+        session.cancel()
+        raise
+    session.confirm()
+    return report
+

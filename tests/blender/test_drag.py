@@ -1,0 +1,253 @@
+"""Live posing without a window: pinvik.api.drag and the DragSession the drag operator's mouse moves run.
+Everything is checked as Blender evaluates it: pins hold, limits and locks hold, Esc puts the pose back
+bit for bit, the keys replay the pose the drag left, and bad input changes nothing."""
+import os
+import tempfile
+
+import bpy
+import numpy as np
+import pinvik_core as pk
+import pytest
+from mathutils import Matrix, Vector
+
+import pinvik
+import rigs
+from pinvik.drag import DragSession
+from pinvik.errors import PinvikError
+
+PINS = ("foot.L", "foot.R", "hand.R")
+
+
+def tail_world(obj, bone):
+    bpy.context.view_layer.update()
+    return rigs.f64(obj.matrix_world @ obj.pose.bones[bone].tail)
+
+
+def channels(obj):
+    """Every pose channel as stored (single precision values, read exactly)."""
+    return [(pb.rotation_mode, tuple(pb.rotation_quaternion), tuple(pb.rotation_euler),
+             tuple(pb.rotation_axis_angle), tuple(pb.location), tuple(pb.scale)) for pb in obj.pose.bones]
+
+
+def moved(obj, point, offset):
+    """`point` moved by `offset` given in the armature's axes (the object is turned)."""
+    return point + rigs.f64(obj.matrix_world.to_3x3()) @ np.array(offset, dtype=np.float64)
+
+
+def pinned_metarig():
+    obj = rigs.metarig()
+    obj.location, obj.rotation_euler = (0.4, -0.2, 0.1), (0.0, 0.0, 0.5)  # world space is not armature space
+    for name in PINS:
+        pinvik.api.pin(obj, name)
+    return obj
+
+
+def test_a_drag_reaches_the_point_and_every_pin_holds():
+    obj = pinned_metarig()
+    before = {n: tail_world(obj, n) for n in PINS + ("hand.L",)}
+    goal = moved(obj, before["hand.L"], [0.08, -0.12, 0.1])
+    report = pinvik.api.drag(obj, "hand.L", goal)
+    assert report.converged and report.residual <= 1e-5
+    assert np.linalg.norm(tail_world(obj, "hand.L") - goal) <= 1e-5
+    for name in PINS:  # as Blender shows them
+        assert np.linalg.norm(tail_world(obj, name) - before[name]) <= 1e-5, name
+        assert report.pins[name] <= 1e-5
+    # The spine turned (the hand's chain runs to the root) and the pinned limbs made up for it.
+    assert {"spine", "thigh.L", "upper_arm.R"} <= set(report.bones)
+    assert report.chain[0] == "hand.L" and report.chain[-1] == "spine"
+
+
+def test_out_of_reach_the_pins_still_hold_and_the_bone_gets_nearer():
+    obj = pinned_metarig()
+    before = {n: tail_world(obj, n) for n in PINS + ("hand.L",)}
+    goal = moved(obj, before["hand.L"], [0.3, -0.3, 0.2])  # with the right arm nearly straight: too far
+    report = pinvik.api.drag(obj, "hand.L", goal)
+    assert not report.converged
+    shown = np.linalg.norm(tail_world(obj, "hand.L") - goal)
+    assert shown == pytest.approx(report.residual, abs=1e-5) and shown < 0.5 * np.linalg.norm(goal - before["hand.L"])
+    for name in PINS:
+        assert np.linalg.norm(tail_world(obj, name) - before[name]) <= 1e-5, name
+
+
+def test_mouse_moves_follow_a_path_continuously_and_cancel_restores_every_channel_bit_for_bit():
+    obj = pinned_metarig()
+    for name, mode in (("forearm.L", 'XZY'), ("upper_arm.L", 'AXIS_ANGLE'), ("spine.001", 'YXZ')):
+        obj.pose.bones[name].rotation_mode = mode
+    rigs.random_pose(obj, np.random.default_rng(5), angle=0.15)
+    before = channels(obj)
+    pins_before = {n: tail_world(obj, n) for n in PINS}
+    session = DragSession(obj, "hand.L")
+    start = rigs.f64(session.grabbed)
+    assert np.linalg.norm(start - tail_world(obj, "hand.L")) <= 1e-6
+    turns = []
+    for k in range(1, 41):  # a small circle, as a mouse drag makes it
+        a = 2 * np.pi * k / 40
+        report = session.step(start + 0.1 * np.array([np.sin(a), 0.0, 1.0 - np.cos(a)]))
+        assert report.converged, k
+        turns.append(obj.pose.bones["forearm.L"].matrix_basis.to_quaternion())
+    for name in PINS:
+        assert np.linalg.norm(tail_world(obj, name) - pins_before[name]) <= 1e-5
+    steps = [a.rotation_difference(b).angle for a, b in zip(turns, turns[1:])]
+    assert max(steps) < 0.2  # no pop between two mouse moves 1.6 cm apart
+    session.cancel()
+    assert channels(obj) == before
+
+
+def test_ik_limits_and_locks_hold_on_every_step():
+    obj = pinned_metarig()
+    forearm, upper = obj.pose.bones["forearm.L"], obj.pose.bones["upper_arm.L"]
+    forearm.lock_ik_y = forearm.lock_ik_z = True
+    forearm.use_ik_limit_x, forearm.ik_min_x, forearm.ik_max_x = True, -0.1, 1.2
+    upper.lock_ik_y = True
+    session = DragSession(obj, "hand.L")
+    start = rigs.f64(session.grabbed)
+    for k in range(12):
+        session.step(start + np.array([0.05 * k, -0.4, 0.02 * k]))
+        bpy.context.view_layer.update()
+        angles = pk.swing_twist(np.array([rigs.f64(forearm.matrix_basis), rigs.f64(upper.matrix_basis)]))
+        assert -0.1 - 1e-6 <= angles[0, 0] <= 1.2 + 1e-6
+        assert abs(angles[0, 1]) <= 1e-6 and abs(angles[0, 2]) <= 1e-6 and abs(angles[1, 1]) <= 1e-6
+    session.cancel()
+
+
+@pytest.mark.parametrize("autokey", [True, False], ids=["auto-keying", "no-keys"])
+def test_the_keys_a_drag_writes_play_back_the_pose_it_left(autokey):
+    obj = pinned_metarig()
+    obj.pose.bones["forearm.L"].rotation_mode = 'ZXY'
+    scene = bpy.context.scene
+    scene.tool_settings.use_keyframe_insert_auto = autokey
+    scene.frame_set(12)
+    goal = moved(obj, tail_world(obj, "hand.L"), [0.05, -0.1, 0.12])
+    report = pinvik.api.drag(obj, "hand.L", goal)
+    left = {n: tail_world(obj, n) for n in report.bones}
+    ad = obj.animation_data
+    if not autokey:
+        assert ad is None or ad.action is None
+        return
+    keyed = {fc.data_path for fc in pinvik.keyframes.object_fcurves(obj, ad.action)}
+    assert 'pose.bones["forearm.L"].rotation_euler' in keyed
+    assert 'pose.bones["spine"].rotation_quaternion' in keyed
+    scene.frame_set(30)
+    rigs.random_pose(obj, np.random.default_rng(1))  # scrambled, as another frame's edit would
+    scene.frame_set(12)
+    for name, where in left.items():
+        assert np.linalg.norm(tail_world(obj, name) - where) <= 1e-6, name
+
+
+def test_a_chain_length_limits_what_turns():
+    obj = pinned_metarig()
+    goal = moved(obj, tail_world(obj, "hand.L"), [0.0, -0.1, 0.05])
+    report = pinvik.api.drag(obj, "hand.L", goal, chain=2)
+    assert report.chain == ["hand.L", "forearm.L"]
+    assert set(report.bones) <= {"hand.L", "forearm.L"}
+
+
+def test_dragging_the_head_moves_the_parents_only():
+    obj = pinned_metarig()
+    goal = moved(obj, rigs.f64(obj.matrix_world @ obj.pose.bones["hand.L"].head), [0.0, -0.08, 0.06])
+    report = pinvik.api.drag(obj, "hand.L", goal, use_tail=False, chain=2)
+    bpy.context.view_layer.update()
+    assert np.linalg.norm(rigs.f64(obj.matrix_world @ obj.pose.bones["hand.L"].head) - goal) <= 1e-5
+    assert report.chain == ["forearm.L", "upper_arm.L"] and "hand.L" not in report.bones
+
+
+def test_bad_input_is_refused_by_name_and_nothing_changes():
+    obj = pinned_metarig()
+    before = channels(obj)
+    for call, words in ((lambda: pinvik.api.drag(obj, "no such bone", (0, 0, 0)), "no such bone"),
+                        (lambda: pinvik.api.drag(obj, "hand.L", (0, float("nan"), 0)), "position"),
+                        (lambda: pinvik.api.drag(obj, "hand.L", (0, 0)), "position"),
+                        (lambda: pinvik.api.drag(obj, "spine", (0, 0, 0), use_tail=False), "spine"),
+                        (lambda: pinvik.api.pin(obj, "nope"), "nope"),
+                        (lambda: pinvik.api.drag(bpy.data.objects.new("E", None), "hand.L", (0, 0, 0)), "'E'")):
+        with pytest.raises(PinvikError, match=words):
+            call()
+    assert channels(obj) == before
+
+
+def test_a_bone_a_constraint_moves_ends_the_chain_and_a_pin_it_cuts_off_is_refused():
+    obj = pinned_metarig()
+    con = obj.pose.bones["spine.002"].constraints.new('COPY_ROTATION')
+    con.target = rigs.empty("Turner", (0, 0, 0))
+    goal = moved(obj, tail_world(obj, "hand.L"), [0.0, -0.05, 0.05])
+    # hand.R's way to the dragged chain (which now stops at spine.003) is clear: it holds.
+    report = pinvik.api.drag(obj, "hand.L", goal)
+    assert report.chain[-1] == "spine.003" and "spine.002" not in report.bones
+    # A pin below a moved bone that the drag cannot turn: refused, naming both.
+    obj.pose.bones["forearm.R"].constraints.new('COPY_ROTATION').target = bpy.data.objects["Turner"]
+    before = channels(obj)
+    with pytest.raises(PinvikError, match=r"Pin 'hand.R'.*forearm.R"):
+        pinvik.api.drag(obj, "hand.L", goal)
+    assert channels(obj) == before
+
+
+def test_pins_are_stored_in_the_file_and_unpin_all_clears_them():
+    obj = pinned_metarig()
+    pinvik.api.pin(obj, "hand.R", rotation=True)
+    path = os.path.join(tempfile.mkdtemp(prefix="pinvik-pins-"), "pins.blend")
+    name = obj.name
+    bpy.ops.wm.save_as_mainfile(filepath=path, copy=True)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    obj = bpy.data.objects[name]
+    assert pinvik.pins.pinned(obj) == {"foot.L": False, "foot.R": False, "hand.R": True}
+    assert pinvik.api.unpin_all(obj) == 3 and pinvik.pins.pinned(obj) == {}
+
+
+def test_a_pinned_rotation_holds_too():
+    obj = pinned_metarig()
+    pinvik.api.pin(obj, "hand.R", rotation=True)
+    bpy.context.view_layer.update()
+    turn = rigs.f64((obj.matrix_world @ obj.pose.bones["hand.R"].matrix).to_3x3())
+    goal = moved(obj, tail_world(obj, "hand.L"), [0.06, -0.1, 0.08])
+    report = pinvik.api.drag(obj, "hand.L", goal)
+    assert report.converged and report.pin_rotations["hand.R"] <= 1e-5
+    bpy.context.view_layer.update()
+    now = rigs.f64((obj.matrix_world @ obj.pose.bones["hand.R"].matrix).to_3x3())
+    assert np.abs(now - turn).max() <= 2e-5
+
+
+def test_the_fk_controls_of_a_generated_rigify_rig_drag_and_hold():
+    rig = rigs.rigify_rig()
+    bpy.ops.object.mode_set(mode='POSE')
+    pinvik.api.pin(rig, "hand_fk.L")
+    tip = tail_world(rig, "hand_fk.L")
+    wrist = tail_world(rig, "forearm_fk.L")
+    # The wrist swung 25 degrees about the pinned fingertip: a place the arm can take with the tip held.
+    axis = Vector(np.cross(tip - wrist, (0.0, 0.0, 1.0))).normalized()
+    goal = tip + rigs.f64(Matrix.Rotation(0.44, 3, axis) @ Vector(wrist - tip))
+    report = pinvik.api.drag(rig, "forearm_fk.L", goal)
+    # The chain stops below the mechanism bone whose constraints carry the arm (inheriting its scale
+    # 'AVERAGE' and 'ALIGNED'); the pinned FK hand holds through its locked, scale-copying parent.
+    assert report.chain == ["forearm_fk.L", "upper_arm_fk.L"]
+    assert report.converged and np.linalg.norm(tail_world(rig, "forearm_fk.L") - goal) <= 1e-5
+    assert np.linalg.norm(tail_world(rig, "hand_fk.L") - tip) <= 1e-5
+    assert set(report.bones) == {"forearm_fk.L", "upper_arm_fk.L", "hand_fk.L"}
+    # The FK hand itself drags the whole FK arm.
+    pinvik.api.unpin_all(rig)
+    goal = moved(rig, tail_world(rig, "hand_fk.L"), [-0.05, -0.1, 0.1])
+    report = pinvik.api.drag(rig, "hand_fk.L", goal)
+    assert report.chain == ["hand_fk.L", "MCH-hand_fk.L", "forearm_fk.L", "upper_arm_fk.L"]
+    assert report.converged and np.linalg.norm(tail_world(rig, "hand_fk.L") - goal) <= 1e-5
+
+
+def test_live_goals_solve_once_when_a_goal_moves_and_never_on_their_own_writes():
+    from pinvik import live_goals
+    obj = rigs.chain(n=3)
+    goal = rigs.empty("Goal", (0.5, 0.2, 2.0))
+    t = obj.pinvik.targets.add()
+    t.bone, t.goal, t.chain_count = "B2", goal, 3
+    bpy.context.view_layer.update()
+    live_goals.solves.clear()
+    goal.location = (0.6, 0.1, 2.1)
+    bpy.context.view_layer.update()
+    assert live_goals.solves == []  # off by default
+    obj.pinvik.live_goals = True
+    bpy.context.view_layer.update()
+    goal.location = (0.8, 0.3, 1.8)
+    for _ in range(4):
+        bpy.context.view_layer.update()
+    assert live_goals.solves == [("Arm", 1)]
+    assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.location)) <= 1e-5
+    bpy.context.scene.frame_set(5)  # a frame change is not a goal a user moved
+    bpy.context.view_layer.update()
+    assert live_goals.solves == [("Arm", 1)]
