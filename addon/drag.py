@@ -6,7 +6,8 @@ each step solves from the pose the step before left (so the pose moves on contin
 only the bones that turned; cancel puts every channel it wrote back as it was, bit for bit; confirm
 keys the bones that moved, in their own rotation modes, when auto-keying is on. The rest objective
 pulls, within what the goals leave free, towards the pose the drag started from, so the bones the
-drag does not need stay near where they were. Pins come before the dragged bone: when the point is
+drag does not need stay near where they were (the Pose Preference is that pull's gain per iteration:
+how fast they go back while the mouse moves). Pins come before the dragged bone: when the point is
 out of reach, the pins still hold and the bone gets as near as they let it.
 """
 from dataclasses import dataclass, field
@@ -135,11 +136,15 @@ class DragSession:
 
         settings = obj.pinvik
         opt = options_from_settings(settings)
-        self.options = pk.Options(method='dls' if opt.method == 'analytic' else opt.method,
-                                  max_iterations=opt.max_iterations, tolerance=opt.tolerance,
-                                  rotation_tolerance=opt.rotation_tolerance, damping=opt.damping,
-                                  rest_weight=settings.drag_preference, preferred=self.start, restarts=0,
-                                  use_stretch=False)
+        # Solved to half the tolerance: the pins then stay inside it however many moves a drag makes, also
+        # as Blender shows them in single precision. Reported against the tolerance itself.
+        self.tolerance = opt.tolerance
+        self._options = dict(method='dls' if opt.method == 'analytic' else opt.method, tolerance=opt.tolerance / 2,
+                             rotation_tolerance=opt.rotation_tolerance / 2, damping=opt.damping,
+                             rest_weight=settings.drag_preference, preferred=self.start, restarts=0,
+                             use_stretch=False)
+        self.iterations = opt.max_iterations
+        self._by_budget = {}
         pose = self.skeleton.fk(self.start)
         self.pin_targets, self.pin_names = [], []
         for p, pin_chain in chains.pins.items():
@@ -165,9 +170,19 @@ class DragSession:
         """The names of the bones the dragged chain may turn, the lowest first."""
         return [self.rig.names[self.where[i]] for i in self.chains.dragged]
 
-    def step(self, position):
+    def options(self, max_iterations=None):
+        """pinvik_core.Options of this drag's solves, with at most `max_iterations` (default: the
+        armature's setting) for each of its stages."""
+        its = self.iterations if max_iterations is None else max(1, int(max_iterations))
+        if its not in self._by_budget:
+            self._by_budget[its] = native.require().Options(max_iterations=its, **self._options)
+        return self._by_budget[its]
+
+    def step(self, position, max_iterations=None):
         """Solves for the dragged point at `position` (world space) with every pin held and writes the
-        bones that turned; returns a DragReport."""
+        bones that turned; returns a DragReport. `max_iterations` bounds each stage of the solve (the
+        pins, the dragged bone, the pull towards the pose the drag started from); the operator's mouse
+        moves use a few, since the next move goes on from where this one stopped."""
         point = np.asarray(position, dtype=np.float64)
         if point.shape != (3,) or not np.isfinite(point).all():
             raise PinvikError(f"position must be three finite numbers (world space), got {position!r}")
@@ -175,7 +190,8 @@ class DragSession:
         local = self.to_armature @ np.append(point, 1.0)
         dragged = pk.Target(self.effector, local[:3], chain=self.chain_count, use_tail=self.use_tail)
         try:
-            result = pk.solve(self.skeleton, self.current, [dragged] + self.pin_targets, self.options)
+            result = pk.solve(self.skeleton, self.current, [dragged] + self.pin_targets,
+                              self.options(max_iterations))
         except ValueError as exc:
             raise PinvikError(f"Armature '{self.obj.name}': {named(self.rig, str(exc))}") from None
         self.current = np.array(result.basis)
@@ -191,7 +207,8 @@ class DragSession:
             pins={**{n: float(r) for n, r in zip(names, result.residuals[1:])}, **{n: 0.0 for n in self.still}},
             pin_rotations={n: float(r) for n, r, t in zip(names, result.rotation_residuals[1:], self.pin_targets)
                            if t.rotation is not None},
-            converged=bool(result.converged), iterations=int(result.iterations), chain=self.chain,
+            converged=bool(max(result.residuals) <= self.tolerance and max(result.rotation_residuals) <= self.tolerance),
+            iterations=int(result.iterations), chain=self.chain,
             bones=[self.rig.names[self.where[i]] for i in sorted(self.moved)])
 
     def cancel(self):

@@ -15,6 +15,10 @@ from mathutils import Vector
 from .drag import DragSession
 from .errors import PinvikError
 
+# Iterations per stage of each mouse move's solve: a move goes on from where the last one stopped, so a
+# few reach a point the mouse moved a little towards; the next moves finish what one leaves.
+MOVE_ITERATIONS = 20
+
 
 def _status(context, text):
     if context.area is not None:
@@ -92,7 +96,7 @@ class PINVIK_OT_drag(bpy.types.Operator):
         region, rv3d = context.region, context.region_data
         point = view3d_utils.region_2d_to_location_3d(region, rv3d, self._mouse + self._offset, self._depth)
         try:
-            self._report = self._session.step(point)
+            self._report = self._session.step(point, MOVE_ITERATIONS)
         except PinvikError as exc:
             self._session.cancel()
             self.report({'ERROR'}, str(exc))

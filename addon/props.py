@@ -65,8 +65,8 @@ class PINVIK_PG_settings(bpy.types.PropertyGroup):
                           description="When a solve misses, retries from nearby starts (the one nearest the "
                                       "current pose wins); 0 = off, faster on goals out of reach")
     drag_preference: FloatProperty(name="Pose Preference", default=0.1, min=0.0, max=1.0,
-                                   description="While dragging, how strongly the bones the drag does not need "
-                                               "keep the pose the drag started from (within what the dragged "
+                                   description="While dragging, how fast the bones the drag does not need go "
+                                               "back to the pose the drag started from (within what the dragged "
                                                "bone and the pins leave free); 0 = off")
     live_goals: BoolProperty(name="Live Goals", default=False, update=_live_goals_switched,
                              description="Solve again at once whenever a goal of an enabled target moves "

@@ -235,13 +235,16 @@ int run_null_space_targets(Problem& P, VecX& theta, const Options& opt, const st
     return true;
   };
   // The task-priority step (the lecture's null space, taken one level further): what the secondary
-  // targets need, in the null space of the primary rows. A step in that null space still moves the
-  // primary effectors to second order, so each trial step is followed by Gauss-Newton corrections of
-  // the primary targets alone until they are held again (a retraction onto the poses that hold them);
-  // a step is taken when it, so corrected, lowers the secondary error.
+  // targets need, in the null space of the primary rows, and the rest objective (when on) in the null
+  // space of both. A step in a null space still moves the primary effectors to second order, so each
+  // trial step is followed by Gauss-Newton corrections of the primary targets alone until they are
+  // held again (a retraction onto the poses that hold them). A step is taken when, so corrected, it
+  // lowers the secondary error; once the secondary targets are met, when they stay met and the rest
+  // objective drops (the rule of run_jacobian_steps, one level down).
   constexpr int kCorrections = 4;
   const bool coupled = P.has_coupling();
-  VecX e, step, trial, w(d), dx;
+  const double gamma = rest_gain(P, opt);
+  VecX e, step, trial, w(d), dx, z(d);
   MatX J, C;
   const auto primary_jacobian = [&](const VecX& weights) {
     P.jacobian(J, coupled ? &C : nullptr);
@@ -261,26 +264,34 @@ int run_null_space_targets(Problem& P, VecX& theta, const Options& opt, const st
   };
   P.evaluate(theta);
   P.residual(e);
-  double E = e(secondary_rows).squaredNorm();
+  double E = e(secondary_rows).squaredNorm(), H = P.secondary(theta);
   int it = 0, stalls = 0;
-  for (; it < max_iterations && !P.within_tolerance(); ++it) {
+  for (; it < max_iterations; ++it) {
+    const bool reached = P.within_tolerance();
+    if (reached && !(gamma > 0)) break;
     for (int j = 0; j < d; ++j) w[j] = P.dofs()[j].weight;
     const MatX Jp_all = primary_jacobian(VecX::Ones(d));
     const MatX Jm_all = J(secondary_rows, Eigen::all);  // the secondary targets pull their own chains only
     const VecX em = e(secondary_rows);
+    rest_descent(P, theta, gamma, z);
     for (int pass = 0; pass <= d; ++pass) {  // the same active set as jacobian_step
       const MatX Jp = Jp_all * w.asDiagonal(), Jm = Jm_all * w.asDiagonal();
       const MatX N = MatX::Identity(d, d) - pinv_matrix(Jp) * Jp;
       VecX y;
       dls_solve(Jm * N, em, opt.damping * opt.damping + kErrorDamping * E, y);
       step = w.cwiseProduct(N * y);
+      if (gamma > 0) {
+        MatX both(Jp.rows() + Jm.rows(), d);
+        both << Jp, Jm;
+        step += w.cwiseProduct(null_space_project(both, w.cwiseProduct(z)));
+      }
       bool changed = false;
       for (int j = 0; j < d; ++j)
         if (w[j] != 0 && pushes_out(P.dofs()[j], theta[j], step[j])) w[j] = 0, changed = true;
       if (!changed) break;
     }
     clamp_step(P, opt, step);
-    double alpha = opt.step, E2 = E;
+    double alpha = opt.step, E2 = E, H2 = H;
     bool ok = false;
     for (int h = 0; h <= opt.max_halvings && !ok; ++h, alpha *= 0.5) {
       trial = theta + alpha * step;
@@ -288,16 +299,17 @@ int run_null_space_targets(Problem& P, VecX& theta, const Options& opt, const st
       if (!hold_primary(trial)) continue;
       P.residual(e);
       E2 = e(secondary_rows).squaredNorm();
-      ok = E2 < E;
+      H2 = P.secondary(trial);
+      ok = reached ? (P.within_tolerance() && H2 < H) : E2 < E;
     }
     if (!ok) {
       ++it;
       break;
     }
     theta = trial;
-    const double before = E;
-    E = E2;
-    if (stalled(before, E, stalls)) {
+    const double E_before = E, H_before = H;
+    E = E2, H = H2;
+    if (reached ? H > (1.0 - 1e-3) * H_before : stalled(E_before, E, stalls)) {
       ++it;
       break;
     }

@@ -251,3 +251,29 @@ def test_live_goals_solve_once_when_a_goal_moves_and_never_on_their_own_writes()
     bpy.context.scene.frame_set(5)  # a frame change is not a goal a user moved
     bpy.context.view_layer.update()
     assert live_goals.solves == [("Arm", 1)]
+
+
+@pytest.mark.parametrize("preference", [0.1, 0.0], ids=["preference", "no-preference"])
+def test_with_the_pose_preference_a_drag_that_comes_back_leaves_the_pose_as_it_was(preference):
+    """The pull towards the pose the drag started from, in the null space of the hand and the pins: a
+    loop of the hand that ends where it began ends with every bone where it began. Without it the body
+    keeps whatever the loop made of it (measured: 0.16 rad on some bone, 0.07 on the spine)."""
+    obj = pinned_metarig()
+    obj.pinvik.drag_preference = preference
+    before = [pb.matrix_basis.to_quaternion() for pb in obj.pose.bones]
+    session = DragSession(obj, "hand.L")
+    start = rigs.f64(session.grabbed)
+    inward = rigs.f64(obj.matrix_world @ obj.pose.bones["spine"].head) - start
+    u = inward / np.linalg.norm(inward)
+    v = np.cross(u, (0.0, 0.0, 1.0))
+    v /= np.linalg.norm(v)
+    from pinvik.drag_operator import MOVE_ITERATIONS
+    for a in np.linspace(0.0, 2 * np.pi, 60):  # mouse moves: a 15 cm loop bending in towards the body
+        report = session.step(start + 0.15 * ((1 - np.cos(a)) * u + np.sin(a) * v), MOVE_ITERATIONS)
+        assert max(report.pins.values()) <= 1e-5
+    for _ in range(5):  # the mouse rests where the drag began
+        report = session.step(start, MOVE_ITERATIONS)
+    assert report.converged
+    left = max(a.rotation_difference(pb.matrix_basis.to_quaternion()).angle
+               for a, pb in zip(before, obj.pose.bones))
+    assert (left <= 1e-4) if preference else (left >= 0.01)

@@ -1,0 +1,236 @@
+"""Runs inside a real Blender window (under Xvfb): drags a bone of the Rigify human metarig with the PinvIK
+Drag tool, pressing, moving and releasing the mouse with Window.event_simulate, and photographs it.
+
+    xvfb-run -a -s "-screen 0 1600x900x24" tools/blender.sh --factory-startup --enable-event-simulate \\
+        --python-exit-code 1 --python tests/gui/gui_drag_script.py -- [--out DIR]
+
+Both feet and the right hand are pinned. The script picks the PinvIK Drag tool, looks at the metarig from the
+front, presses on the middle of the left forearm (the press selects it, as a click does), moves the mouse
+up and out in steps and releases. Screenshots in DIR (default build/artefacts/gui):
+
+    drag_before.png   the pinned metarig (an orange ring at each pin)
+    drag_during.png   the mouse still down, the arm and the body following it
+    drag_after.png    after the release
+
+plus drag_result.json with the checks: the wrist followed the cursor (its screen position at the release is
+where the cursor put it, within 2 px), the pins held in world space (1e-5), orange pin rings drawn around each
+pin, Ctrl+Z gives back the pose from before the drag, and a second drag cancelled with Esc leaves every channel
+as it was, bit for bit. Timers and os._exit as in gui_panel_script.py.
+"""
+import json
+import os
+import sys
+import time
+import traceback
+
+import addon_utils
+import bpy
+import numpy as np
+from bpy_extras import view3d_utils
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+TIMEOUT = 90.0
+PINS = ("foot.L", "foot.R", "hand.R")
+BONE = "forearm.L"
+MOVE = (-30, 60)  # px the mouse travels: up and in, where the arm reaches with the pins held
+STEPS = 10
+
+
+def _args():
+    argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+    opts = {"out": os.path.join(ROOT, "build", "artefacts", "gui")}
+    for key, value in zip(argv[::2], argv[1::2]):
+        opts[key.lstrip("-")] = value
+    return opts
+
+
+OUT = os.path.abspath(_args()["out"])
+RESULT = {"blender": bpy.app.version_string, "checks": {}, "errors": []}
+T0 = time.monotonic()
+bpy.context.preferences.view.show_splash = False
+
+
+def check(name, ok, detail=None):
+    RESULT["checks"][name] = {"ok": bool(ok), "detail": detail}
+    return ok
+
+
+def finish():
+    code = 2
+    try:
+        RESULT["elapsed_s"] = round(time.monotonic() - T0, 2)
+        RESULT["ok"] = not RESULT["errors"] and all(c["ok"] for c in RESULT["checks"].values())
+        os.makedirs(OUT, exist_ok=True)
+        with open(os.path.join(OUT, "drag_result.json"), "w") as f:
+            json.dump(RESULT, f, indent=2)
+        code = 0 if RESULT["ok"] else 1
+        print(f"gui_drag_script: {'OK' if RESULT['ok'] else 'FAILED'}, result in {OUT}/drag_result.json", flush=True)
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+
+def _view3d(win):
+    area = next(a for a in win.screen.areas if a.type == 'VIEW_3D')
+    return area, next(r for r in area.regions if r.type == 'WINDOW')
+
+
+def channels(obj):
+    return [(pb.rotation_mode, tuple(pb.rotation_quaternion), tuple(pb.rotation_euler),
+             tuple(pb.rotation_axis_angle), tuple(pb.location), tuple(pb.scale)) for pb in obj.pose.bones]
+
+
+def world(obj, bone, point="tail"):
+    return np.array(obj.matrix_world @ getattr(obj.pose.bones[bone], point), dtype=np.float64)
+
+
+def on_screen(region, point):
+    """Window pixel coordinates (event_simulate's) of a world point."""
+    p = view3d_utils.location_3d_to_region_2d(region, region.data, point)
+    return np.array([region.x + p[0], region.y + p[1]])
+
+
+def screenshot(win, area, region, name):
+    path = os.path.join(OUT, name)
+    if os.path.exists(path):
+        os.remove(path)
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        bpy.ops.screen.screenshot(filepath=path, check_existing=False)
+    if not os.path.exists(path):
+        raise RuntimeError(f"no screenshot {path}")
+    return path
+
+
+def orange_near(path, centers, radius=14):
+    """Orange pixels (the pin rings' colour) within `radius` px of each window point, from a screenshot."""
+    img = bpy.data.images.load(path, check_existing=False)
+    try:
+        w, h = img.size
+        px = np.empty(w * h * 4, np.float32)
+        img.pixels.foreach_get(px)
+        rgb = px.reshape(h, w, 4)[:, :, :3]  # row 0 at the bottom, as window coordinates
+    finally:
+        bpy.data.images.remove(img)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    orange = (r > 0.8) & (g > 0.25) & (g < 0.65) & (b < 0.3)
+    out = []
+    for x, y in centers:
+        x, y = int(round(x)), int(round(y))
+        out.append(int(orange[max(0, y - radius):y + radius, max(0, x - radius):x + radius].sum()))
+    return out
+
+
+def build(win, area, region):
+    addon_utils.enable("rigify", default_set=True)
+    for o in list(bpy.data.objects):
+        bpy.data.objects.remove(o)
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        bpy.ops.object.armature_human_metarig_add()
+        obj = bpy.context.object
+        bpy.ops.object.mode_set(mode='POSE')
+        bpy.ops.view3d.view_axis(type='FRONT')
+        bpy.ops.view3d.view_all(center=False)
+        bpy.ops.wm.tool_set_by_id(name="pinvik.drag_tool")
+    import pinvik
+    for name in PINS:
+        pinvik.api.pin(obj, name)
+    return obj
+
+
+def steps():
+    win = bpy.context.window_manager.windows[0]
+    area, region = _view3d(win)
+    area.spaces.active.overlay.show_overlays = True
+    obj = build(win, area, region)
+    name = obj.name
+    yield 0.3
+    tool = win.workspace.tools.from_space_view3d_mode('POSE', create=False)
+    check("drag_tool_active", tool is not None and tool.idname == "pinvik.drag_tool",
+          tool.idname if tool else None)
+    before = channels(obj)
+    pins_before = [world(obj, n) for n in PINS]
+    wrist = world(obj, BONE)
+    press = on_screen(region, (world(obj, BONE, "head") + wrist) / 2)
+    shots = {"before": screenshot(win, area, region, "drag_before.png")}
+    rings = orange_near(shots["before"], [on_screen(region, p) for p in pins_before])
+    check("pins_drawn", min(rings) >= 20, dict(zip(PINS, rings)))
+
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        bpy.ops.ed.undo_push(message="before PinvIK drag")
+    # Press, move in steps, look, release.
+    win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(press[0]), y=int(press[1]))
+    yield 0.1
+    win.event_simulate('LEFTMOUSE', 'PRESS', x=int(press[0]), y=int(press[1]))
+    yield 0.2
+    end = press
+    for k in range(1, STEPS + 1):
+        end = press + np.array(MOVE) * k / STEPS
+        win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(end[0]), y=int(end[1]))
+        yield 0.05
+    yield 0.3
+    shots["during"] = screenshot(win, area, region, "drag_during.png")
+    check("forearm_selected_by_the_press", bpy.context.active_pose_bone is not None
+          and bpy.context.active_pose_bone.name == BONE,
+          getattr(bpy.context.active_pose_bone, "name", None))
+    win.event_simulate('LEFTMOUSE', 'RELEASE', x=int(end[0]), y=int(end[1]))
+    yield 0.5
+    shots["after"] = screenshot(win, area, region, "drag_after.png")
+    obj = bpy.data.objects[name]
+    bpy.context.view_layer.update()
+    # The grabbed point keeps its offset from the cursor: the wrist moved as far as the mouse did.
+    wrist_after = on_screen(region, world(obj, BONE))
+    target = on_screen(region, wrist) + (end - press)
+    check("wrist_follows_the_cursor", np.abs(wrist_after - target).max() <= 2.0,
+          {"wrist_px": wrist_after.round(2).tolist(), "cursor_target_px": target.round(2).tolist()})
+    drift = [float(np.linalg.norm(world(obj, n) - p)) for n, p in zip(PINS, pins_before)]
+    check("pins_hold", max(drift) <= 1e-5, dict(zip(PINS, drift)))
+    check("pose_changed", channels(obj) != before, "the drag wrote the pose")
+    check("spine_followed", obj.pose.bones["spine"].rotation_quaternion.angle > 1e-4,
+          obj.pose.bones["spine"].rotation_quaternion.angle)
+    RESULT["screenshots"] = shots
+
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        bpy.ops.ed.undo()
+    yield 0.3
+    obj = bpy.data.objects[name]
+    check("undo_gives_the_pose_back", channels(obj) == before, "Ctrl+Z after the drag")
+
+    # A drag cancelled with Esc: nothing changes, bit for bit.
+    win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(press[0]), y=int(press[1]))
+    yield 0.1
+    win.event_simulate('LEFTMOUSE', 'PRESS', x=int(press[0]), y=int(press[1]))
+    yield 0.2
+    for k in range(1, 6):
+        p = press + np.array((-60, 40)) * k / 5
+        win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(p[0]), y=int(p[1]))
+        yield 0.05
+    moved = channels(bpy.data.objects[name]) != before
+    win.event_simulate('ESC', 'PRESS')
+    win.event_simulate('ESC', 'RELEASE')
+    yield 0.3
+    win.event_simulate('LEFTMOUSE', 'RELEASE', x=int(p[0]), y=int(p[1]))
+    yield 0.3
+    check("esc_restores_bit_for_bit", moved and channels(bpy.data.objects[name]) == before,
+          f"moved while dragging: {moved}")
+
+
+def run():
+    gen = steps()
+
+    def tick():
+        try:
+            if time.monotonic() - T0 > TIMEOUT:
+                raise RuntimeError(f"gui_drag_script took longer than {TIMEOUT} s")
+            return next(gen)
+        except StopIteration:
+            pass
+        except Exception:
+            RESULT["errors"].append(traceback.format_exc())
+            print(RESULT["errors"][-1], file=sys.stderr)
+        finish()
+
+    bpy.app.timers.register(tick, first_interval=0.5)
+
+
+run()
