@@ -7,7 +7,9 @@ only the bones that turned; cancel puts every channel it wrote back as it was, b
 keys the bones that moved, in their own rotation modes, when auto-keying is on. The rest objective
 pulls, within what the goals leave free, towards the pose the drag started from, so the bones the
 drag does not need stay near where they were (the Pose Preference is that pull's gain per iteration:
-how fast they go back while the mouse moves). Pins come before the dragged bone: when the point is
+how fast they go back while the mouse moves); a bone counts by how much of the rig it carries and how
+far it is from the dragged bone, so the limb does the reaching and the spine turns only as far as it
+must. Pins come before the dragged bone: when the point is
 out of reach, the pins still hold and the bone gets as near as they let it.
 """
 from dataclasses import dataclass, field
@@ -22,6 +24,9 @@ from .rig_model import AXES, build_skeleton, named
 from .rig_read import check_armature, read_rig
 
 EULER = {'XYZ', 'XZY', 'YXZ', 'YZX', 'ZXY', 'ZYX'}
+# The costliest bone moves at most this many times slower than the cheapest: beyond that the steps
+# crawl wherever the cheap bones cannot reach alone (a hand pulled out of the arm's reach).
+MOST_WEIGHT = 10.0
 
 
 @dataclass
@@ -34,6 +39,7 @@ class DragReport:
     iterations: int
     chain: list = field(default_factory=list)  # the bones the dragged chain may turn, the lowest first
     bones: list = field(default_factory=list)  # the bones this drag has turned so far
+    changed: int = 0            # the bones this step wrote (0: the pose has settled for this point)
 
 
 def blocked_bones(obj, rig, bones):
@@ -123,6 +129,7 @@ class DragSession:
         depsgraph = context.evaluated_depsgraph_get()
         start = held_pose(depsgraph, obj, rig, [i for i in turning if i not in rigid])
         rig.ik = _with_transform_locks(obj, rig, turning, self.rigid)
+        pull = _weigh_by_cost(rig.ik, _cost(rig, b, turning, rigid), turning)
         sub = rig.subset(turning)
         sub.basis = start[sub.source]
         where = {full: i for i, full in enumerate(sub.source)}
@@ -141,8 +148,8 @@ class DragSession:
         self.tolerance = opt.tolerance
         self._options = dict(method='dls' if opt.method == 'analytic' else opt.method, tolerance=opt.tolerance / 2,
                              rotation_tolerance=opt.rotation_tolerance / 2, damping=opt.damping,
-                             rest_weight=settings.drag_preference, preferred=self.start, restarts=0,
-                             use_stretch=False)
+                             rest_weight=settings.drag_preference, preferred=self.start,
+                             beta=pull[sub.source], restarts=0, use_stretch=False)
         self.iterations = opt.max_iterations
         self._by_budget = {}
         pose = self.skeleton.fk(self.start)
@@ -196,11 +203,13 @@ class DragSession:
             raise PinvikError(f"Armature '{self.obj.name}': {named(self.rig, str(exc))}") from None
         self.current = np.array(result.basis)
         pose_bones = self.obj.pose.bones
+        changed = 0
         for full, i in zip(self.saved, self.turning):
             if not np.array_equal(self.current[i], self.written[full]):
                 pose_write.write_rotation(pose_bones[self.rig.names[i]], self.current[i])
                 self.written[full] = self.current[i]
                 self.moved.add(full)
+                changed += 1
         names = self.pin_names
         return DragReport(
             bone=self.bone, residual=float(result.residuals[0]),
@@ -209,7 +218,7 @@ class DragSession:
                            if t.rotation is not None},
             converged=bool(max(result.residuals) <= self.tolerance and max(result.rotation_residuals) <= self.tolerance),
             iterations=int(result.iterations), chain=self.chain,
-            bones=[self.rig.names[self.where[i]] for i in sorted(self.moved)])
+            bones=[self.rig.names[self.where[i]] for i in sorted(self.moved)], changed=changed)
 
     def cancel(self):
         """Every channel the drag wrote as it was before, bit for bit."""
@@ -226,6 +235,46 @@ class DragSession:
         if self.key and names:
             keyframes.key_rotations_now(self.obj, [self.obj.pose.bones[n] for n in names])
         return names
+
+
+def _cost(rig, dragged, bones, rigid=()):
+    """(n,) how much turning each of `bones` costs (others 1): the length of bone it carries (itself
+    and everything below it: turning the spine moves the whole body, turning a forearm only the hand)
+    times (1 + its distance in bones from the dragged bone)^2, so what is near the dragged bone moves
+    first and a pinned limb far from it is left alone; the dragged bone costs what the next bone above
+    it that turns (not `rigid`) does: a hand dragged by its tail moves with the arm rather than spinning
+    on its own. Measured on the metarig, a wrist dragged 13 cm
+    with both feet and the other hand pinned: the dragged arm turns up to 0.65 rad, the pinned arm
+    0.06 and the spine 0.016 (by carried length alone: 0.34, 0.27 and 0.05)."""
+    carried = np.asarray(rig.lengths, dtype=np.float64).copy()
+    for b in range(len(carried) - 1, -1, -1):  # parents come before children
+        if rig.parents[b] >= 0:
+            carried[rig.parents[b]] += carried[b]
+    up = {a: i for i, a in enumerate(rig.ancestors(dragged))}
+    cost = np.ones(len(carried))
+    for b in bones:
+        path = rig.ancestors(b)
+        hops = next(i + up[a] for i, a in enumerate(path) if a in up) if set(path) & up.keys() else len(path)
+        cost[b] = max(carried[b], 1e-9) * (1 + hops) ** 2
+    above = next((a for a in rig.ancestors(dragged)[1:] if a in bones and a not in rigid), None)
+    if dragged in bones and above is not None:  # grabbed by it, it goes with its limb: not the cheapest
+        cost[dragged] = cost[above]
+    return cost
+
+
+def _weigh_by_cost(ik, cost, bones):
+    """(n, 3) weights of the pull towards the start pose, and each bone's IK stiffness raised to match:
+    a bone counts by its cost (_cost) relative to the cheapest of `bones`. The steps then measure a
+    motion as the pull does (a bone's axes move with weight w, w^2 = cheapest / cost, at least
+    1 / MOST_WEIGHT^2, so the spine turns little from the first step on), and the pull, weighed 1 / w^2,
+    brings every bone back at one rate."""
+    light = cost[bones].min()
+    ratio = np.maximum(light / cost, MOST_WEIGHT ** -2)
+    for a in AXES:
+        key = f"ik_stiffness_{a}"
+        free = 1.0 - ik[key][bones]
+        ik[key][bones] = 1.0 - free * np.sqrt(ratio[bones])
+    return np.repeat((1.0 / ratio)[:, None], 3, axis=1)
 
 
 def _channels(pb):

@@ -5,7 +5,8 @@ The grabbed point follows the cursor in the view plane at its own depth, keeping
 from the cursor at the press (the bone does not jump). Ctrl at the press drags the head instead of
 the tail. The wheel (or Page Up/Down) lengthens or shortens the chain, as Auto IK's does. Release (or
 a click, Enter) confirms, one undo step; Esc or right click puts the pose back exactly. Each mouse
-move runs DragSession.step, the code pinvik.api.drag runs.
+move runs DragSession.step, the code pinvik.api.drag runs; while the mouse rests, a timer lets the
+pose settle with more steps towards the same point.
 """
 import bpy
 from bpy.props import BoolProperty, IntProperty
@@ -18,6 +19,10 @@ from .errors import PinvikError
 # Iterations per stage of each mouse move's solve: a move goes on from where the last one stopped, so a
 # few reach a point the mouse moved a little towards; the next moves finish what one leaves.
 MOVE_ITERATIONS = 20
+# While the mouse rests, the pose goes on settling (the pull towards the start pose, a point reached in
+# more than one move's iterations) on a timer, until a step changes nothing or this many steps.
+SETTLE_INTERVAL = 0.02
+SETTLE_STEPS = 50
 
 
 def _status(context, text):
@@ -68,6 +73,8 @@ class PINVIK_OT_drag(bpy.types.Operator):
         self._depth = grabbed
         self._mouse = Vector(mouse)
         self._report = None
+        self._settle = 0
+        self._timer = context.window_manager.event_timer_add(SETTLE_INTERVAL, window=context.window)
         context.window_manager.modal_handler_add(self)
         self._header(context)
         return {'RUNNING_MODAL'}
@@ -76,7 +83,13 @@ class PINVIK_OT_drag(bpy.types.Operator):
         kind, value = event.type, event.value
         if kind in {'MOUSEMOVE', 'INBETWEEN_MOUSEMOVE'}:
             self._mouse = Vector((event.mouse_region_x, event.mouse_region_y))
+            self._settle = 0
             return self._move(context)
+        if kind == 'TIMER':
+            if self._report is not None and self._report.changed and self._settle < SETTLE_STEPS:
+                self._settle += 1
+                return self._move(context)
+            return {'RUNNING_MODAL'}
         if kind in {'ESC', 'RIGHTMOUSE'} and value == 'PRESS':
             self._session.cancel()
             return self._end(context, {'CANCELLED'})
@@ -123,6 +136,7 @@ class PINVIK_OT_drag(bpy.types.Operator):
                          f"Esc/Right click: cancel")
 
     def _end(self, context, result):
+        context.window_manager.event_timer_remove(self._timer)
         _status(context, None)
         if context.area is not None:
             context.area.tag_redraw()

@@ -64,7 +64,7 @@ class PINVIK_PG_settings(bpy.types.PropertyGroup):
     restarts: IntProperty(name="Restarts", default=20, min=0, max=1000,
                           description="When a solve misses, retries from nearby starts (the one nearest the "
                                       "current pose wins); 0 = off, faster on goals out of reach")
-    drag_preference: FloatProperty(name="Pose Preference", default=0.1, min=0.0, max=1.0,
+    drag_preference: FloatProperty(name="Pose Preference", default=1.0, min=0.0, max=1.0,
                                    description="While dragging, how fast the bones the drag does not need go "
                                                "back to the pose the drag started from (within what the dragged "
                                                "bone and the pins leave free); 0 = off")

@@ -125,12 +125,14 @@ const VecX& jacobian_step(const Problem& P, const Options& opt, const StepInput&
 }
 
 // The gain of the rest objective's descent z = -gamma beta (theta - theta0): rest_weight, capped so that
-// no DOF overshoots its rest value in one step (gamma beta <= 1).
+// no DOF overshoots its rest value in one step. The steps scale a DOF's share by its column weight
+// twice (w z, projected, times w again), so a DOF moves by gamma beta w^2 of its distance to rest:
+// the cap is gamma max(beta w^2) <= 1.
 double rest_gain(const Problem& P, const Options& opt) {
   if (!(opt.rest_weight > 0)) return 0.0;
-  double beta_max = 0.0;
-  for (const Dof& dof : P.dofs()) beta_max = std::max(beta_max, dof.beta);
-  return opt.rest_weight / std::max(1.0, opt.rest_weight * beta_max);
+  double rate_max = 0.0;
+  for (const Dof& dof : P.dofs()) rate_max = std::max(rate_max, dof.beta * dof.weight * dof.weight);
+  return opt.rest_weight / std::max(1.0, opt.rest_weight * rate_max);
 }
 
 // The rest objective's descent direction at theta (zero with gamma = 0).
@@ -235,12 +237,12 @@ int run_null_space_targets(Problem& P, VecX& theta, const Options& opt, const st
     return true;
   };
   // The task-priority step (the lecture's null space, taken one level further): what the secondary
-  // targets need, in the null space of the primary rows, and the rest objective (when on) in the null
-  // space of both. A step in a null space still moves the primary effectors to second order, so each
-  // trial step is followed by Gauss-Newton corrections of the primary targets alone until they are
-  // held again (a retraction onto the poses that hold them). A step is taken when, so corrected, it
-  // lowers the secondary error; once the secondary targets are met, when they stay met and the rest
-  // objective drops (the rule of run_jacobian_steps, one level down).
+  // targets need, in the null space of the primary rows, and once the secondary targets are met the
+  // rest objective (when on) in the null space of both. A step in a null space still moves the primary
+  // effectors to second order, so each trial step is followed by Gauss-Newton corrections of the
+  // primary targets alone until they are held again (a retraction onto the poses that hold them). A
+  // step is taken when, so corrected, it lowers the secondary error; once the secondary targets are
+  // met, when they stay met and the rest objective drops (run_jacobian_steps' rule, one level down).
   constexpr int kCorrections = 4;
   const bool coupled = P.has_coupling();
   const double gamma = rest_gain(P, opt);
@@ -280,7 +282,7 @@ int run_null_space_targets(Problem& P, VecX& theta, const Options& opt, const st
       VecX y;
       dls_solve(Jm * N, em, opt.damping * opt.damping + kErrorDamping * E, y);
       step = w.cwiseProduct(N * y);
-      if (gamma > 0) {
+      if (reached) {  // the secondary targets first; the rest objective only once they are met
         MatX both(Jp.rows() + Jm.rows(), d);
         both << Jp, Jm;
         step += w.cwiseProduct(null_space_project(both, w.cwiseProduct(z)));

@@ -253,11 +253,12 @@ def test_live_goals_solve_once_when_a_goal_moves_and_never_on_their_own_writes()
     assert live_goals.solves == [("Arm", 1)]
 
 
-@pytest.mark.parametrize("preference", [0.1, 0.0], ids=["preference", "no-preference"])
+@pytest.mark.parametrize("preference", [1.0, 0.0], ids=["preference", "no-preference"])
 def test_with_the_pose_preference_a_drag_that_comes_back_leaves_the_pose_as_it_was(preference):
     """The pull towards the pose the drag started from, in the null space of the hand and the pins: a
-    loop of the hand that ends where it began ends with every bone where it began. Without it the body
-    keeps whatever the loop made of it (measured: 0.16 rad on some bone, 0.07 on the spine)."""
+    loop of the hand that ends where it began ends with every bone where it began (at the default 1;
+    at 0.1 it takes 20 moves of the resting mouse). Without it the body keeps whatever the loop made of
+    it (measured: 0.16 rad on some bone, 0.07 on the spine)."""
     obj = pinned_metarig()
     obj.pinvik.drag_preference = preference
     before = [pb.matrix_basis.to_quaternion() for pb in obj.pose.bones]
@@ -277,3 +278,23 @@ def test_with_the_pose_preference_a_drag_that_comes_back_leaves_the_pose_as_it_w
     left = max(a.rotation_difference(pb.matrix_basis.to_quaternion()).angle
                for a, pb in zip(before, obj.pose.bones))
     assert (left <= 1e-4) if preference else (left >= 0.01)
+
+
+def test_the_limb_does_the_reaching_and_the_spine_turns_only_as_far_as_it_must():
+    """The pull towards the start pose (and the steps) weigh each bone by how much of the rig it carries
+    and how far it is from the dragged bone. With every bone weighed alike the spine turned 0.275 rad on
+    this drag and the forearm 0.11, and the pinned right arm bent by as much as the dragged one."""
+    obj = pinned_metarig()
+    before = {pb.name: pb.matrix_basis.to_quaternion() for pb in obj.pose.bones}
+    session = DragSession(obj, "forearm.L")
+    start = rigs.f64(session.grabbed)
+    goal = moved(obj, start, [-0.08, 0.0, 0.15])
+    from pinvik.drag_operator import MOVE_ITERATIONS
+    for k in range(1, 31):
+        report = session.step(start + (goal - start) * min(k, 20) / 20, MOVE_ITERATIONS)
+    assert report.converged
+    turn = {n: q.rotation_difference(obj.pose.bones[n].matrix_basis.to_quaternion()).angle for n, q in before.items()}
+    spine = max(turn[n] for n in ("spine", "spine.001", "spine.002", "spine.003"))
+    arm = max(turn[n] for n in ("forearm.L", "upper_arm.L", "shoulder.L"))
+    pinned_arm = max(turn[n] for n in ("forearm.R", "upper_arm.R", "shoulder.R"))
+    assert spine <= 0.1 * arm and pinned_arm <= 0.1 * arm, (spine, pinned_arm, arm)
