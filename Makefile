@@ -95,11 +95,15 @@ bench: build
 	    tools/bpy.sh 5.3 bench/multi_target.py; \
 	    echo "== bench/rigify_bake.py (Blender 5.3: the generated Rigify rig, nla.bake against pinvik.api.bake)"; \
 	    tools/bpy.sh 5.3 bench/rigify_bake.py; \
+	    echo "== bench/drag_speed.py (Blender 5.3: one mouse move of a drag, pins held)"; \
+	    tools/bpy.sh 5.3 bench/drag_speed.py; \
 	else echo "== bench/bake_vs_blender.py under Blender 5.3: SKIPPED, no .venv-5.3 (see tools/setup.sh)"; fi
 	@echo "== bench/bake_vs_blender.py (Blender 3.4: nla.bake against pinvik.api.bake)"
 	@tools/blender.sh -b --factory-startup --python-exit-code 1 --python bench/bake_vs_blender.py
 	@echo "== bench/rigify_bake.py (Blender 3.4: the generated Rigify rig)"
 	@tools/blender.sh -b --factory-startup --python-exit-code 1 --python bench/rigify_bake.py
+	@echo "== bench/drag_speed.py (Blender 4.5: one mouse move of a drag, pins held)"
+	@tools/bpy.sh 4.5 bench/drag_speed.py
 
 # The fuzzers at length (tests/python/test_fuzz.py runs 2,000 seeded cases in make test):
 # 200,000 seeded random cases of the Python harness in subprocesses (FUZZ_SEED=N starts elsewhere),
