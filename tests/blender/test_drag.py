@@ -298,3 +298,16 @@ def test_the_limb_does_the_reaching_and_the_spine_turns_only_as_far_as_it_must()
     arm = max(turn[n] for n in ("forearm.L", "upper_arm.L", "shoulder.L"))
     pinned_arm = max(turn[n] for n in ("forearm.R", "upper_arm.R", "shoulder.R"))
     assert spine <= 0.1 * arm and pinned_arm <= 0.1 * arm, (spine, pinned_arm, arm)
+
+
+def test_a_hand_made_chain_drags_with_a_pinned_bone_in_its_middle():
+    """B1's tail (the joint between B1 and B2) pinned: the drag of B3's tail turns B2 and B3 about it,
+    and B0 and B1 may turn only as far as they keep it."""
+    obj = rigs.chain(n=4)
+    pinvik.api.pin(obj, "B1")
+    joint = tail_world(obj, "B1")
+    goal = tail_world(obj, "B3") + np.array([0.6, 0.3, -0.4])
+    report = pinvik.api.drag(obj, "B3", goal)
+    assert report.chain == ["B3", "B2", "B1", "B0"] and report.converged
+    assert np.linalg.norm(tail_world(obj, "B3") - goal) <= 1e-5
+    assert np.linalg.norm(tail_world(obj, "B1") - joint) <= 1e-5 and report.pins["B1"] <= 1e-5

@@ -14,8 +14,9 @@ up and out in steps and releases. Screenshots in DIR (default build/artefacts/gu
 
 plus drag_result.json with the checks: the wrist followed the cursor (its screen position at the release is
 where the cursor put it, within 2 px), the pins held in world space (1e-5), orange pin rings drawn around each
-pin, Ctrl+Z gives back the pose from before the drag, and a second drag cancelled with Esc leaves every channel
-as it was, bit for bit. Timers and os._exit as in gui_panel_script.py.
+pin, Ctrl+Z gives back the pose from before the drag, a second drag cancelled with Esc leaves every channel
+as it was, bit for bit, a third with five wheel notches down turns only the forearm and the upper arm, and
+Shift+Alt+P pins the selected bone and unpins it again. Timers and os._exit as in gui_panel_script.py.
 """
 import json
 import os
@@ -76,9 +77,13 @@ def _view3d(win):
     return area, next(r for r in area.regions if r.type == 'WINDOW')
 
 
+def channels_of(pb):
+    return (pb.rotation_mode, tuple(pb.rotation_quaternion), tuple(pb.rotation_euler),
+            tuple(pb.rotation_axis_angle), tuple(pb.location), tuple(pb.scale))
+
+
 def channels(obj):
-    return [(pb.rotation_mode, tuple(pb.rotation_quaternion), tuple(pb.rotation_euler),
-             tuple(pb.rotation_axis_angle), tuple(pb.location), tuple(pb.scale)) for pb in obj.pose.bones]
+    return [channels_of(pb) for pb in obj.pose.bones]
 
 
 def world(obj, bone, point="tail"):
@@ -216,6 +221,36 @@ def steps():
     yield 0.3
     check("esc_restores_bit_for_bit", moved and channels(bpy.data.objects[name]) == before,
           f"moved while dragging: {moved}")
+
+    # The wheel shortens the chain as Auto IK's does: five notches down from 7 bones leaves 2, so only
+    # the forearm and the upper arm turn.
+    win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(press[0]), y=int(press[1]))
+    yield 0.1
+    win.event_simulate('LEFTMOUSE', 'PRESS', x=int(press[0]), y=int(press[1]))
+    yield 0.2
+    for _ in range(5):
+        win.event_simulate('WHEELDOWNMOUSE', 'PRESS', x=int(press[0]), y=int(press[1]))
+        yield 0.05
+    for k in range(1, 6):
+        p = press + np.array((-20, 30)) * k / 5
+        win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(p[0]), y=int(p[1]))
+        yield 0.05
+    win.event_simulate('LEFTMOUSE', 'RELEASE', x=int(p[0]), y=int(p[1]))
+    yield 0.4
+    obj = bpy.data.objects[name]
+    turned = sorted(pb.name for pb, old in zip(obj.pose.bones, before) if channels_of(pb) != old)
+    check("wheel_shortens_the_chain", turned == ["forearm.L", "upper_arm.L"], turned)
+
+    # Shift+Alt+P pins the selected bone (the forearm, selected by the press), and again unpins it.
+    over = on_screen(region, world(obj, "spine.003"))
+    states = []
+    for _ in range(2):
+        win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(over[0]), y=int(over[1]))
+        win.event_simulate('P', 'PRESS', shift=True, alt=True, x=int(over[0]), y=int(over[1]))
+        win.event_simulate('P', 'RELEASE', shift=True, alt=True, x=int(over[0]), y=int(over[1]))
+        yield 0.3
+        states.append(bpy.data.objects[name].pose.bones[BONE].pinvik_pin.pinned)
+    check("shortcut_pins_and_unpins", states == [True, False], states)
 
 
 def run():
