@@ -102,6 +102,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       t.chain = in.ConsumeIntegralInRange(0, n);
       t.use_tail = in.ConsumeIntegralInRange(0, 4) != 0;
       t.weight = in.ConsumeBool() ? 1.0 : number(in, 0.0, 1.0);
+      t.priority = in.ConsumeIntegralInRange(-1, 2);
     }
     Options opt;
     opt.method = static_cast<Method>(in.ConsumeIntegralInRange(0, 3));

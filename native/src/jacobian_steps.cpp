@@ -260,7 +260,9 @@ int run_null_space_targets(Problem& P, VecX& theta, const Options& opt, const st
       P.residual(e);
       for (int j = 0; j < d; ++j) w[j] = P.dofs()[j].weight;
       dls_solve(primary_jacobian(w), e(primary_rows), opt.damping * opt.damping * 1e-6, dx);
-      x += w.cwiseProduct(dx);
+      dx = w.cwiseProduct(dx);
+      clamp_step(P, opt, dx);  // as every step: a far primary target would ask for turns of 1e6 rad
+      x += dx;
       P.project(x);
     }
   };

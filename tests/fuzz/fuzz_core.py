@@ -122,6 +122,8 @@ def draw_case(rng, pk):
                      rest_weight=float(rng.choice([0.0, 0.0, 0.5])), restarts=int(rng.choice([0, 0, 2])),
                      seed=int(rng.integers(0, 100)), damping=float(rng.choice([1e-3, 0.0, 0.1])),
                      restart_budget=float(rng.choice([2e6, 2e6, 1e3, 0.0])))
+    for t in targets:  # drawn last, so the cases drawn before priorities existed are still these
+        t.priority = int(rng.choice([0, 0, 0, 1, -3]))
     return skel, parents, lengths, ik, basis, targets, opt
 
 
@@ -182,7 +184,7 @@ def check_case(pk, case):
         for f in range(len(positions)):
             frame = [pk.Target(t.bone, positions[f, i], rotation=t.rotation, weight=t.weight,
                                rotation_weight=t.rotation_weight, chain=t.chain, use_tail=t.use_tail, pole=t.pole,
-                               pole_angle=t.pole_angle) for i, t in enumerate(targets)]
+                               pole_angle=t.pole_angle, priority=t.priority) for i, t in enumerate(targets)]
             one = pk.solve(skel, start, frame, opt)
             if not (np.array_equal(seq.basis[f], one.basis) and np.array_equal(seq.residuals[f], one.residuals)):
                 broken.append(f"solve_sequence frame {f} differs from solve()")

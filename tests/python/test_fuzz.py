@@ -15,10 +15,12 @@ def test_every_promise_holds_on_seeded_random_cases():
 
 def test_cases_that_once_broke_a_promise_hold():
     """Regressions `make fuzz` found, replayed by their seeds: an analytic solve that pushed a root's
-    twist against a limit of pi and returned it as -pi (the same turn, read back outside [2.39, pi])."""
+    twist against a limit of pi and returned it as -pi (the same turn, read back outside [2.39, pi]);
+    priorities above a far target, whose Gauss-Newton corrections asked for turns of 1e6 rad that the
+    swing's projection could not bring back inside a limit or a lock (five cases, one per batch)."""
     import numpy as np
     import pinvik_core as pk
-    for seed, case in [(1154, 910)]:
+    for seed, case in [(1154, 910), (1031, 88), (1033, 653), (1035, 426), (1039, 596), (1053, 791)]:
         assert fuzz_core.check_case(pk, fuzz_core.draw_case(np.random.default_rng([seed, case]), pk)) == []
 
 
