@@ -15,8 +15,8 @@ up and out in steps and releases. Screenshots in DIR (default build/artefacts/gu
 plus drag_result.json with the checks: the wrist followed the cursor (its screen position at the release is
 where the cursor put it, within 2 px), the pins held in world space (1e-5), orange pin rings drawn around each
 pin, Ctrl+Z gives back the pose from before the drag, a second drag cancelled with Esc leaves every channel
-as it was, bit for bit, a third with five wheel notches down turns only the forearm and the upper arm, and
-Shift+Alt+P pins the selected bone and unpins it again. Timers and os._exit as in gui_panel_script.py.
+as it was, bit for bit, a third with five wheel notches down turns only the forearm and the upper arm,
+Shift+Alt+G drags the active bone until a click, and Shift+Alt+P pins the selected bone and unpins it again. Timers and os._exit as in gui_panel_script.py.
 """
 import json
 import os
@@ -240,6 +240,29 @@ def steps():
     obj = bpy.data.objects[name]
     turned = sorted(pb.name for pb, old in zip(obj.pose.bones, before) if channels_of(pb) != old)
     check("wheel_shortens_the_chain", turned == ["forearm.L", "upper_arm.L"], turned)
+
+    # Shift+Alt+G drags the active bone (the forearm) without a press on it; a click confirms.
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        bpy.ops.ed.undo_push(message="before the shortcut drag")
+    keyed_before = channels(bpy.data.objects[name])
+    at = on_screen(region, world(bpy.data.objects[name], BONE))
+    win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(at[0]), y=int(at[1]))
+    yield 0.1
+    win.event_simulate('G', 'PRESS', shift=True, alt=True, x=int(at[0]), y=int(at[1]))
+    win.event_simulate('G', 'RELEASE', shift=True, alt=True, x=int(at[0]), y=int(at[1]))
+    yield 0.2
+    for k in range(1, 6):
+        p = at + np.array((-15, 25)) * k / 5
+        win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(p[0]), y=int(p[1]))
+        yield 0.05
+    win.event_simulate('LEFTMOUSE', 'PRESS', x=int(p[0]), y=int(p[1]))
+    win.event_simulate('LEFTMOUSE', 'RELEASE', x=int(p[0]), y=int(p[1]))
+    yield 0.4
+    obj = bpy.data.objects[name]
+    wrist_px = on_screen(region, world(obj, BONE))
+    check("shortcut_drag_follows_and_confirms", channels(obj) != keyed_before
+          and np.abs(wrist_px - (at + (p - at))).max() <= 2.0,
+          {"wrist_px": wrist_px.round(2).tolist(), "cursor_px": p.round(2).tolist()})
 
     # Shift+Alt+P pins the selected bone (the forearm, selected by the press), and again unpins it.
     over = on_screen(region, world(obj, "spine.003"))
