@@ -9,8 +9,8 @@ pulls, within what the goals leave free, towards the pose the drag started from,
 drag does not need stay near where they were (the Pose Preference is that pull's gain per iteration:
 how fast they go back while the mouse moves); a bone counts by how much of the rig it carries and how
 far it is from the dragged bone, so the limb does the reaching and the spine turns only as far as it
-must. Pins come before the dragged bone: when the point is
-out of reach, the pins still hold and the bone gets as near as they let it.
+must. Pins come before the dragged bone: when the point is out of reach, the pins still hold and the
+bone gets as near as they let it.
 """
 from dataclasses import dataclass, field
 
@@ -18,6 +18,7 @@ import bpy
 import numpy as np
 
 from . import dependencies, goals, keyframes, native, pins, pose_write
+from .api import held_pose, options_from_settings
 from .drag_chains import drag_chains
 from .errors import PinvikError
 from .rig_model import AXES, build_skeleton, named
@@ -109,7 +110,8 @@ class DragSession:
             chains = drag_chains(rig.parents, b, self.use_tail, int(chain), [rig.names.index(p) for p in pinned],
                                  set(blocked), rigid)
         except ValueError as exc:
-            raise PinvikError(f"Cannot drag the head of '{bone}' in '{obj.name}': {exc}") from None
+            raise PinvikError(f"Cannot drag the {'tail' if self.use_tail else 'head'} of '{bone}' in "
+                              f"'{obj.name}': {exc}") from None
         for p, blocker in chains.unheld.items():
             raise PinvikError(f"Pin '{rig.names[p]}' cannot be held while '{bone}' is dragged: "
                               f"{blocked[blocker]}, and it lies between the pin and the dragged chain")
@@ -125,7 +127,6 @@ class DragSession:
             keyframes.check_writable(obj, [c for i in turning for c in keyframes.rotation_channels(
                 rig.names[i], pose_bones[i].rotation_mode)])
 
-        from .api import held_pose, options_from_settings  # api imports this module's callers
         depsgraph = context.evaluated_depsgraph_get()
         start = held_pose(depsgraph, obj, rig, [i for i in turning if i not in rigid])
         rig.ik = _with_transform_locks(obj, rig, turning, self.rigid)
