@@ -16,7 +16,8 @@ plus drag_result.json with the checks: the wrist followed the cursor (its screen
 where the cursor put it, within 2 px), the pins held in world space (1e-5), orange pin rings drawn around each
 pin, Ctrl+Z gives back the pose from before the drag, a second drag cancelled with Esc leaves every channel
 as it was, bit for bit, a third with five wheel notches down turns only the forearm and the upper arm,
-Shift+Alt+G drags the active bone until a click, and Shift+Alt+P pins the selected bone and unpins it again. Timers and os._exit as in gui_panel_script.py.
+one with Ctrl held moves the elbow (the forearm's head) and leaves the forearm's own rotation, Shift+Alt+G
+drags the active bone until a click, and Shift+Alt+P pins the selected bone and unpins it again. Timers and os._exit as in gui_panel_script.py.
 """
 import json
 import os
@@ -240,6 +241,29 @@ def steps():
     obj = bpy.data.objects[name]
     turned = sorted(pb.name for pb, old in zip(obj.pose.bones, before) if channels_of(pb) != old)
     check("wheel_shortens_the_chain", turned == ["forearm.L", "upper_arm.L"], turned)
+
+    # Ctrl at the press drags the head: the elbow follows the cursor, the forearm itself does not turn.
+    with bpy.context.temp_override(window=win, area=area, region=region):
+        bpy.ops.ed.undo_push(message="before the head drag")
+    obj = bpy.data.objects[name]
+    forearm_before = channels_of(obj.pose.bones[BONE])
+    elbow = on_screen(region, world(obj, BONE, "head"))
+    press = on_screen(region, (world(obj, BONE, "head") + world(obj, BONE)) / 2)  # where the forearm is now
+    win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(press[0]), y=int(press[1]))
+    yield 0.1
+    win.event_simulate('LEFTMOUSE', 'PRESS', ctrl=True, x=int(press[0]), y=int(press[1]))
+    yield 0.2
+    for k in range(1, 6):
+        p = press + np.array((-10, 20)) * k / 5
+        win.event_simulate('MOUSEMOVE', 'NOTHING', ctrl=True, x=int(p[0]), y=int(p[1]))
+        yield 0.05
+    win.event_simulate('LEFTMOUSE', 'RELEASE', ctrl=True, x=int(p[0]), y=int(p[1]))
+    yield 0.4
+    obj = bpy.data.objects[name]
+    elbow_after = on_screen(region, world(obj, BONE, "head"))
+    check("ctrl_drags_the_head", channels_of(obj.pose.bones[BONE]) == forearm_before
+          and np.abs(elbow_after - (elbow + (p - press))).max() <= 2.0,
+          {"elbow_px": elbow_after.round(2).tolist(), "target_px": (elbow + (p - press)).round(2).tolist()})
 
     # Shift+Alt+G drags the active bone (the forearm) without a press on it; a click confirms.
     with bpy.context.temp_override(window=win, area=area, region=region):

@@ -19,7 +19,7 @@ def test_press_drag_and_release_pose_the_arm_with_the_pins_held():
     assert not failed and result["ok"] and code == 0, failed
     assert "Traceback" not in log, log[-3000:]
     assert {"drag_tool_active", "pins_drawn", "wrist_follows_the_cursor", "pins_hold", "undo_gives_the_pose_back",
-            "esc_restores_bit_for_bit", "wheel_shortens_the_chain", "shortcut_drag_follows_and_confirms",
+            "esc_restores_bit_for_bit", "wheel_shortens_the_chain", "ctrl_drags_the_head", "shortcut_drag_follows_and_confirms",
             "shortcut_pins_and_unpins"} <= set(result["checks"])
     shots = {k: read_png(v)[..., :3].astype(np.int16) for k, v in result["screenshots"].items()}
     for img in shots.values():
