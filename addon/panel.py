@@ -124,13 +124,12 @@ class PINVIK_PT_posing(bpy.types.Panel):
         row.operator("pinvik.pin_toggle", icon='PINNED', text="Pin Selected")
         pinned = sum(p.pinvik_pin.pinned for p in obj.pose.bones) if obj.pose else 0
         row.operator("pinvik.unpin_all", icon='X', text=f"Unpin All ({pinned})")
-        layout.operator("pinvik.drag", icon='VIEW_PAN', text="Drag Active Bone")
         layout.prop(obj.pinvik, "drag_preference")
         layout.prop(obj.pinvik, "live_goals")
         col = layout.column(align=True)
         col.scale_y = 0.8
-        col.label(text="Shift+Alt+G drag, Shift+Alt+P pin;")
-        col.label(text="or the PinvIK Drag tool in the toolbar")
+        col.label(text="Drag: the PinvIK Drag tool in the toolbar,")
+        col.label(text="or Shift+Alt+G; pin: Shift+Alt+P")
 
 
 def _wrap(text, width):

@@ -54,7 +54,7 @@ def _args():
 OPTS = _args()
 MODE, OUT = OPTS["mode"], os.path.abspath(OPTS["out"])
 RESULT = {"mode": MODE, "blender": bpy.app.version_string, "checks": {}, "errors": []}
-STATE = {"panel_draws": 0, "panel_draw_errors": [], "ui_redraws": 0}
+STATE = {"panel_draws": 0, "panel_draw_errors": [], "ui_redraws": 0, "posing_draws": 0}
 T0 = time.monotonic()
 
 # Without this the factory startup opens the splash ("Quick Setup") over the viewport. It is read after the
@@ -100,6 +100,19 @@ def _instrument():
             raise
 
     cls.draw = draw  # Blender looks the method up on the class at every draw
+    posing = getattr(pinvik.panel, "PINVIK_PT_posing", None)  # the sub-panel, laid out with the panel
+    if posing is not None:
+        drawn = posing.draw
+
+        def draw_posing(self, context):
+            STATE["posing_draws"] += 1
+            try:
+                return drawn(self, context)
+            except Exception:
+                STATE["panel_draw_errors"].append(traceback.format_exc())
+                raise
+
+        posing.draw = draw_posing
 
     def count_ui_redraw():
         STATE["ui_redraws"] += 1
@@ -318,6 +331,8 @@ def steps():
     shots["other_tab"] = screenshot(win, area, region, f"{MODE}_other_tab.png")
     RESULT["screenshots"] = shots
     check("panel_draw_no_exception", not STATE["panel_draw_errors"], STATE["panel_draw_errors"][:1])
+    if MODE == "native":  # the "Drag and Pins" sub-panel is laid out (drawn) with the panel, scrolled or not
+        check("posing_subpanel_drawn", STATE["posing_draws"] > 0, STATE["posing_draws"])
     RESULT["pixels"] = compare(shots, bounds)
 
     if native.core is not None:  # Ctrl+Z after Solve gives the pose back (undo needs this real window)
