@@ -101,7 +101,12 @@ class PINVIK_OT_drag(bpy.types.Operator):
             return self._end(context, {'FINISHED'})
         if kind in {'WHEELUPMOUSE', 'PAGE_UP', 'WHEELDOWNMOUSE', 'PAGE_DOWN'} and value == 'PRESS':
             longer = kind in {'WHEELUPMOUSE', 'PAGE_UP'}
-            self._rechain(context, min(self._chain + 1, self._session.longest) if longer else max(1, self._chain - 1))
+            try:
+                self._rechain(context, min(self._chain + 1, self._session.longest) if longer
+                              else max(1, self._chain - 1))
+            except PinvikError as exc:  # the pose is back as it was (the old session was cancelled)
+                self.report({'ERROR'}, str(exc))
+                return self._end(context, {'CANCELLED'})
             return self._move(context)
         return {'RUNNING_MODAL'}
 
