@@ -168,6 +168,7 @@ class DragSession:
         self.turning = [where[i] for i in turning]
         self.saved = {i: _channels(pose_bones[rig.names[i]]) for i in turning}
         self.written = {i: self.start[where[i]] for i in turning}
+        self.writer = pose_write.RotationWriter([pose_bones[rig.names[i]] for i in turning], self.turning)
         self.moved = set()
         i = self.effector
         point = pose[i] @ np.array([0.0, sub.lengths[i] if self.use_tail else 0.0, 0.0, 1.0])
@@ -203,14 +204,15 @@ class DragSession:
         except ValueError as exc:
             raise PinvikError(f"Armature '{self.obj.name}': {named(self.rig, str(exc))}") from None
         self.current = np.array(result.basis)
-        pose_bones = self.obj.pose.bones
-        changed = 0
+        rows = set()
         for full, i in zip(self.saved, self.turning):
             if not np.array_equal(self.current[i], self.written[full]):
-                pose_write.write_rotation(pose_bones[self.rig.names[i]], self.current[i])
                 self.written[full] = self.current[i]
                 self.moved.add(full)
-                changed += 1
+                rows.add(i)
+        changed = len(rows)
+        if rows:
+            self.writer.write(self.current, rows)
         names = self.pin_names
         return DragReport(
             bone=self.bone, residual=float(result.residuals[0]),
@@ -229,6 +231,7 @@ class DragSession:
         self.moved.clear()
         self.written = {full: self.start[i] for full, i in zip(self.saved, self.turning)}
         self.current = self.start.copy()
+        self.writer.read()
 
     def confirm(self):
         """Keys the bones that moved when auto-keying (or insert_keyframes) asked for it; returns their names."""

@@ -29,3 +29,40 @@ def rotation_values(pose_bone):
     if mode == 'AXIS_ANGLE':
         return list(pose_bone.rotation_axis_angle)
     return list(pose_bone.rotation_euler)
+
+
+class RotationWriter:
+    """Writes bases into the same pose bones again and again (a drag's mouse moves): each rotation
+    mode's values for all its bones in one native call (pinvik_core.rotation_channels), continuous with
+    the values this wrote before, as write_rotation is with the current ones. Scale is not written."""
+
+    def __init__(self, pose_bones, rows):
+        """`pose_bones`: the bones; `rows`: each one's row in the bases write() is given."""
+        import numpy as np
+        self._np = np
+        self.groups = {}
+        for pb, row in zip(pose_bones, rows):
+            mode = pb.rotation_mode
+            prop = {'QUATERNION': "rotation_quaternion", 'AXIS_ANGLE': "rotation_axis_angle"}.get(mode, "rotation_euler")
+            bones, at, _ = self.groups.setdefault(mode, ([], [], prop))
+            bones.append(pb)
+            at.append(int(row))
+        self.read()
+
+    def read(self):
+        """Takes the bones' current values as the ones to stay continuous with."""
+        self.values = {mode: self._np.array([tuple(getattr(pb, prop)) for pb in bones], dtype=self._np.float64)
+                       for mode, (bones, _, prop) in self.groups.items()}
+
+    def write(self, basis, rows):
+        """Writes the bones whose row is in `rows` (a set) from `basis` (n, 4, 4)."""
+        from .native import require
+        pk = require()
+        for mode, (bones, at, prop) in self.groups.items():
+            if not rows.intersection(at):
+                continue
+            values = pk.rotation_channels(basis[None], at, mode, self.values[mode])[0]
+            for k, (pb, row) in enumerate(zip(bones, at)):
+                if row in rows:
+                    setattr(pb, prop, values[k])
+                    self.values[mode][k] = values[k]
