@@ -172,6 +172,20 @@ int descend_set_aside(Problem& P, const Options& opt, const std::vector<int>& as
   return spent;
 }
 
+// The targets `kept` solved from P's start as a problem of their own, exactly as a solve of them alone
+// (their own priorities included); then P's targets `aside` descend in the null space of the others,
+// each held where that solve left it; theta gets the result. Returns the iterations spent.
+int others_first(Problem& P, const Options& opt, const std::vector<Target>& kept, const std::vector<int>& aside,
+                 int budget, ExtraWork& extra, VecX& theta) {
+  Problem Q(P.skeleton(), P.start_basis(), kept, opt);
+  Result rq;
+  const VecX q = solve_unit(Q, opt, rq, budget, extra);
+  P.reset(Q.basis_for(q));  // its bones where Q left them, every other bone as at the seed
+  const int used = rq.iterations + descend_set_aside(P, opt, aside, budget - rq.iterations, extra, theta);
+  P.evaluate(theta);
+  return used;
+}
+
 // Reachable targets before unreachable ones. When a unit does not converge, some of its targets are
 // set aside and the rest solved again from the seed as a problem of their own, as a solve without
 // those targets would run (its own length scale, rows and restart costs; the budget is what is left
@@ -194,17 +208,7 @@ int prioritise(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWor
     else kept.push_back(P.targets()[t]);
     met += P.target_within_tolerance(t) && P.targets()[t].weight > 0;
   }
-  if (count > 0 && count < k) {
-    // The others get exactly what a solve without these gives (its own priorities included); then
-    // these descend in the null space of the others, each held where that solve left it.
-    Problem Q(P.skeleton(), seed, kept, opt);
-    Result rq;
-    const VecX q = solve_unit(Q, opt, rq, budget, extra);
-    P.reset(Q.basis_for(q));  // its bones where Q left them, every other bone as at the seed
-    const int used = rq.iterations + descend_set_aside(P, opt, beyond, budget - rq.iterations, extra, theta);
-    P.evaluate(theta);
-    return used;
-  }
+  if (count > 0 && count < k) return others_first(P, opt, kept, beyond, budget, extra, theta);
   if (count == 0 && met > 0)
     for (int t = 0; t < k; ++t)
       if (!P.target_within_tolerance(t)) aside[t] = 1, ++count;
@@ -270,13 +274,7 @@ int by_priority(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWo
     if (all[t].priority > lowest) kept.push_back(all[t]);
     else aside.push_back(t);
   if (kept.empty()) return -1;
-  Problem Q(P.skeleton(), P.start_basis(), kept, opt);
-  Result rq;
-  const VecX q = solve_unit(Q, opt, rq, budget, extra);
-  P.reset(Q.basis_for(q));  // its bones where Q left them, every other bone as at the seed
-  const int used = rq.iterations + descend_set_aside(P, opt, aside, budget - rq.iterations, extra, theta);
-  P.evaluate(theta);
-  return used;
+  return others_first(P, opt, kept, aside, budget, extra, theta);
 }
 
 // Solves P into r, all but r.basis: P.basis_for(the returned theta) holds it (P evaluated there).
