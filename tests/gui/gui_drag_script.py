@@ -19,18 +19,17 @@ as it was, bit for bit, a third with five wheel notches down turns only the fore
 one with Ctrl held moves the elbow (the forearm's head) and leaves the forearm's own rotation, Shift+Alt+G
 drags the active bone until a click, and Shift+Alt+P pins the selected bone and unpins it again. Timers and os._exit as in gui_panel_script.py.
 """
-import json
 import os
 import sys
-import time
-import traceback
 
 import addon_utils
 import bpy
 import numpy as np
 from bpy_extras import view3d_utils
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import gui_harness  # noqa: E402
+
 TIMEOUT = 90.0
 PINS = ("foot.L", "foot.R", "hand.R")
 BONE = "forearm.L"
@@ -38,44 +37,12 @@ MOVE = (-30, 60)  # px the mouse travels: up and in, where the arm reaches with 
 STEPS = 10
 
 
-def _args():
-    argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
-    opts = {"out": os.path.join(ROOT, "build", "artefacts", "gui")}
-    for key, value in zip(argv[::2], argv[1::2]):
-        opts[key.lstrip("-")] = value
-    return opts
-
-
-OUT = os.path.abspath(_args()["out"])
-RESULT = {"blender": bpy.app.version_string, "checks": {}, "errors": []}
-T0 = time.monotonic()
-bpy.context.preferences.view.show_splash = False
-
-
-def check(name, ok, detail=None):
-    RESULT["checks"][name] = {"ok": bool(ok), "detail": detail}
-    return ok
-
-
-def finish():
-    code = 2
-    try:
-        RESULT["elapsed_s"] = round(time.monotonic() - T0, 2)
-        RESULT["ok"] = not RESULT["errors"] and all(c["ok"] for c in RESULT["checks"].values())
-        os.makedirs(OUT, exist_ok=True)
-        with open(os.path.join(OUT, "drag_result.json"), "w") as f:
-            json.dump(RESULT, f, indent=2)
-        code = 0 if RESULT["ok"] else 1
-        print(f"gui_drag_script: {'OK' if RESULT['ok'] else 'FAILED'}, result in {OUT}/drag_result.json", flush=True)
-    finally:
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
+RUN = gui_harness.Run("gui_drag_script", lambda o: "drag_result.json", TIMEOUT)
+OUT, RESULT, check, screenshot = RUN.out, RUN.result, RUN.check, RUN.screenshot
 
 
 def _view3d(win):
-    area = next(a for a in win.screen.areas if a.type == 'VIEW_3D')
-    return area, next(r for r in area.regions if r.type == 'WINDOW')
+    return gui_harness.view3d(win)[:2]
 
 
 def channels_of(pb):
@@ -95,17 +62,6 @@ def on_screen(region, point):
     """Window pixel coordinates (event_simulate's) of a world point."""
     p = view3d_utils.location_3d_to_region_2d(region, region.data, point)
     return np.array([region.x + p[0], region.y + p[1]])
-
-
-def screenshot(win, area, region, name):
-    path = os.path.join(OUT, name)
-    if os.path.exists(path):
-        os.remove(path)
-    with bpy.context.temp_override(window=win, area=area, region=region):
-        bpy.ops.screen.screenshot(filepath=path, check_existing=False)
-    if not os.path.exists(path):
-        raise RuntimeError(f"no screenshot {path}")
-    return path
 
 
 def orange_near(path, centers, radius=14):
@@ -300,22 +256,4 @@ def steps():
     check("shortcut_pins_and_unpins", states == [True, False], states)
 
 
-def run():
-    gen = steps()
-
-    def tick():
-        try:
-            if time.monotonic() - T0 > TIMEOUT:
-                raise RuntimeError(f"gui_drag_script took longer than {TIMEOUT} s")
-            return next(gen)
-        except StopIteration:
-            pass
-        except Exception:
-            RESULT["errors"].append(traceback.format_exc())
-            print(RESULT["errors"][-1], file=sys.stderr)
-        finish()
-
-    bpy.app.timers.register(tick, first_interval=0.5)
-
-
-run()
+RUN.start(steps)

@@ -27,7 +27,6 @@ Blender keeps running after this file returns, and an exception inside a bpy.app
 os._exit(0 if all checks passed else 1); the pytest side asserts the JSON, not just the exit code.
 (--python-exit-code 1 still matters: it makes Blender quit at once if this file fails before the timer starts.)
 """
-import json
 import os
 import sys
 import time
@@ -36,52 +35,18 @@ import traceback
 import bpy
 import numpy as np
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import gui_harness  # noqa: E402
+
 TIMEOUT = 90.0          # seconds of wall time for the whole script (the pytest side allows 120)
 WHITE = 0.75            # luma above which a pixel counts as text (default theme text ~0.9, widgets <= 0.45)
 TAB_STRIP = 24          # px at UI scale 1: the sidebar's tab strip (its right edge), left out of the text count
 CHANGED = 0.1           # a pixel differs between shots when some channel differs by more than this (~26/255)
 
-
-def _args():
-    argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
-    opts = {"mode": "native", "out": os.path.join(ROOT, "build", "artefacts", "gui")}
-    for key, value in zip(argv[::2], argv[1::2]):
-        opts[key.lstrip("-")] = value
-    return opts
-
-
-OPTS = _args()
-MODE, OUT = OPTS["mode"], os.path.abspath(OPTS["out"])
-RESULT = {"mode": MODE, "blender": bpy.app.version_string, "checks": {}, "errors": []}
+RUN = gui_harness.Run("gui_panel_script", lambda o: f"{o['mode']}_result.json", TIMEOUT, {"mode": "native"})
+MODE, OUT, RESULT, check = RUN.options["mode"], RUN.out, RUN.result, RUN.check
+RESULT["mode"] = MODE
 STATE = {"panel_draws": 0, "panel_draw_errors": [], "ui_redraws": 0, "posing_draws": 0}
-T0 = time.monotonic()
-
-# Without this the factory startup opens the splash ("Quick Setup") over the viewport. It is read after the
-# --python scripts have run; os._exit below means the preference is never saved.
-bpy.context.preferences.view.show_splash = False
-
-
-def check(name, ok, detail=None):
-    RESULT["checks"][name] = {"ok": bool(ok), "detail": detail}
-    return ok
-
-
-def finish():
-    code = 2  # the result file could not be written
-    try:
-        RESULT["elapsed_s"] = round(time.monotonic() - T0, 2)
-        RESULT["ok"] = not RESULT["errors"] and all(c["ok"] for c in RESULT["checks"].values())
-        os.makedirs(OUT, exist_ok=True)
-        with open(os.path.join(OUT, f"{MODE}_result.json"), "w") as f:
-            json.dump(RESULT, f, indent=2)
-        code = 0 if RESULT["ok"] else 1
-        print(f"gui_panel_script: {'OK' if RESULT['ok'] else 'FAILED'} ({MODE}), "
-              f"result in {os.path.join(OUT, MODE + '_result.json')}", flush=True)
-    finally:
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)  # no exit handlers: no quit.blend, no saved preferences
 
 
 # --- instrumentation: is the panel drawn, did its draw raise, has the sidebar been redrawn -----------------
@@ -122,10 +87,7 @@ def _instrument():
 
 # --- the scene ---------------------------------------------------------------------------------------------
 
-def _view3d(win):
-    area = next(a for a in win.screen.areas if a.type == 'VIEW_3D')
-    return (area, next(r for r in area.regions if r.type == 'WINDOW'),
-            next(r for r in area.regions if r.type == 'UI'))
+_view3d = gui_harness.view3d
 
 
 def build_scene(win, area, region):
@@ -242,15 +204,7 @@ def settle(region, drawn, streak=2, most=12):
     return False
 
 
-def screenshot(win, area, region, name):
-    path = os.path.join(OUT, name)
-    if os.path.exists(path):
-        os.remove(path)
-    with bpy.context.temp_override(window=win, area=area, region=region):
-        ret = bpy.ops.screen.screenshot(filepath=path, check_existing=False)
-    if ret != {'FINISHED'} or not os.path.exists(path):
-        raise RuntimeError(f"screen.screenshot returned {ret}, {path} exists: {os.path.exists(path)}")
-    return path
+screenshot = RUN.screenshot
 
 
 def select_tab(win, ui, step):
@@ -414,22 +368,4 @@ def pose_state(obj):
             for pb in obj.pose.bones]
 
 
-def run():
-    gen = steps()
-
-    def tick():
-        try:
-            if time.monotonic() - T0 > TIMEOUT:
-                raise RuntimeError(f"gui_panel_script took longer than {TIMEOUT} s")
-            return next(gen)
-        except StopIteration:
-            pass
-        except Exception:
-            RESULT["errors"].append(traceback.format_exc())
-            print(RESULT["errors"][-1], file=sys.stderr)
-        finish()
-
-    bpy.app.timers.register(tick, first_interval=0.5)
-
-
-run()
+RUN.start(steps)
