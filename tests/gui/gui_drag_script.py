@@ -64,6 +64,29 @@ def on_screen(region, point):
     return np.array([region.x + p[0], region.y + p[1]])
 
 
+def send(win, kind, value, at, **modifiers):
+    """One event at window pixel `at`."""
+    win.event_simulate(kind, value, x=int(at[0]), y=int(at[1]), **modifiers)
+
+
+def press_at(win, at, **modifiers):
+    """The mouse moved to `at`, then the left button pressed there (steps: yields seconds to wait)."""
+    send(win, 'MOUSEMOVE', 'NOTHING', at)
+    yield 0.1
+    send(win, 'LEFTMOUSE', 'PRESS', at, **modifiers)
+    yield 0.2
+
+
+def move_by(win, start, offset, steps=5, **modifiers):
+    """The mouse moved from `start` by `offset` px in `steps` moves; returns where it ends."""
+    end = start
+    for k in range(1, steps + 1):
+        end = start + np.array(offset) * k / steps
+        send(win, 'MOUSEMOVE', 'NOTHING', end, **modifiers)
+        yield 0.05
+    return end
+
+
 def orange_near(path, centers, radius=14):
     """Orange pixels (the pin rings' colour) within `radius` px of each window point, from a screenshot."""
     img = bpy.data.images.load(path, check_existing=False)
@@ -121,15 +144,8 @@ def steps():
     with bpy.context.temp_override(window=win, area=area, region=region):
         bpy.ops.ed.undo_push(message="before PinvIK drag")
     # Press, move in steps, look, release.
-    win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(press[0]), y=int(press[1]))
-    yield 0.1
-    win.event_simulate('LEFTMOUSE', 'PRESS', x=int(press[0]), y=int(press[1]))
-    yield 0.2
-    end = press
-    for k in range(1, STEPS + 1):
-        end = press + np.array(MOVE) * k / STEPS
-        win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(end[0]), y=int(end[1]))
-        yield 0.05
+    yield from press_at(win, press)
+    end = yield from move_by(win, press, MOVE, STEPS)
     yield 0.3
     shots["during"] = screenshot(win, area, region, "drag_during.png")
     path = os.path.join(OUT, "drag_viewport.png")  # the 3D viewport alone, as the README shows it
@@ -138,7 +154,7 @@ def steps():
     check("forearm_selected_by_the_press", bpy.context.active_pose_bone is not None
           and bpy.context.active_pose_bone.name == BONE,
           getattr(bpy.context.active_pose_bone, "name", None))
-    win.event_simulate('LEFTMOUSE', 'RELEASE', x=int(end[0]), y=int(end[1]))
+    send(win, 'LEFTMOUSE', 'RELEASE', end)
     yield 0.5
     shots["after"] = screenshot(win, area, region, "drag_after.png")
     obj = bpy.data.objects[name]
@@ -162,37 +178,25 @@ def steps():
     check("undo_gives_the_pose_back", channels(obj) == before, "Ctrl+Z after the drag")
 
     # A drag cancelled with Esc: nothing changes, bit for bit.
-    win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(press[0]), y=int(press[1]))
-    yield 0.1
-    win.event_simulate('LEFTMOUSE', 'PRESS', x=int(press[0]), y=int(press[1]))
-    yield 0.2
-    for k in range(1, 6):
-        p = press + np.array((-60, 40)) * k / 5
-        win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(p[0]), y=int(p[1]))
-        yield 0.05
+    yield from press_at(win, press)
+    p = yield from move_by(win, press, (-60, 40))
     moved = channels(bpy.data.objects[name]) != before
-    win.event_simulate('ESC', 'PRESS')
-    win.event_simulate('ESC', 'RELEASE')
+    send(win, 'ESC', 'PRESS', p)
+    send(win, 'ESC', 'RELEASE', p)
     yield 0.3
-    win.event_simulate('LEFTMOUSE', 'RELEASE', x=int(p[0]), y=int(p[1]))
+    send(win, 'LEFTMOUSE', 'RELEASE', p)
     yield 0.3
     check("esc_restores_bit_for_bit", moved and channels(bpy.data.objects[name]) == before,
           f"moved while dragging: {moved}")
 
     # The wheel shortens the chain as Auto IK's does: five notches down from 7 bones leaves 2, so only
     # the forearm and the upper arm turn.
-    win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(press[0]), y=int(press[1]))
-    yield 0.1
-    win.event_simulate('LEFTMOUSE', 'PRESS', x=int(press[0]), y=int(press[1]))
-    yield 0.2
+    yield from press_at(win, press)
     for _ in range(5):
-        win.event_simulate('WHEELDOWNMOUSE', 'PRESS', x=int(press[0]), y=int(press[1]))
+        send(win, 'WHEELDOWNMOUSE', 'PRESS', press)
         yield 0.05
-    for k in range(1, 6):
-        p = press + np.array((-20, 30)) * k / 5
-        win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(p[0]), y=int(p[1]))
-        yield 0.05
-    win.event_simulate('LEFTMOUSE', 'RELEASE', x=int(p[0]), y=int(p[1]))
+    p = yield from move_by(win, press, (-20, 30))
+    send(win, 'LEFTMOUSE', 'RELEASE', p)
     yield 0.4
     obj = bpy.data.objects[name]
     turned = sorted(pb.name for pb, old in zip(obj.pose.bones, before) if channels_of(pb) != old)
@@ -205,15 +209,9 @@ def steps():
     forearm_before = channels_of(obj.pose.bones[BONE])
     elbow = on_screen(region, world(obj, BONE, "head"))
     press = on_screen(region, (world(obj, BONE, "head") + world(obj, BONE)) / 2)  # where the forearm is now
-    win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(press[0]), y=int(press[1]))
-    yield 0.1
-    win.event_simulate('LEFTMOUSE', 'PRESS', ctrl=True, x=int(press[0]), y=int(press[1]))
-    yield 0.2
-    for k in range(1, 6):
-        p = press + np.array((-10, 20)) * k / 5
-        win.event_simulate('MOUSEMOVE', 'NOTHING', ctrl=True, x=int(p[0]), y=int(p[1]))
-        yield 0.05
-    win.event_simulate('LEFTMOUSE', 'RELEASE', ctrl=True, x=int(p[0]), y=int(p[1]))
+    yield from press_at(win, press, ctrl=True)
+    p = yield from move_by(win, press, (-10, 20), ctrl=True)
+    send(win, 'LEFTMOUSE', 'RELEASE', p, ctrl=True)
     yield 0.4
     obj = bpy.data.objects[name]
     elbow_after = on_screen(region, world(obj, BONE, "head"))
@@ -226,17 +224,14 @@ def steps():
         bpy.ops.ed.undo_push(message="before the shortcut drag")
     keyed_before = channels(bpy.data.objects[name])
     at = on_screen(region, world(bpy.data.objects[name], BONE))
-    win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(at[0]), y=int(at[1]))
+    send(win, 'MOUSEMOVE', 'NOTHING', at)
     yield 0.1
-    win.event_simulate('G', 'PRESS', shift=True, alt=True, x=int(at[0]), y=int(at[1]))
-    win.event_simulate('G', 'RELEASE', shift=True, alt=True, x=int(at[0]), y=int(at[1]))
+    send(win, 'G', 'PRESS', at, shift=True, alt=True)
+    send(win, 'G', 'RELEASE', at, shift=True, alt=True)
     yield 0.2
-    for k in range(1, 6):
-        p = at + np.array((-15, 25)) * k / 5
-        win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(p[0]), y=int(p[1]))
-        yield 0.05
-    win.event_simulate('LEFTMOUSE', 'PRESS', x=int(p[0]), y=int(p[1]))
-    win.event_simulate('LEFTMOUSE', 'RELEASE', x=int(p[0]), y=int(p[1]))
+    p = yield from move_by(win, at, (-15, 25))
+    send(win, 'LEFTMOUSE', 'PRESS', p)
+    send(win, 'LEFTMOUSE', 'RELEASE', p)
     yield 0.4
     obj = bpy.data.objects[name]
     wrist_px = on_screen(region, world(obj, BONE))
@@ -248,9 +243,9 @@ def steps():
     over = on_screen(region, world(obj, "spine.003"))
     states = []
     for _ in range(2):
-        win.event_simulate('MOUSEMOVE', 'NOTHING', x=int(over[0]), y=int(over[1]))
-        win.event_simulate('P', 'PRESS', shift=True, alt=True, x=int(over[0]), y=int(over[1]))
-        win.event_simulate('P', 'RELEASE', shift=True, alt=True, x=int(over[0]), y=int(over[1]))
+        send(win, 'MOUSEMOVE', 'NOTHING', over)
+        send(win, 'P', 'PRESS', over, shift=True, alt=True)
+        send(win, 'P', 'RELEASE', over, shift=True, alt=True)
         yield 0.3
         states.append(bpy.data.objects[name].pose.bones[BONE].pinvik_pin.pinned)
     check("shortcut_pins_and_unpins", states == [True, False], states)
