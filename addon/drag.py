@@ -22,7 +22,7 @@ from .api import held_pose, options_from_settings
 from .drag_chains import drag_chains
 from .errors import PinvikError
 from .rig_model import AXES, build_skeleton, named
-from .rig_read import check_armature, read_rig
+from .rig_read import check_armature, read_array, read_rig
 
 EULER = {'XYZ', 'XZY', 'YXZ', 'YZX', 'ZXY', 'ZYX'}
 # The costliest bone moves at most this many times slower than the cheapest: beyond that the steps
@@ -43,13 +43,12 @@ class DragReport:
     changed: int = 0            # the bones this step wrote (0: the pose has settled for this point)
 
 
-def blocked_bones(obj, rig, bones):
+def blocked_bones(obj, rig, bones, locks):
     """({bone index: why}, {bone index}) for `bones`: those PinvIK may not turn, as a constraint or driver
     acts on them (see dependencies.overridden), and those a chain passes through rigidly: their
     rotation is locked on every axis (Rigify's mechanism bones), and what acts on them, if anything,
     is a Copy Scale, which a drag that turns bones and keeps their scales leaves as it is. A rigid
-    bone keeps the basis that gives Blender's evaluated pose."""
-    locks = _transform_locks(obj, len(rig.names))
+    bone keeps the basis that gives Blender's evaluated pose. `locks`: (n, 3) PoseBone.lock_rotation."""
     out, rigid = {}, set()
     scale_only = {}
     for name, why, what in dependencies.overridden(obj, [rig.names[b] for b in bones]):
@@ -68,18 +67,11 @@ def blocked_bones(obj, rig, bones):
     return out, rigid
 
 
-def _transform_locks(obj, n):
-    buf = np.empty(n * 3, dtype=bool)
-    obj.pose.bones.foreach_get("lock_rotation", buf)
-    return buf.reshape(n, 3)
-
-
-def _with_transform_locks(obj, rig, bones, rigid):
+def _with_transform_locks(obj, rig, locks, bones, rigid):
     """rig.ik with the transform locks a user set on `bones` added where the IK's axes are the same (an
     Euler bone free about one axis only, such as Rigify's tweak bones, turns about that axis), and
     the `rigid` bones locked on every axis."""
     ik = {k: v.copy() for k, v in rig.ik.items()}
-    locks = _transform_locks(obj, len(rig.names))
     pose_bones = obj.pose.bones
     for b in bones:
         euler_hinge = pose_bones[b].rotation_mode in EULER and locks[b].sum() == 2
@@ -101,9 +93,13 @@ class DragSession:
             raise PinvikError(f"Armature '{obj.name}' has no bone {bone!r} to drag")
         b = rig.names.index(bone)
         self.bone, self.use_tail = bone, bool(use_tail)
+        if isinstance(chain, bool) or not isinstance(chain, (int, np.integer)) or chain < 0:
+            raise PinvikError(f"chain must be a whole number of bones, 0 or more (0: as far as the drag can "
+                              f"reach), not {chain!r}")
         pinned = pins.pinned(obj)
         related = set(rig.ancestors(b)).union(*(rig.ancestors(rig.names.index(p)) for p in pinned))
-        blocked, rigid = blocked_bones(obj, rig, sorted(related))
+        locks = read_array(obj.pose.bones, "lock_rotation", len(rig.names), bool, 3)
+        blocked, rigid = blocked_bones(obj, rig, sorted(related), locks)
         if b in blocked:
             raise PinvikError(f"Cannot drag '{bone}': {blocked[b]}")
         try:
@@ -129,7 +125,7 @@ class DragSession:
 
         depsgraph = context.evaluated_depsgraph_get()
         start = held_pose(depsgraph, obj, rig, [i for i in turning if i not in rigid])
-        rig.ik = _with_transform_locks(obj, rig, turning, self.rigid)
+        rig.ik = _with_transform_locks(obj, rig, locks, turning, self.rigid)
         pull = _weigh_by_cost(rig.ik, _cost(rig, b, turning, rigid), turning)
         sub = rig.subset(turning)
         sub.basis = start[sub.source]
@@ -167,7 +163,6 @@ class DragSession:
         self.to_armature = np.linalg.inv(np.array(obj.matrix_world, dtype=np.float64))
         self.turning = [where[i] for i in turning]
         self.saved = {i: _channels(pose_bones[rig.names[i]]) for i in turning}
-        self.written = {i: self.start[where[i]] for i in turning}
         self.writer = pose_write.RotationWriter([pose_bones[rig.names[i]] for i in turning], self.turning)
         self.moved = set()
         i = self.effector
@@ -203,11 +198,10 @@ class DragSession:
                               self.options(max_iterations))
         except ValueError as exc:
             raise PinvikError(f"Armature '{self.obj.name}': {named(self.rig, str(exc))}") from None
-        self.current = np.array(result.basis)
+        before, self.current = self.current, np.array(result.basis)  # the pose bones hold `before`
         rows = set()
         for full, i in zip(self.saved, self.turning):
-            if not np.array_equal(self.current[i], self.written[full]):
-                self.written[full] = self.current[i]
+            if not np.array_equal(self.current[i], before[i]):
                 self.moved.add(full)
                 rows.add(i)
         changed = len(rows)
@@ -229,7 +223,6 @@ class DragSession:
         for full in sorted(self.moved):
             _restore(pose_bones[self.rig.names[self.where[full]]], self.saved[full])
         self.moved.clear()
-        self.written = {full: self.start[i] for full, i in zip(self.saved, self.turning)}
         self.current = self.start.copy()
         self.writer.read()
 

@@ -6,7 +6,7 @@ import time
 import bpy
 from bpy.props import BoolProperty, EnumProperty, IntProperty
 
-from . import api, bake, targets
+from . import api, bake, compat, pins, targets
 from .errors import PinvikError
 
 
@@ -181,7 +181,6 @@ class PINVIK_OT_pin_toggle(_ArmatureOperator):
     rotation: BoolProperty(name="Rotation Too", default=False, description="Also hold the pinned bones' rotation")
 
     def run(self, context, obj):
-        from . import compat, pins
         names = compat.selected_bone_names(obj) or ([context.active_pose_bone.name]
                                                      if context.active_pose_bone is not None else [])
         if not names:

@@ -9,7 +9,8 @@ IK_BOOLS = [f"lock_ik_{a}" for a in AXES] + [f"use_ik_limit_{a}" for a in AXES]
 IK_FLOATS = [f"ik_{k}_{a}" for k in ("min", "max", "stiffness") for a in AXES] + ["ik_stretch"]
 
 
-def _get(collection, prop, n, dtype, width=1):
+def read_array(collection, prop, n, dtype, width=1):
+    """(n,) or (n, width) of `prop` over the collection's n items, in one foreach_get."""
     buf = np.empty(n * width, dtype=dtype)
     collection.foreach_get(prop, buf)
     return buf if width == 1 else buf.reshape(n, width)
@@ -17,7 +18,7 @@ def _get(collection, prop, n, dtype, width=1):
 
 def matrices(collection, prop, n):
     """(n, 4, 4) from a matrix property; foreach_get gives them column-major."""
-    return _get(collection, prop, n, np.float32, 16).reshape(n, 4, 4).transpose(0, 2, 1).astype(np.float64)
+    return read_array(collection, prop, n, np.float32, 16).reshape(n, 4, 4).transpose(0, 2, 1).astype(np.float64)
 
 
 def check_armature(obj):
@@ -45,14 +46,14 @@ def read_rig(obj):
     if np.any(parents >= np.arange(n)):  # Blender lists parents first; keep the solver's promise honest
         raise PinvikError(f"Armature '{obj.name}': bones are not listed parents before children")
 
-    inherit_rotation = _get(bones, "use_inherit_rotation", n, bool)
-    local_location = _get(bones, "use_local_location", n, bool)
+    inherit_rotation = read_array(bones, "use_inherit_rotation", n, bool)
+    local_location = read_array(bones, "use_local_location", n, bool)
     inherit = {b.name: (bool(inherit_rotation[i]), b.inherit_scale, bool(local_location[i]))
                for i, b in enumerate(bones)
                if b.inherit_scale != 'FULL' or not inherit_rotation[i] or not local_location[i]}
 
-    ik = {p: _get(pose_bones, p, n, bool) for p in IK_BOOLS}
-    ik.update({p: _get(pose_bones, p, n, np.float64) for p in IK_FLOATS})
+    ik = {p: read_array(pose_bones, p, n, bool) for p in IK_BOOLS}
+    ik.update({p: read_array(pose_bones, p, n, np.float64) for p in IK_FLOATS})
     return Rig(names=names, parents=parents, rest=matrices(bones, "matrix_local", n),
-               lengths=_get(bones, "length", n, np.float64), basis=matrices(pose_bones, "matrix_basis", n),
+               lengths=read_array(bones, "length", n, np.float64), basis=matrices(pose_bones, "matrix_basis", n),
                ik=ik, inherit=inherit)

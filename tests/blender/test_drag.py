@@ -158,6 +158,9 @@ def test_bad_input_is_refused_by_name_and_nothing_changes():
                         (lambda: pinvik.api.drag(obj, "hand.L", (0, float("nan"), 0)), "position"),
                         (lambda: pinvik.api.drag(obj, "hand.L", (0, 0)), "position"),
                         (lambda: pinvik.api.drag(obj, "spine", (0, 0, 0), use_tail=False), "spine"),
+                        (lambda: pinvik.api.drag(obj, "hand.L", (0, 0, 0), chain=-1), "chain"),
+                        (lambda: pinvik.api.drag(obj, "hand.L", (0, 0, 0), chain="2"), "chain"),
+                        (lambda: pinvik.api.drag(obj, "hand.L", (0, 0, 0), chain=1.5), "chain"),
                         (lambda: pinvik.api.pin(obj, "nope"), "nope"),
                         (lambda: pinvik.api.drag(bpy.data.objects.new("E", None), "hand.L", (0, 0, 0)), "'E'")):
         with pytest.raises(PinvikError, match=words):
