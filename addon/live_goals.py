@@ -6,6 +6,8 @@ It runs after each depsgraph update and compares each goal's world matrix with t
 solved for; only a goal that moved on the same frame starts a solve (a frame change is playback or
 a bake, not a user moving a goal). PinvIK's own writes move no goal (a goal that follows its chain
 is refused), so the update they cause finds nothing new and the handler never loops on itself.
+Only the armatures with the option on are looked at (a list kept when it is switched, and taken
+afresh from the file on load and undo), so a scene without them pays nothing per update.
 """
 import bpy
 import numpy as np
@@ -13,6 +15,7 @@ from bpy.app.handlers import persistent
 
 from .errors import PinvikError
 
+_live = {}     # armature pointer -> the armature object, for those with the option on
 _seen = {}     # armature pointer -> (frame, goal matrices) last solved for (or first seen)
 _busy = []     # non-empty while this module's own solve runs
 solves = []    # (armature name, frame) of each solve started here, for tests and the curious
@@ -33,11 +36,14 @@ def _goal_state(obj, depsgraph):
 
 
 def remember(obj):
-    """Takes the armature's goals as they are now as solved for (the option was just switched on)."""
+    """Takes the armature's goals as they are now as solved for (the option was just switched on), or
+    stops watching it (switched off)."""
     if obj.pinvik.live_goals:
+        _live[obj.as_pointer()] = obj
         _seen[obj.as_pointer()] = (bpy.context.scene.frame_current,
                                    _goal_state(obj, bpy.context.evaluated_depsgraph_get()))
     else:
+        _live.pop(obj.as_pointer(), None)
         _seen.pop(obj.as_pointer(), None)
 
 
@@ -48,15 +54,22 @@ def _same(a, b):
 
 @persistent
 def on_depsgraph_update(scene, depsgraph):
-    if _busy:
+    if _busy or not _live:
         return
     screen = getattr(bpy.context, "screen", None)
     playing = screen is not None and screen.is_animation_playing
-    for obj in scene.objects:
-        if obj.type != 'ARMATURE' or not obj.pinvik.live_goals or obj.mode == 'EDIT':
+    for key, obj in list(_live.items()):
+        try:
+            on = obj.pinvik.live_goals
+        except ReferenceError:  # the armature was deleted
+            on = False
+        if not on:
+            _live.pop(key, None)
+            continue
+        if scene.objects.get(obj.name) != obj or obj.mode == 'EDIT':
             continue
         state = _goal_state(obj, depsgraph)
-        key, frame = obj.as_pointer(), scene.frame_current
+        frame = scene.frame_current
         before = _seen.get(key)
         _seen[key] = (frame, state)
         if before is None or playing or before[0] != frame or _same(before[1], state):
@@ -78,18 +91,28 @@ def _solve(obj, scene, frame):
 
 
 @persistent
-def _forget(*_):
+def _rescan(*_):
+    """After a load, undo or redo every object is another Python object: the list is taken afresh, each
+    armature's goals as they are then taken as solved for."""
     _seen.clear()
+    _live.clear()
+    for obj in bpy.data.objects:
+        if obj.type == 'ARMATURE' and obj.pinvik.live_goals:
+            remember(obj)
+
+
+_HANDLERS = ((bpy.app.handlers.depsgraph_update_post, on_depsgraph_update), (bpy.app.handlers.load_post, _rescan),
+             (bpy.app.handlers.undo_post, _rescan), (bpy.app.handlers.redo_post, _rescan))
 
 
 def register():
-    bpy.app.handlers.depsgraph_update_post.append(on_depsgraph_update)
-    bpy.app.handlers.load_post.append(_forget)
+    for handlers, fn in _HANDLERS:
+        handlers.append(fn)
 
 
 def unregister():
-    for handlers, fn in ((bpy.app.handlers.depsgraph_update_post, on_depsgraph_update),
-                         (bpy.app.handlers.load_post, _forget)):
+    for handlers, fn in _HANDLERS:
         if fn in handlers:
             handlers.remove(fn)
     _seen.clear()
+    _live.clear()

@@ -314,3 +314,29 @@ def test_a_hand_made_chain_drags_with_a_pinned_bone_in_its_middle():
     assert report.chain == ["B3", "B2", "B1", "B0"] and report.converged
     assert np.linalg.norm(tail_world(obj, "B3") - goal) <= 1e-5
     assert np.linalg.norm(tail_world(obj, "B1") - joint) <= 1e-5 and report.pins["B1"] <= 1e-5
+
+
+def test_live_goals_follow_the_file_and_a_deleted_armature():
+    """The option is saved with the armature: after the file is opened again its goals are live (the first
+    update takes them as they are); a deleted armature drops out without an error."""
+    from pinvik import live_goals
+    obj = rigs.chain(n=3)
+    goal = rigs.empty("Goal", (0.5, 0.2, 2.0))
+    t = obj.pinvik.targets.add()
+    t.bone, t.goal, t.chain_count = "B2", goal, 3
+    obj.pinvik.live_goals = True
+    path = os.path.join(tempfile.mkdtemp(prefix="pinvik-live-"), "live.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path, copy=True)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    obj, goal = bpy.data.objects["Arm"], bpy.data.objects["Goal"]
+    live_goals.solves.clear()
+    bpy.context.view_layer.update()
+    goal.location = (0.7, 0.1, 1.9)
+    for _ in range(3):
+        bpy.context.view_layer.update()
+    assert live_goals.solves == [("Arm", 1)]
+    assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.location)) <= 1e-5
+    bpy.data.objects.remove(obj)
+    goal.location = (0.6, 0.0, 2.0)
+    bpy.context.view_layer.update()
+    assert live_goals.solves == [("Arm", 1)]
