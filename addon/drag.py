@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from . import dependencies, goals, keyframes, native, pins, pose_write
+from . import dependencies, goals, keyframes, native, pins, pose_write, rotation_keys
 from .api import held_pose, options_from_settings
 from .drag_chains import drag_chains
 from .errors import PinvikError
@@ -28,6 +28,9 @@ EULER = {'XYZ', 'XZY', 'YXZ', 'YZX', 'ZXY', 'ZYX'}
 # The costliest bone moves at most this many times slower than the cheapest: beyond that the steps
 # crawl wherever the cheap bones cannot reach alone (a hand pulled out of the arm's reach).
 MOST_WEIGHT = 10.0
+RIGID = "rigid"  # see _lock_plan
+# Rounds of solve and lock a step may take when Euler bones in the chains have some axes locked.
+LOCK_ROUNDS = 8
 
 
 @dataclass
@@ -43,13 +46,37 @@ class DragReport:
     changed: int = 0            # the bones this step wrote (0: the pose has settled for this point)
 
 
+def _lock_plan(pb, locked):
+    """How a drag keeps the rotation channels `locked` (PoseBone.lock_rotation) of `pb`: None (nothing
+    locked), RIGID (it does not turn), or (mask of its Euler channels to keep, IK locks to solve with).
+    An Euler bone free about one axis turns about it (its IK axes locked but that one: exact when the
+    locked angles are 0, else near it, see DragSession.step); one with the axis applied first locked at 0
+    and Y in the middle (XYZ, ZYX) turns exactly as swing about the last and twist. Every other lock
+    (all axes, one Euler axis otherwise, any on a quaternion or axis-angle bone, whose locks Blender
+    applies to Euler angles or single components) no turn keeps in general: the bone stays rigid."""
+    locked = np.asarray(locked, dtype=bool)
+    four_d = pb.lock_rotations_4d and pb.lock_rotation_w
+    if pb.rotation_mode not in EULER:
+        return RIGID if locked.any() or four_d else None
+    if not locked.any():
+        return None
+    if locked.sum() == 2:
+        return locked, locked
+    first = "XYZ".index(pb.rotation_mode[0])
+    if locked.sum() == 1 and locked[first] and pb.rotation_mode[1] == 'Y' and pb.rotation_euler[first] == 0.0:
+        return locked, locked
+    return RIGID
+
+
 def blocked_bones(obj, rig, bones, locks):
     """({bone index: why}, {bone index}) for `bones`: those PinvIK may not turn, as a constraint or driver
-    acts on them (see dependencies.overridden), and those a chain passes through rigidly: their
-    rotation is locked on every axis (Rigify's mechanism bones), and what acts on them, if anything,
-    is a Copy Scale, which a drag that turns bones and keeps their scales leaves as it is. A rigid
-    bone keeps the basis that gives Blender's evaluated pose. `locks`: (n, 3) PoseBone.lock_rotation."""
+    acts on them (see dependencies.overridden), and those a chain passes through rigidly: a turn would
+    change a locked rotation channel of theirs (every axis locked, as on Rigify's mechanism bones, or one
+    a turn cannot keep: see _lock_plan), and what acts on them, if anything, is a Copy
+    Scale, which a drag that turns bones and keeps their scales leaves as it is. A rigid bone keeps the
+    basis that gives Blender's evaluated pose. `locks`: (n, 3) PoseBone.lock_rotation."""
     out, rigid = {}, set()
+    pose_bones = obj.pose.bones
     scale_only = {}
     for name, why, what in dependencies.overridden(obj, [rig.names[b] for b in bones]):
         b = rig.names.index(name)
@@ -60,7 +87,7 @@ def blocked_bones(obj, rig, bones, locks):
     for b in bones:
         if b in out:
             continue
-        if locks[b].all():
+        if _lock_plan(pose_bones[rig.names[b]], locks[b]) is RIGID:
             rigid.add(b)
         elif b in scale_only:
             out[b] = scale_only[b]
@@ -68,15 +95,15 @@ def blocked_bones(obj, rig, bones, locks):
 
 
 def _with_transform_locks(obj, rig, locks, bones, rigid):
-    """rig.ik with the transform locks a user set on `bones` added where the IK's axes are the same (an
-    Euler bone free about one axis only, such as Rigify's tweak bones, turns about that axis), and
-    the `rigid` bones locked on every axis."""
+    """rig.ik with the IK locks _lock_plan gives `bones` for their transform locks added, and the `rigid`
+    bones locked on every axis."""
     ik = {k: v.copy() for k, v in rig.ik.items()}
     pose_bones = obj.pose.bones
     for b in bones:
-        euler_hinge = pose_bones[b].rotation_mode in EULER and locks[b].sum() == 2
-        for a, locked in zip(AXES, locks[b]):
-            ik[f"lock_ik_{a}"][b] |= (euler_hinge and locked) or b in rigid
+        plan = _lock_plan(pose_bones[rig.names[b]], locks[b])
+        solve_locks = np.ones(3, bool) if b in rigid else np.zeros(3, bool) if plan is None else plan[1]
+        for a, locked in zip(AXES, solve_locks):
+            ik[f"lock_ik_{a}"][b] |= bool(locked)
     return ik
 
 
@@ -163,7 +190,14 @@ class DragSession:
         self.to_armature = np.linalg.inv(np.array(obj.matrix_world, dtype=np.float64))
         self.turning = [where[i] for i in turning]
         self.saved = {i: _channels(pose_bones[rig.names[i]]) for i in turning}
-        self.writer = pose_write.RotationWriter([pose_bones[rig.names[i]] for i in turning], self.turning)
+        # Euler bones with some axes locked: the solve turns them about the free ones as near as its
+        # swing-twist axes allow; the locked channels are then written back as they were and the pose
+        # taken from the channels written, so a lock holds bit for bit and the report tells the truth.
+        held = {where[i]: (plan[0], np.array(pose_bones[rig.names[i]].rotation_euler, dtype=np.float64))
+                for i in turning if i not in rigid
+                if (plan := _lock_plan(pose_bones[rig.names[i]], locks[i])) not in (None, RIGID)}
+        self.held_modes = {where[i]: pose_bones[rig.names[i]].rotation_mode for i in turning if where[i] in held}
+        self.writer = pose_write.RotationWriter([pose_bones[rig.names[i]] for i in turning], self.turning, held)
         self.moved = set()
         i = self.effector
         point = pose[i] @ np.array([0.0, sub.lengths[i] if self.use_tail else 0.0, 0.0, 1.0])
@@ -193,29 +227,62 @@ class DragSession:
         pk = native.require()
         local = self.to_armature @ np.append(point, 1.0)
         dragged = pk.Target(self.effector, local[:3], chain=self.chain_count, use_tail=self.use_tail)
-        try:
-            result = pk.solve(self.skeleton, self.current, [dragged] + self.pin_targets,
-                              self.options(max_iterations))
-        except ValueError as exc:
-            raise PinvikError(f"Armature '{self.obj.name}': {named(self.rig, str(exc))}") from None
-        before, self.current = self.current, np.array(result.basis)  # the pose bones hold `before`
-        rows = set()
+        targets = [dragged] + self.pin_targets
+        rows, iterations, best = set(), 0, None
+        # With locked Euler axes each round's solve turns the bones as near as it can, the locks then put
+        # back; a few rounds from the pose the last one left bring the point nearer (LOCK_ROUNDS at most,
+        # while they gain).
+        for _ in range(1 + (LOCK_ROUNDS if self.held_modes else 0)):
+            try:
+                result = pk.solve(self.skeleton, self.current, targets, self.options(max_iterations))
+            except ValueError as exc:
+                raise PinvikError(f"Armature '{self.obj.name}': {named(self.rig, str(exc))}") from None
+            iterations += int(result.iterations)
+            before, self.current = self.current, np.array(result.basis)  # the pose bones hold `before`
+            now = {i for i in self.turning if not np.array_equal(self.current[i], before[i])}
+            residuals, rotation_residuals = list(result.residuals), list(result.rotation_residuals)
+            if now:
+                self.writer.write(self.current, now)
+                locked = now.intersection(self.held_modes)
+                for i in locked:  # the pose of the channels written, the locked ones as they were
+                    values = self.writer.values_of(i)
+                    self.current[i, :3, :3] = rotation_keys.matrices(values[None], self.held_modes[i])[0] \
+                        @ np.diag(pk.basis_scales(self.current[None], [i])[0, 0])
+                if locked:
+                    residuals, rotation_residuals = self._residuals(targets)
+            rows |= now
+            miss = sum(residuals) + sum(rotation_residuals)
+            if not now or (best is not None and miss >= best - 1e-9 * (1.0 + best)) or \
+                    (max(residuals) <= self.tolerance and max(rotation_residuals) <= self.tolerance):
+                break
+            best = miss
         for full, i in zip(self.saved, self.turning):
-            if not np.array_equal(self.current[i], before[i]):
+            if i in rows:
                 self.moved.add(full)
-                rows.add(i)
         changed = len(rows)
-        if rows:
-            self.writer.write(self.current, rows)
         names = self.pin_names
         return DragReport(
-            bone=self.bone, residual=float(result.residuals[0]),
-            pins={**{n: float(r) for n, r in zip(names, result.residuals[1:])}, **{n: 0.0 for n in self.still}},
-            pin_rotations={n: float(r) for n, r, t in zip(names, result.rotation_residuals[1:], self.pin_targets)
+            bone=self.bone, residual=float(residuals[0]),
+            pins={**{n: float(r) for n, r in zip(names, residuals[1:])}, **{n: 0.0 for n in self.still}},
+            pin_rotations={n: float(r) for n, r, t in zip(names, rotation_residuals[1:], self.pin_targets)
                            if t.rotation is not None},
-            converged=bool(max(result.residuals) <= self.tolerance and max(result.rotation_residuals) <= self.tolerance),
-            iterations=int(result.iterations), chain=self.chain,
+            converged=bool(max(residuals) <= self.tolerance and max(rotation_residuals) <= self.tolerance),
+            iterations=iterations, chain=self.chain,
             bones=[self.rig.names[self.where[i]] for i in sorted(self.moved)], changed=changed)
+
+    def _residuals(self, targets):
+        """(positions, rotations) of how far `targets` are from their goals in the current pose."""
+        pose = self.skeleton.fk(self.current)
+        out, turns = [], []
+        for t in targets:
+            point = pose[t.bone] @ np.array([0.0, self.rig.lengths[t.bone] if t.use_tail else 0.0, 0.0, 1.0])
+            out.append(float(np.linalg.norm(point[:3] - np.asarray(t.position))))
+            if t.rotation is None:
+                turns.append(0.0)
+            else:
+                R = goals.rotation_of(pose[t.bone]).T @ np.asarray(t.rotation)
+                turns.append(float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))))
+        return out, turns
 
     def cancel(self):
         """Every channel the drag wrote as it was before, bit for bit."""

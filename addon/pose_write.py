@@ -36,10 +36,13 @@ class RotationWriter:
     mode's values for all its bones in one native call (pinvik_core.rotation_channels), continuous with
     the values this wrote before, as write_rotation is with the current ones. Scale is not written."""
 
-    def __init__(self, pose_bones, rows):
-        """`pose_bones`: the bones; `rows`: each one's row in the bases write() is given."""
+    def __init__(self, pose_bones, rows, held=None):
+        """`pose_bones`: the bones; `rows`: each one's row in the bases write() is given; `held`: {row:
+        (mask, values)} channels written as `values` wherever `mask` is set, whatever the basis says
+        (a drag's locked Euler axes)."""
         import numpy as np
         self._np = np
+        self.held = held or {}
         self.groups = {}
         for pb, row in zip(pose_bones, rows):
             mode = pb.rotation_mode
@@ -64,5 +67,15 @@ class RotationWriter:
             values = pk.rotation_channels(basis[None], at, mode, self.values[mode])[0]
             for k, (pb, row) in enumerate(zip(bones, at)):
                 if row in rows:
+                    if row in self.held:
+                        mask, kept = self.held[row]
+                        values[k][mask] = kept[mask]
                     setattr(pb, prop, values[k])
                     self.values[mode][k] = values[k]
+
+    def values_of(self, row):
+        """The channel values last written to (or read from) the bone of `row`."""
+        for mode, (bones, at, _) in self.groups.items():
+            if row in at:
+                return self.values[mode][at.index(row)]
+        raise KeyError(row)

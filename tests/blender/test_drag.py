@@ -110,6 +110,34 @@ def test_ik_limits_and_locks_hold_on_every_step():
     session.cancel()
 
 
+@pytest.mark.parametrize("mode, start, locks", [
+    ('XYZ', (0.3, 0.2, 0.0), (True, True, False)),   # a hinge about Z, locked away from 0: solved in rounds
+    ('ZXY', (0.0, 0.25, 0.4), (False, True, True)),  # a hinge about X
+    ('XYZ', (0.0, 0.1, 0.2), (True, False, False)),  # X applied first, at 0: swing about Z and twist
+    ('XYZ', (0.1, 0.1, 0.0), (False, False, True)),  # no turn keeps Z: held rigidly
+    ('QUATERNION', None, (True, False, False)),      # a quaternion lock: held rigidly
+], ids=["hinge-z-off-zero", "hinge-x", "x-locked", "z-locked", "quaternion"])
+def test_transform_locks_hold_bit_for_bit_and_the_report_tells_what_blender_shows(mode, start, locks):
+    obj = rigs.chain(n=3)
+    pb = obj.pose.bones["B1"]
+    pb.rotation_mode = mode
+    if start is not None:
+        pb.rotation_euler = start
+    pb.lock_rotation = locks
+    kept = [(tuple(pb.rotation_euler), tuple(pb.rotation_quaternion))]
+    goal = tail_world(obj, "B2") + np.array([0.4, 0.5, -0.3])
+    report = pinvik.api.drag(obj, "B2", goal)
+    values = pb.rotation_euler if mode != 'QUATERNION' else pb.rotation_quaternion
+    for axis, locked in enumerate(locks):
+        if locked:
+            before = kept[0][0] if mode != 'QUATERNION' else kept[0][1]
+            assert values[axis + (mode == 'QUATERNION')] == before[axis + (mode == 'QUATERNION')], axis
+    shown = np.linalg.norm(tail_world(obj, "B2") - goal)
+    assert shown == pytest.approx(report.residual, abs=1e-6)
+    assert report.converged and shown <= 1e-5  # the other bones reach it
+    assert ("B1" in report.bones) == (mode == 'XYZ' and locks != (False, False, True) or mode == 'ZXY')
+
+
 @pytest.mark.parametrize("autokey", [True, False], ids=["auto-keying", "no-keys"])
 def test_the_keys_a_drag_writes_play_back_the_pose_it_left(autokey):
     obj = pinned_metarig()
