@@ -12,6 +12,7 @@ far it is from the dragged bone, so the limb does the reaching and the spine tur
 must. Pins come before the dragged bone: when the point is out of reach, the pins still hold and the
 bone gets as near as they let it.
 """
+import weakref
 from dataclasses import dataclass, field
 
 import bpy
@@ -29,6 +30,7 @@ EULER = {'XYZ', 'XZY', 'YXZ', 'YZX', 'ZXY', 'ZYX'}
 # crawl wherever the cheap bones cannot reach alone (a hand pulled out of the arm's reach).
 MOST_WEIGHT = 10.0
 RIGID = "rigid"  # see _lock_plan
+_sessions = weakref.WeakSet()  # the drags under way (between DragSession() and confirm or cancel)
 # Rounds of solve and lock a step may take when Euler bones in the chains have some axes locked.
 LOCK_ROUNDS = 8
 
@@ -105,6 +107,11 @@ def _with_transform_locks(obj, rig, locks, bones, rigid):
         for a, locked in zip(AXES, solve_locks):
             ik[f"lock_ik_{a}"][b] |= bool(locked)
     return ik
+
+
+def dragging(obj):
+    """Whether a drag of the armature object `obj` is under way (live goals leave it alone meanwhile)."""
+    return any(s.obj == obj for s in list(_sessions))
 
 
 class DragSession:
@@ -189,7 +196,7 @@ class DragSession:
         self.effector = where[b]
         self.to_armature = np.linalg.inv(np.array(obj.matrix_world, dtype=np.float64))
         self.turning = [where[i] for i in turning]
-        self.saved = {i: _channels(pose_bones[rig.names[i]]) for i in turning}
+        self.saved = {i: saved_channels(pose_bones[rig.names[i]]) for i in turning}
         # Euler bones with some axes locked: the solve turns them about the free ones as near as its
         # swing-twist axes allow; the locked channels are then written back as they were and the pose
         # taken from the channels written, so a lock holds bit for bit and the report tells the truth.
@@ -202,6 +209,7 @@ class DragSession:
         i = self.effector
         point = pose[i] @ np.array([0.0, sub.lengths[i] if self.use_tail else 0.0, 0.0, 1.0])
         self.grabbed = (np.array(obj.matrix_world, dtype=np.float64) @ point)[:3]  # world space, at the start
+        _sessions.add(self)
 
     @property
     def chain(self):
@@ -288,13 +296,15 @@ class DragSession:
         """Every channel the drag wrote as it was before, bit for bit."""
         pose_bones = self.obj.pose.bones
         for full in sorted(self.moved):
-            _restore(pose_bones[self.rig.names[self.where[full]]], self.saved[full])
+            restore_channels(pose_bones[self.rig.names[self.where[full]]], self.saved[full])
         self.moved.clear()
         self.current = self.start.copy()
         self.writer.read()
+        _sessions.discard(self)
 
     def confirm(self):
         """Keys the bones that moved when auto-keying (or insert_keyframes) asked for it; returns their names."""
+        _sessions.discard(self)
         names = [self.rig.names[self.where[i]] for i in sorted(self.moved)]
         if self.key and names:
             keyframes.key_rotations_now(self.obj, [self.obj.pose.bones[n] for n in names])
@@ -341,12 +351,14 @@ def _weigh_by_cost(ik, cost, bones):
     return np.repeat((1.0 / ratio)[:, None], 3, axis=1)
 
 
-def _channels(pb):
+def saved_channels(pb):
+    """A pose bone's rotation mode, rotation channels and scale, as stored."""
     return (pb.rotation_mode, tuple(pb.rotation_quaternion), tuple(pb.rotation_euler),
             tuple(pb.rotation_axis_angle), tuple(pb.scale))
 
 
-def _restore(pb, saved):
+def restore_channels(pb, saved):
+    """Puts back what saved_channels read, bit for bit."""
     mode, quaternion, euler, axis_angle, scale = saved
     pb.rotation_quaternion, pb.rotation_euler, pb.rotation_axis_angle = quaternion, euler, axis_angle
     pb.rotation_mode = mode

@@ -7,7 +7,14 @@ solved for; only a goal that moved on the same frame starts a solve (a frame cha
 a bake, not a user moving a goal). PinvIK's own writes move no goal (a goal that follows its chain
 is refused), so the update they cause finds nothing new and the handler never loops on itself.
 Only the armatures with the option on are looked at (a list kept when it is switched, and taken
-afresh from the file on load and undo), so a scene without them pays nothing per update.
+afresh from the file on load and undo, or when objects are added), so a scene without them pays
+nothing per update. An armature being dragged is left to the drag.
+
+A user moves a goal with a transform (G, R, a gizmo) that ends in a confirm or a cancel: the solves it
+causes are one interaction. It keys (with auto-keying) only once the transform is over, and when the
+goals are back where they were at its start (a cancel) the pose is put back bit for bit, with no key.
+Blender 4.2+ tells whether a transform still runs (Window.modal_operators); in 3.4, which cannot tell,
+every update is an interaction of its own (keyed at once, as before).
 """
 import bpy
 import numpy as np
@@ -17,8 +24,30 @@ from .errors import PinvikError
 
 _live = {}     # armature pointer -> the armature object, for those with the option on
 _seen = {}     # armature pointer -> (frame, goal matrices) last solved for (or first seen)
+_open = {}     # armature pointer -> _Interaction under way
+_counted = [-1]  # len(bpy.data.objects) at the last look: a change (a duplicate, an append) rescans
 _busy = []     # non-empty while this module's own solve runs
 solves = []    # (armature name, frame) of each solve started here, for tests and the curious
+
+
+class _Interaction:
+    """The goals and every pose bone's channels as they were when a transform began moving the goals,
+    and the bones the solves since then wrote."""
+
+    def __init__(self, obj, state):
+        from .drag import saved_channels
+        self.state = state
+        self.saved = {pb.name: saved_channels(pb) for pb in obj.pose.bones}
+        self.written = set()
+
+
+def _transform_running():
+    """Whether some window runs a modal operator (a transform a user is making); None when this
+    Blender cannot tell (before 4.2)."""
+    if "modal_operators" not in bpy.types.Window.bl_rna.properties:
+        return None
+    wm = bpy.context.window_manager
+    return wm is not None and any(len(w.modal_operators) for w in wm.windows)
 
 
 def _goal_state(obj, depsgraph):
@@ -45,6 +74,7 @@ def remember(obj):
     else:
         _live.pop(obj.as_pointer(), None)
         _seen.pop(obj.as_pointer(), None)
+        _open.pop(obj.as_pointer(), None)
 
 
 def _same(a, b):
@@ -54,8 +84,13 @@ def _same(a, b):
 
 @persistent
 def on_depsgraph_update(scene, depsgraph):
-    if _busy or not _live:
+    if _busy:
         return
+    if len(bpy.data.objects) != _counted[0]:
+        _look_for_new()
+    if not _live:
+        return
+    from .drag import dragging
     screen = getattr(bpy.context, "screen", None)
     playing = screen is not None and screen.is_animation_playing
     for key, obj in list(_live.items()):
@@ -65,8 +100,9 @@ def on_depsgraph_update(scene, depsgraph):
             on = False
         if not on:
             _live.pop(key, None)
+            _open.pop(key, None)
             continue
-        if scene.objects.get(obj.name) != obj or obj.mode == 'EDIT':
+        if scene.objects.get(obj.name) != obj or obj.mode == 'EDIT' or dragging(obj):
             continue
         state = _goal_state(obj, depsgraph)
         frame = scene.frame_current
@@ -74,20 +110,76 @@ def on_depsgraph_update(scene, depsgraph):
         _seen[key] = (frame, state)
         if before is None or playing or before[0] != frame or _same(before[1], state):
             continue
-        _solve(obj, scene, frame)
+        _solve(key, obj, frame, before[1], state)
+    if _open:
+        _finish_when_over()
 
 
-def _solve(obj, scene, frame):
+def _solve(key, obj, frame, before, state):
     from . import api
+    from .drag import restore_channels
     _busy.append(obj.name)
     try:
-        key = scene.tool_settings.use_keyframe_insert_auto or obj.pinvik.insert_keyframes
-        api.solve(obj, insert_keyframes=key)
-        solves.append((obj.name, frame))
+        act = _open.get(key) or _open.setdefault(key, _Interaction(obj, before))
+        if _same(act.state, state):  # back where the transform began (a cancel): the pose as it was
+            for name in act.written:
+                restore_channels(obj.pose.bones[name], act.saved[name])
+            act.written.clear()
+        else:
+            act.written.update(api.solve(obj, insert_keyframes=False).bones)
+            solves.append((obj.name, frame))
     except PinvikError as exc:
         print(f"PinvIK live goals on '{obj.name}': {exc}")
     finally:
         _busy.clear()
+
+
+def _finish_when_over():
+    """Ends the interactions once no transform runs: now, or from a timer that looks every 0.1 s."""
+    running = _transform_running()
+    if not running:
+        finish()
+    elif not bpy.app.timers.is_registered(_poll):
+        bpy.app.timers.register(_poll, first_interval=0.1)
+
+
+def _poll():
+    if _transform_running():
+        return 0.1
+    finish()
+    return None
+
+
+def finish():
+    """Ends every interaction under way: with auto-keying (or the armature's Insert Keyframes), keys the
+    bones its solves left changed."""
+    from . import keyframes
+    from .drag import saved_channels
+    for key, act in list(_open.items()):
+        obj = _live.get(key)
+        del _open[key]
+        try:
+            if obj is None or not (bpy.context.scene.tool_settings.use_keyframe_insert_auto
+                                   or obj.pinvik.insert_keyframes):
+                continue
+            bones = [obj.pose.bones[n] for n in sorted(act.written) if saved_channels(obj.pose.bones[n]) != act.saved[n]]
+            keyframes.check_writable(obj, [c for pb in bones for c in keyframes.rotation_channels(
+                pb.name, pb.rotation_mode)])
+            _busy.append(obj.name)
+            try:
+                keyframes.key_rotations_now(obj, bones)
+            finally:
+                _busy.clear()
+        except (PinvikError, ReferenceError) as exc:
+            print(f"PinvIK live goals: no keys written: {exc}")
+
+
+def _look_for_new():
+    """Watches the armatures with the option on that are not watched yet (a duplicate, an append)."""
+    _counted[0] = len(bpy.data.objects)
+    for obj in bpy.data.objects:
+        if obj.type == 'ARMATURE' and obj.as_pointer() not in _live and obj.pinvik.live_goals:
+            remember(obj)
 
 
 @persistent
@@ -96,9 +188,8 @@ def _rescan(*_):
     armature's goals as they are then taken as solved for."""
     _seen.clear()
     _live.clear()
-    for obj in bpy.data.objects:
-        if obj.type == 'ARMATURE' and obj.pinvik.live_goals:
-            remember(obj)
+    _open.clear()
+    _look_for_new()
 
 
 _HANDLERS = ((bpy.app.handlers.depsgraph_update_post, on_depsgraph_update), (bpy.app.handlers.load_post, _rescan),
@@ -114,5 +205,8 @@ def unregister():
     for handlers, fn in _HANDLERS:
         if fn in handlers:
             handlers.remove(fn)
+    if bpy.app.timers.is_registered(_poll):
+        bpy.app.timers.unregister(_poll)
     _seen.clear()
     _live.clear()
+    _open.clear()

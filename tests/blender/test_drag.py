@@ -368,3 +368,108 @@ def test_live_goals_follow_the_file_and_a_deleted_armature():
     goal.location = (0.6, 0.0, 2.0)
     bpy.context.view_layer.update()
     assert live_goals.solves == [("Arm", 1)]
+
+
+def live_arm(goal_bone=False):
+    """A 3-bone chain whose target's goal is an empty (or, goal_bone, a bone G of the same armature off
+    the chain), with live goals on and auto-keying on."""
+    obj = rigs.chain(n=3)
+    t = obj.pinvik.targets.add()
+    t.bone, t.chain_count = "B2", 3
+    if goal_bone:
+        bpy.ops.object.mode_set(mode='EDIT')
+        r = obj.data.edit_bones.new("R")
+        r.head, r.tail = (1.0, 0.0, 0.0), (1.0, 0.0, 1.0)
+        g = obj.data.edit_bones.new("G")
+        g.head, g.tail, g.parent, g.use_connect = (1.0, 0.0, 1.0), (1.0, 0.0, 1.5), r, True
+        bpy.ops.object.mode_set(mode='POSE')
+        t.goal, t.goal_bone = obj, "G"
+    else:
+        t.goal = rigs.empty("Goal", (0.5, 0.2, 2.0))
+    bpy.context.scene.tool_settings.use_keyframe_insert_auto = True
+    obj.pinvik.live_goals = True
+    bpy.context.view_layer.update()
+    return obj
+
+
+def keyed(obj):
+    ad = obj.animation_data
+    return [] if ad is None or ad.action is None else \
+        [fc.data_path for fc in pinvik.keyframes.object_fcurves(obj, ad.action)]
+
+
+def test_live_goals_leave_a_dragged_armature_alone_so_esc_restores_it():
+    """The dragged bone is the goal of a live target: nothing is solved while the drag runs, and Esc
+    leaves every channel as it was and no key."""
+    from pinvik import live_goals
+    obj = live_arm(goal_bone=True)
+    try:
+        before = channels(obj)
+        live_goals.solves.clear()
+        session = DragSession(obj, "G", chain=2)
+        start = rigs.f64(session.grabbed)
+        for k in range(1, 6):
+            session.step(start + 0.05 * k * np.array([-1.0, 0.3, 0.0]))
+            bpy.context.view_layer.update()
+        assert live_goals.solves == []
+        session.cancel()
+        for _ in range(2):
+            bpy.context.view_layer.update()
+        assert channels(obj) == before and keyed(obj) == []
+    finally:
+        bpy.context.scene.tool_settings.use_keyframe_insert_auto = False
+
+
+def test_live_goals_key_once_a_transform_is_over_and_a_cancelled_one_leaves_the_pose_as_it_was(monkeypatch):
+    """A transform moving the goal (told by Window.modal_operators, here stood in for): its solves write
+    no key while it runs; when it ends with the goal back where it began (a cancel), the pose is as it
+    was bit for bit; when it ends elsewhere, the bones it turned are keyed once, as they are."""
+    from pinvik import live_goals
+    obj = live_arm()
+    goal = obj.pinvik.targets[0].goal
+    try:
+        before = channels(obj)
+        running = [True]
+        monkeypatch.setattr(live_goals, "_transform_running", lambda: running[0])
+        live_goals.solves.clear()
+        for location in ((0.8, 0.3, 1.8), (0.9, 0.1, 1.6), (0.5, 0.2, 2.0)):  # out and back: a cancel
+            goal.location = location
+            bpy.context.view_layer.update()
+        assert len(live_goals.solves) == 2 and keyed(obj) == []
+        assert channels(obj) == before
+        running[0] = False
+        live_goals.finish()
+        assert keyed(obj) == [] and channels(obj) == before
+        running[0] = True
+        goal.location = (0.8, 0.3, 1.8)
+        bpy.context.view_layer.update()
+        assert keyed(obj) == []  # still moving
+        running[0] = False
+        live_goals.finish()
+        assert set(keyed(obj)) == {f'pose.bones["B{i}"].rotation_quaternion' for i in range(3)}
+        posed = channels(obj)
+        bpy.context.scene.frame_set(1)
+        assert channels(obj) == posed  # the keys replay the pose
+        assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.location)) <= 1e-5
+    finally:
+        bpy.context.scene.tool_settings.use_keyframe_insert_auto = False
+
+
+def test_a_duplicated_armature_with_live_goals_is_live_too():
+    from pinvik import live_goals
+    obj = rigs.chain(n=3)
+    goal = rigs.empty("Goal", (0.5, 0.2, 2.0))
+    t = obj.pinvik.targets.add()
+    t.bone, t.goal, t.chain_count = "B2", goal, 3
+    obj.pinvik.live_goals = True
+    bpy.context.view_layer.update()
+    copy = obj.copy()
+    copy.name = "Arm.copy"
+    bpy.context.scene.collection.objects.link(copy)
+    bpy.context.view_layer.update()
+    live_goals.solves.clear()
+    goal.location = (0.7, 0.1, 1.9)
+    for _ in range(3):
+        bpy.context.view_layer.update()
+    assert sorted(live_goals.solves) == [("Arm", 1), ("Arm.copy", 1)]
+    assert np.linalg.norm(tail_world(copy, "B2") - rigs.f64(goal.location)) <= 1e-5
