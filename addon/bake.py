@@ -249,7 +249,7 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
     writing = time.perf_counter()
     plans = [_plan(job, frames, skel, basis, max_error, rotation_mode) for job, (skel, _, basis) in zip(jobs, solved)]
     for job, plan in zip(jobs, plans):
-        keyframes.check_writable(job.obj, plan.channels)
+        keyframes.check_writable(job.obj, plan.channels, into_copy=new_action)
     undo, cleanup = [], []  # what puts the file back should a write still fail; what to drop after
     try:
         actions = [_write(job.obj, plan, frames, new_action, undo, cleanup) for job, plan in zip(jobs, plans)]

@@ -125,7 +125,7 @@ def overridden(obj, names, replaced=(), frame_only=True):
                                 "mute that constraint or shorten one of the chains"), 'IK_CHAIN'
 
 
-def _follows(obj, bone_name, moving, seen=None):
+def follows(obj, bone_name, moving, seen=None):
     """The bone in `moving` that the bone follows (itself, an ancestor, or what a constraint of either
     points at in the same armature), or None."""
     seen = set() if seen is None else seen
@@ -137,7 +137,7 @@ def _follows(obj, bone_name, moving, seen=None):
         for con in pb.constraints:
             sub = getattr(con, "subtarget", "")
             if acts(con) and getattr(con, "target", None) == obj and sub:
-                hit = _follows(obj, sub, moving, seen)
+                hit = follows(obj, sub, moving, seen)
                 if hit:
                     return hit
         pb = pb.parent
@@ -153,10 +153,10 @@ def check_goal(obj, goal, goal_bone, moving, what):
         seen.add(item.as_pointer())
         hit = None
         if item == obj and bone:
-            hit = _follows(obj, bone, moving)
+            hit = follows(obj, bone, moving)
         for con in item.constraints if item != obj else ():
             if acts(con) and getattr(con, "target", None) == obj and getattr(con, "subtarget", ""):
-                hit = hit or _follows(obj, con.subtarget, moving)
+                hit = hit or follows(obj, con.subtarget, moving)
         if hit:
             raise PinvikError(f"{what}: the goal '{goal.name}'{f' bone {goal_bone!r}' if goal_bone else ''} "
                               f"follows the bone '{hit}' that PinvIK moves for it (a dependency cycle); give it "

@@ -126,6 +126,10 @@ class DragSession:
         if not isinstance(bone, str) or bone not in rig.names:
             raise PinvikError(f"Armature '{obj.name}' has no bone {bone!r} to drag")
         b = rig.names.index(bone)
+        pins.require_bool("use_tail", use_tail)
+        if obj.data.pose_position == 'REST':
+            raise PinvikError(f"Armature '{obj.name}' shows its Rest Position, where no pose is seen; switch it "
+                              "to Pose Position to drag")
         self.bone, self.use_tail = bone, bool(use_tail)
         if isinstance(chain, bool) or not isinstance(chain, (int, np.integer)) or chain < 0:
             raise PinvikError(f"chain must be a whole number of bones, 0 or more (0: as far as the drag can "
@@ -150,6 +154,15 @@ class DragSession:
         # head is dragged and it is pinned (its tail stays by turning it); all but the rigid ones turn.
         turning = sorted(set(chains.dragged).union(*chains.pins.values()) | {b})
         self.rigid = sorted(rigid.intersection(turning))
+        moving = {rig.names[i] for i in turning}
+        for p in pinned:  # a pin off the chains stays only if nothing ties it to them
+            if rig.names.index(p) not in chains.pins and p != bone:
+                hit = dependencies.follows(obj, p, moving)
+                if hit:
+                    raise PinvikError(f"Pin '{p}' cannot be held while '{bone}' is dragged: a constraint makes it "
+                                      f"follow '{hit}', which the drag turns")
+        if insert_keyframes is not None:
+            pins.require_bool("insert_keyframes", insert_keyframes)
         self.key = (bpy.context.scene.tool_settings.use_keyframe_insert_auto if insert_keyframes is None
                     else bool(insert_keyframes))
         pose_bones = obj.pose.bones
@@ -194,7 +207,11 @@ class DragSession:
         self.still = [p for p in pinned if rig.names.index(p) not in chains.pins and p != bone]
         self.chain_count = len(chains.dragged) + (0 if self.use_tail else 1)
         self.effector = where[b]
-        self.to_armature = np.linalg.inv(np.array(obj.matrix_world, dtype=np.float64))
+        world = np.array(obj.matrix_world, dtype=np.float64)
+        if not abs(np.linalg.det(world[:3, :3])) > 1e-12:
+            raise PinvikError(f"Armature '{obj.name}' has a singular object transform (a zero scale?); no point "
+                              "can be dragged to")
+        self.to_armature = np.linalg.inv(world)
         self.turning = [where[i] for i in turning]
         self.saved = {i: saved_channels(pose_bones[rig.names[i]]) for i in turning}
         # Euler bones with some axes locked: the solve turns them about the free ones as near as its
@@ -229,8 +246,11 @@ class DragSession:
         bones that turned; returns a DragReport. `max_iterations` bounds each stage of the solve (the
         pins, the dragged bone, the pull towards the pose the drag started from); the operator's mouse
         moves use a few, since the next move goes on from where this one stopped."""
-        point = np.asarray(position, dtype=np.float64)
-        if point.shape != (3,) or not np.isfinite(point).all():
+        try:
+            point = np.asarray(position, dtype=np.float64)
+        except (TypeError, ValueError):
+            point = None
+        if point is None or point.shape != (3,) or not np.isfinite(point).all():
             raise PinvikError(f"position must be three finite numbers (world space), got {position!r}")
         pk = native.require()
         local = self.to_armature @ np.append(point, 1.0)

@@ -100,7 +100,7 @@ class PINVIK_OT_drag(bpy.types.Operator):
                         (f", residual {self._report.residual:.3g}" if self._report else ""))
             return self._end(context, {'FINISHED'})
         if kind in {'WHEELUPMOUSE', 'PAGE_UP', 'WHEELDOWNMOUSE', 'PAGE_DOWN'} and value == 'PRESS':
-            longer = kind in {'WHEELUPMOUSE', 'PAGE_UP'}
+            longer = kind in {'WHEELDOWNMOUSE', 'PAGE_UP'}  # as Auto IK's chain length in Blender's keymap
             try:
                 self._rechain(context, min(self._chain + 1, self._session.longest) if longer
                               else max(1, self._chain - 1))

@@ -134,10 +134,12 @@ def object_fcurves(obj, action):
     return [] if slot is None else [fc for bag in compat.channelbags(action, slot) for fc in bag.fcurves]
 
 
-def check_writable(obj, channels):
+def check_writable(obj, channels, into_copy=False):
     """Refuses, naming the object and the channel, what write_keys could not write as the user sees it;
     run before the first write. NLA tweak mode: keys would land at scene frames in the tweaked strip's
-    action, whose frames differ. An F-curve holding baked samples (Keys to Samples) takes no keys."""
+    action, whose frames differ. An F-curve holding baked samples (Keys to Samples) takes no keys, nor
+    does a locked one (Blender's own keying skips it). A linked action is read-only (keys written to it
+    would be lost on save), unless `into_copy`: the keys go into a local copy of it (a bake's new action)."""
     ad = obj.animation_data
     if ad is None:
         return
@@ -146,12 +148,20 @@ def check_writable(obj, channels):
                           "(Tab in the NLA editor) before PinvIK writes keys")
     if ad.action is None:
         return
+    if not into_copy and ad.action.library is not None:
+        raise PinvikError(f"'{obj.name}': its action '{ad.action.name}' is linked from a library and cannot take "
+                          "keys; make it local (or bake into a new action) first")
     wanted = {(path, index) for path, index, _ in channels}
     for fc in object_fcurves(obj, ad.action):
-        if (fc.data_path, fc.array_index) in wanted and len(fc.sampled_points):
+        if (fc.data_path, fc.array_index) not in wanted:
+            continue
+        if len(fc.sampled_points):
             raise PinvikError(f"'{obj.name}': the F-curve {fc.data_path}[{fc.array_index}] of action "
                               f"'{ad.action.name}' holds baked samples, not keys; convert it with "
                               "Channel > Samples to Keys first")
+        if fc.lock:
+            raise PinvikError(f"'{obj.name}': the F-curve {fc.data_path}[{fc.array_index}] of action "
+                              f"'{ad.action.name}' is locked; unlock it to key it")
 
 
 def _interpolation_value(name):

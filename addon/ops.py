@@ -186,8 +186,9 @@ class PINVIK_OT_pin_toggle(_ArmatureOperator):
         if not names:
             raise PinvikError(f"Select the bones of '{obj.name}' to pin (or make one active)")
         state = not all(obj.pose.bones[n].pinvik_pin.pinned for n in names)
-        for n in names:
-            pins.set_pin(obj, n, state, self.rotation)
+        for n in names:  # a bone already pinned keeps its pin as it is (its rotation held or not)
+            pin = obj.pose.bones[n].pinvik_pin
+            pins.set_pin(obj, n, state, state and (self.rotation or (pin.pinned and pin.rotation)))
         self.report({'INFO'}, f"PinvIK: {'pinned' if state else 'unpinned'} {', '.join(names)}")
         return {'FINISHED'}
 

@@ -5,10 +5,17 @@ A pin lives on the pose bone (PoseBone.pinvik_pin), so it is saved with the file
 rename of the bone.
 """
 import bpy
+import numpy as np
 from bpy.props import BoolProperty
 
 from .errors import PinvikError
 from .rig_read import check_armature
+
+
+def require_bool(name, value):
+    """Refuses, naming the argument, a value that is not True or False (a string "False" is true)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise PinvikError(f"{name} must be True or False, not {value!r}")
 
 
 class PINVIK_PG_pin(bpy.types.PropertyGroup):
@@ -30,6 +37,8 @@ def set_pin(obj, bone, state=True, rotation=False):
     pb = obj.pose.bones.get(bone) if isinstance(bone, str) else None
     if pb is None:
         raise PinvikError(f"Armature '{obj.name}' has no bone {bone!r} to pin")
+    for name, value in (("state", state), ("rotation", rotation)):
+        require_bool(name, value)
     pb.pinvik_pin.pinned = bool(state)
     pb.pinvik_pin.rotation = bool(state) and bool(rotation)
 

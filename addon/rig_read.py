@@ -29,6 +29,8 @@ def check_armature(obj):
         raise PinvikError(f"Armature '{obj.name}' is linked from a library; make it local or override it first")
     if obj.mode == 'EDIT':
         raise PinvikError(f"Armature '{obj.name}' is in Edit Mode; switch to Pose Mode to solve")
+    if obj.pose is None:
+        raise PinvikError(f"Armature '{obj.name}' has no pose yet (it is in no scene); link it to a scene first")
 
 
 def read_rig(obj):

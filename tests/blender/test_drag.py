@@ -181,6 +181,7 @@ def test_dragging_the_head_moves_the_parents_only():
 
 def test_bad_input_is_refused_by_name_and_nothing_changes():
     obj = pinned_metarig()
+    loose = bpy.data.objects.new("Loose", bpy.data.armatures.new("Loose"))  # in no scene: no pose
     before = channels(obj)
     for call, words in ((lambda: pinvik.api.drag(obj, "no such bone", (0, 0, 0)), "no such bone"),
                         (lambda: pinvik.api.drag(obj, "hand.L", (0, float("nan"), 0)), "position"),
@@ -190,6 +191,15 @@ def test_bad_input_is_refused_by_name_and_nothing_changes():
                         (lambda: pinvik.api.drag(obj, "hand.L", (0, 0, 0), chain="2"), "chain"),
                         (lambda: pinvik.api.drag(obj, "hand.L", (0, 0, 0), chain=1.5), "chain"),
                         (lambda: pinvik.api.pin(obj, "nope"), "nope"),
+                        (lambda: pinvik.api.drag(obj, "hand.L", "abc"), "position"),
+                        (lambda: pinvik.api.drag(obj, "hand.L", {"x": 1}), "position"),
+                        (lambda: pinvik.api.drag(obj, "hand.L", object()), "position"),
+                        (lambda: pinvik.api.drag(obj, "hand.L", (0, 0, 0), use_tail="no"), "use_tail"),
+                        (lambda: pinvik.api.drag(obj, "hand.L", (0, 0, 0), insert_keyframes="yes"), "insert_keyframes"),
+                        (lambda: pinvik.api.pin(obj, "hand.L", state="False"), "state"),
+                        (lambda: pinvik.api.pin(obj, "hand.L", rotation=None), "rotation"),
+                        (lambda: pinvik.api.drag(loose, "B0", (0, 0, 0)), "'Loose'.*no pose"),
+                        (lambda: pinvik.api.pin(loose, "B0"), "'Loose'.*no pose"),
                         (lambda: pinvik.api.drag(bpy.data.objects.new("E", None), "hand.L", (0, 0, 0)), "'E'")):
         with pytest.raises(PinvikError, match=words):
             call()
@@ -210,6 +220,64 @@ def test_a_bone_a_constraint_moves_ends_the_chain_and_a_pin_it_cuts_off_is_refus
     with pytest.raises(PinvikError, match=r"Pin 'hand.R'.*forearm.R"):
         pinvik.api.drag(obj, "hand.L", goal)
     assert channels(obj) == before
+
+
+def test_what_blender_would_not_show_or_key_is_refused_by_name_and_nothing_changes():
+    """A pin that a constraint ties to the dragged chain, a zero object scale, the Rest Position, and
+    keys into a locked F-curve or a linked action: each refused before anything is written."""
+    obj = rigs.chain(n=3)
+    bpy.ops.object.mode_set(mode='EDIT')
+    p = obj.data.edit_bones.new("P")
+    p.head, p.tail = (1.0, 0.0, 0.0), (1.0, 0.0, 0.5)
+    bpy.ops.object.mode_set(mode='POSE')
+    con = obj.pose.bones["P"].constraints.new('COPY_LOCATION')
+    con.target, con.subtarget, con.head_tail = obj, "B1", 1.0
+    pinvik.api.pin(obj, "P")
+    goal = tail_world(obj, "B2") + np.array([0.6, 0.4, -0.5])
+    before = channels(obj)
+    with pytest.raises(PinvikError, match=r"Pin 'P' cannot be held.*follow 'B1'"):
+        pinvik.api.drag(obj, "B2", goal)
+    pinvik.api.pin(obj, "P", state=False)
+    obj.scale = (0.0, 1.0, 1.0)
+    with pytest.raises(PinvikError, match="'Arm' has a singular object transform"):
+        pinvik.api.drag(obj, "B2", goal)
+    obj.scale = (1.0, 1.0, 1.0)
+    obj.data.pose_position = 'REST'
+    with pytest.raises(PinvikError, match="'Arm' shows its Rest Position"):
+        pinvik.api.drag(obj, "B2", goal)
+    obj.data.pose_position = 'POSE'
+    assert channels(obj) == before
+
+    pinvik.keyframes.key_rotations_now(obj, [obj.pose.bones["B1"]])
+    curves = pinvik.keyframes.object_fcurves(obj, obj.animation_data.action)
+    curves[0].lock = True
+    keys = [tuple(k.co) for fc in curves for k in fc.keyframe_points]
+    with pytest.raises(PinvikError, match=r'F-curve pose.bones\["B1"\].rotation_quaternion\[0\].*is locked'):
+        pinvik.api.drag(obj, "B2", goal, insert_keyframes=True)
+    assert channels(obj) == before and [tuple(k.co) for fc in curves for k in fc.keyframe_points] == keys
+
+    path = os.path.join(tempfile.mkdtemp(prefix="pinvik-lib-"), "lib.blend")
+    action = bpy.data.actions.new("Shared")
+    action.use_fake_user = True
+    bpy.data.libraries.write(path, {action})
+    with bpy.data.libraries.load(path, link=True) as (src, dst):
+        dst.actions = ["Shared"]
+    obj.animation_data.action = dst.actions[0]
+    with pytest.raises(PinvikError, match="'Arm': its action 'Shared' is linked"):
+        pinvik.api.drag(obj, "B2", goal, insert_keyframes=True)
+    assert channels(obj) == before
+
+
+def test_pinning_selected_bones_keeps_the_rotation_pins_they_had():
+    obj = rigs.chain(n=3)
+    pinvik.api.pin(obj, "B1", rotation=True)
+    for pb in obj.pose.bones:
+        pinvik.compat.select_bone(obj, pb.name, pb.name in ("B1", "B2"))
+    assert bpy.ops.pinvik.pin_toggle() == {'FINISHED'}
+    assert {pb.name: (pb.pinvik_pin.pinned, pb.pinvik_pin.rotation) for pb in obj.pose.bones} == \
+        {"B0": (False, False), "B1": (True, True), "B2": (True, False)}
+    assert bpy.ops.pinvik.pin_toggle() == {'FINISHED'}  # all pinned now: unpins them
+    assert not any(pb.pinvik_pin.pinned or pb.pinvik_pin.rotation for pb in obj.pose.bones)
 
 
 def test_pins_are_stored_in_the_file_and_unpin_all_clears_them():

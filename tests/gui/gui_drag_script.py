@@ -189,11 +189,11 @@ def steps():
     check("esc_restores_bit_for_bit", moved and channels(bpy.data.objects[name]) == before,
           f"moved while dragging: {moved}")
 
-    # The wheel shortens the chain as Auto IK's does: five notches down from 7 bones leaves 2, so only
+    # The wheel shortens the chain as Auto IK's does (up: shorter): five notches up from 7 bones leaves 2, so only
     # the forearm and the upper arm turn.
     yield from press_at(win, press)
     for _ in range(5):
-        send(win, 'WHEELDOWNMOUSE', 'PRESS', press)
+        send(win, 'WHEELUPMOUSE', 'PRESS', press)
         yield 0.05
     p = yield from move_by(win, press, (-20, 30))
     send(win, 'LEFTMOUSE', 'RELEASE', p)
