@@ -80,6 +80,19 @@ class PINVIK_OT_drag(bpy.types.Operator):
         return {'RUNNING_MODAL'}
 
     def modal(self, context, event):
+        try:
+            return self._modal(context, event)
+        except Exception:  # a bug must not leave a half-done drag behind: the pose goes back, then it shows
+            self._session.cancel()
+            self._end(context, {'CANCELLED'})
+            raise
+
+    def cancel(self, context):
+        """Blender ends the drag from outside (a file loaded, the window closed): the pose goes back."""
+        self._session.cancel()
+        self._end(context, {'CANCELLED'})
+
+    def _modal(self, context, event):
         kind, value = event.type, event.value
         if kind in {'MOUSEMOVE', 'INBETWEEN_MOUSEMOVE'}:
             self._mouse = Vector((event.mouse_region_x, event.mouse_region_y))
@@ -141,7 +154,9 @@ class PINVIK_OT_drag(bpy.types.Operator):
                          f"Esc/Right click: cancel")
 
     def _end(self, context, result):
-        context.window_manager.event_timer_remove(self._timer)
+        if self._timer is not None:
+            context.window_manager.event_timer_remove(self._timer)
+            self._timer = None
         _status(context, None)
         if context.area is not None:
             context.area.tag_redraw()
