@@ -88,3 +88,14 @@ def channelbags(action, slot):
     """The channelbags of `slot` in every layer and strip of the slotted `action` (read only)."""
     return [bag for layer in action.layers for strip in layer.strips
             for bag in [strip.channelbag(slot)] if bag is not None]
+
+
+def bone_shown(bone):
+    """Whether the armature shows the Bone `bone` in Pose Mode: not hidden, and in a visible bone
+    collection (4.0+; a bone in none is shown) or on a visible layer (3.4)."""
+    if bone.hide:
+        return False
+    arm = bone.id_data
+    if hasattr(bone, "collections"):
+        return not len(bone.collections) or any(c.is_visible for c in bone.collections)
+    return any(a and b for a, b in zip(bone.layers, arm.layers))

@@ -1,12 +1,14 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Pins drawn in the 3D viewport: a ring at each pinned bone's tail (two rings when its rotation is
-held too), on the active armature in Pose Mode, so a user sees what a drag will hold."""
+held too), on every armature in Pose Mode, for the bones it shows, so a user sees what a drag will hold."""
 import math
 
 import bpy
 import gpu
 from bpy_extras import view3d_utils
 from gpu_extras.batch import batch_for_shader
+
+from . import compat
 
 COLOR = (1.0, 0.45, 0.1, 1.0)
 RADIUS = 7.0  # px at UI scale 1
@@ -26,20 +28,13 @@ def _ring(center, radius, segments=20):
              center[1] + radius * math.sin(2 * math.pi * i / segments)) for i in range(segments + 1)]
 
 
-def _draw():
-    context = bpy.context
-    obj = context.object
-    if obj is None or obj.type != 'ARMATURE' or obj.mode != 'POSE':
-        return
-    region, rv3d = context.region, context.region_data
-    if region is None or rv3d is None:
-        return
-    scale = context.preferences.system.ui_scale
+def _pin_lines(obj, region, rv3d, scale):
+    """Line segments (region pixels) of the rings of the armature object's shown pinned bones."""
     lines = []
     mw = obj.matrix_world
     for pb in obj.pose.bones:
         pin = pb.pinvik_pin
-        if not pin.pinned:
+        if not pin.pinned or not compat.bone_shown(pb.bone):
             continue
         at = view3d_utils.location_3d_to_region_2d(region, rv3d, mw @ pb.tail)
         if at is None:
@@ -49,6 +44,19 @@ def _draw():
             lines += [p for a, b in zip(ring, ring[1:]) for p in (a, b)]
         lines += [(at[0] - 3 * scale, at[1]), (at[0] + 3 * scale, at[1]),
                   (at[0], at[1] - 3 * scale), (at[0], at[1] + 3 * scale)]
+    return lines
+
+
+def _draw():
+    context = bpy.context
+    region, rv3d = context.region, context.region_data
+    if region is None or rv3d is None or context.mode != 'POSE':
+        return
+    scale = context.preferences.system.ui_scale
+    lines = []
+    for obj in context.objects_in_mode:
+        if obj.type == 'ARMATURE':
+            lines += _pin_lines(obj, region, rv3d, scale)
     if not lines:
         return
     shader = _shader()

@@ -541,3 +541,22 @@ def test_a_duplicated_armature_with_live_goals_is_live_too():
         bpy.context.view_layer.update()
     assert sorted(live_goals.solves) == [("Arm", 1), ("Arm.copy", 1)]
     assert np.linalg.norm(tail_world(copy, "B2") - rigs.f64(goal.location)) <= 1e-5
+
+
+def test_pins_are_drawn_only_for_the_bones_the_armature_shows():
+    """compat.bone_shown, which the pin rings go by: a hidden bone, and one whose every bone collection
+    (3.4: layer) is hidden, are not shown."""
+    obj = rigs.chain(n=3)
+    bones = obj.data.bones
+    assert all(pinvik.compat.bone_shown(b) for b in bones)
+    bones["B0"].hide = True
+    if hasattr(bones["B1"], "collections"):
+        hidden = obj.data.collections.new("Hidden")
+        hidden.assign(bones["B1"])
+        for c in list(bones["B1"].collections):
+            if c != hidden:
+                c.unassign(bones["B1"])
+        hidden.is_visible = False
+    else:
+        bones["B1"].layers = [i == 5 for i in range(32)]
+    assert [pinvik.compat.bone_shown(b) for b in bones] == [False, False, True]
