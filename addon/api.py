@@ -94,6 +94,12 @@ def solve(armature_object, targets=None, options=None, insert_keyframes=None):
 
     Everything is checked before anything is written: on PinvikError the pose is as it was.
     """
+    return solve_pose(armature_object, targets, options, insert_keyframes)
+
+
+def solve_pose(armature_object, targets=None, options=None, insert_keyframes=None, keys_later=False):
+    """solve(), and with `keys_later` the keys checked as if keying but not written (live goals key
+    once a transform is over: nothing is written when they could not be)."""
     obj = armature_object
     check_armature(obj)
     settings = obj.pinvik
@@ -121,7 +127,7 @@ def solve(armature_object, targets=None, options=None, insert_keyframes=None):
     changed = [b for b in moving if np.any(basis[b] != rig.basis[b])]  # held bones are never written
     pose_bones = obj.pose.bones
     key = insert_keyframes if insert_keyframes is not None else settings.insert_keyframes
-    if key:  # refusals first: nothing is written when the keys cannot be
+    if key or keys_later:  # refusals first: nothing is written when the keys cannot be
         keyframes.check_writable(obj, [c for b in changed for c in keyframes.rotation_channels(
             rig.names[b], pose_bones[int(b)].rotation_mode)])
     for b in changed:

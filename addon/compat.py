@@ -90,12 +90,14 @@ def channelbags(action, slot):
             for bag in [strip.channelbag(slot)] if bag is not None]
 
 
-def bone_shown(bone):
-    """Whether the armature shows the Bone `bone` in Pose Mode: not hidden, and in a visible bone
-    collection (4.0+; a bone in none is shown) or on a visible layer (3.4)."""
-    if bone.hide:
+def bone_shown(pose_bone):
+    """Whether the armature shows the pose bone in Pose Mode: not hidden (5.0+ hides the pose bone, 3.4-4.5
+    the Bone), and in a bone collection shown with all its parents (4.0+; a bone in none is shown) or on
+    a visible layer (3.4)."""
+    bone = pose_bone.bone
+    if bone.hide or getattr(pose_bone, "hide", False):
         return False
-    arm = bone.id_data
     if hasattr(bone, "collections"):
-        return not len(bone.collections) or any(c.is_visible for c in bone.collections)
-    return any(a and b for a, b in zip(bone.layers, arm.layers))
+        return not len(bone.collections) or any(getattr(c, "is_visible_effectively", c.is_visible)
+                                                for c in bone.collections)
+    return any(a and b for a, b in zip(bone.layers, bone.id_data.layers))

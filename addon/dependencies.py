@@ -125,42 +125,86 @@ def overridden(obj, names, replaced=(), frame_only=True):
                                 "mute that constraint or shorten one of the chains"), 'IK_CHAIN'
 
 
-def follows(obj, bone_name, moving, seen=None):
-    """The bone in `moving` that the bone follows (itself, an ancestor, or what a constraint of either
-    points at in the same armature), or None."""
+def _reads(con):
+    """(object, bone name or "") pairs a constraint reads: its target (and subtarget), its pole, or an
+    Armature constraint's targets."""
+    out = [(t.target, t.subtarget) for t in getattr(con, "targets", ())]
+    for attr, sub in (("target", "subtarget"), ("pole_target", "pole_subtarget")):
+        item = getattr(con, attr, None)
+        if item is not None:
+            out.append((item, getattr(con, sub, "") or ""))
+    return out
+
+
+def _driver_reads(ad, prefix):
+    """(object, bone name or "") pairs the drivers of the animation data `ad` on paths starting with
+    `prefix` read: a bone's transforms, a property path into a bone (pose.bones["X"]...), or an object."""
+    out = []
+    for fc in ad.drivers if ad is not None else ():
+        if not fc.data_path.startswith(prefix):
+            continue
+        for var in fc.driver.variables:
+            for t in var.targets:
+                if t.id is None or not hasattr(t.id, "matrix_world"):
+                    continue  # not an object (a material, the scene...): nothing a drag moves
+                bone = getattr(t, "bone_target", "") if var.type != 'SINGLE_PROP' else ""
+                m = _BONE_PATH.match(t.data_path or "") if var.type == 'SINGLE_PROP' else None
+                out.append((t.id, bone or (_unescape(m.group(1)) if m else "")))
+    return out
+
+
+def _object_follows(obj, item, bone, moving, seen, turn_only):
+    """The bone in `moving` that the object `item` (the bone `bone` when it is the armature `obj`)
+    follows through its parents, constraints and drivers, or None."""
+    while item is not None:
+        if item == obj:
+            return follows(obj, bone, moving, seen, turn_only) if bone else None
+        if item.as_pointer() in seen:
+            return None
+        seen.add(item.as_pointer())
+        reads = [r for con in item.constraints if acts(con) and not (turn_only and con.type == 'COPY_SCALE')
+                 for r in _reads(con)] + _driver_reads(item.animation_data, "")
+        for other, sub in reads:
+            hit = _object_follows(obj, other, sub, moving, seen, turn_only)
+            if hit:
+                return hit
+        parent = item.parent
+        bone = item.parent_bone if parent == obj and item.parent_type == 'BONE' else ""
+        item = parent
+    return None
+
+
+def follows(obj, bone_name, moving, seen=None, turn_only=False):
+    """The bone in `moving` (names of the armature `obj`'s bones) that the bone follows: itself, an
+    ancestor, or what a constraint or driver of either reads (a bone, or an object and what it follows
+    in turn); or None. `turn_only`: the bones in `moving` only turn (a drag), so what copies their scale
+    does not follow them."""
     seen = set() if seen is None else seen
     pb = obj.pose.bones.get(bone_name)
     while pb is not None and pb.name not in seen:
         seen.add(pb.name)
         if pb.name in moving:
             return pb.name
-        for con in pb.constraints:
-            sub = getattr(con, "subtarget", "")
-            if acts(con) and getattr(con, "target", None) == obj and sub:
-                hit = follows(obj, sub, moving, seen)
-                if hit:
-                    return hit
+        reads = [r for con in pb.constraints if acts(con) and not (turn_only and con.type == 'COPY_SCALE')
+                 for r in _reads(con)]
+        reads += _driver_reads(obj.animation_data, f'pose.bones["{_escape(pb.name)}"]')
+        for other, sub in reads:
+            hit = _object_follows(obj, other, sub, moving, seen, turn_only)
+            if hit:
+                return hit
         pb = pb.parent
     return None
 
 
+def _escape(name):
+    return name.replace("\\", "\\\\").replace('"', '\\"')
+
+
 def check_goal(obj, goal, goal_bone, moving, what):
     """Refuses a goal (or pole) that follows a bone in `moving` (names) of the armature `obj`: the goal
-    would move with the chain it pulls. Follows the goal's parents and constraint targets."""
-    seen = set()
-    item, bone = goal, goal_bone
-    while item is not None and item.as_pointer() not in seen:
-        seen.add(item.as_pointer())
-        hit = None
-        if item == obj and bone:
-            hit = follows(obj, bone, moving)
-        for con in item.constraints if item != obj else ():
-            if acts(con) and getattr(con, "target", None) == obj and getattr(con, "subtarget", ""):
-                hit = hit or follows(obj, con.subtarget, moving)
-        if hit:
-            raise PinvikError(f"{what}: the goal '{goal.name}'{f' bone {goal_bone!r}' if goal_bone else ''} "
-                              f"follows the bone '{hit}' that PinvIK moves for it (a dependency cycle); give it "
-                              "a goal that does not move with the chain")
-        parent = item.parent
-        bone = item.parent_bone if parent == obj and item.parent_type == 'BONE' else ""
-        item = parent
+    would move with the chain it pulls. Follows the goal's parents, constraint targets and drivers."""
+    hit = _object_follows(obj, goal, goal_bone, moving, set(), False)
+    if hit:
+        raise PinvikError(f"{what}: the goal '{goal.name}'{f' bone {goal_bone!r}' if goal_bone else ''} "
+                          f"follows the bone '{hit}' that PinvIK moves for it (a dependency cycle); give it "
+                          "a goal that does not move with the chain")

@@ -157,10 +157,10 @@ class DragSession:
         moving = {rig.names[i] for i in turning}
         for p in pinned:  # a pin off the chains stays only if nothing ties it to them
             if rig.names.index(p) not in chains.pins and p != bone:
-                hit = dependencies.follows(obj, p, moving)
+                hit = dependencies.follows(obj, p, moving, turn_only=True)
                 if hit:
-                    raise PinvikError(f"Pin '{p}' cannot be held while '{bone}' is dragged: a constraint makes it "
-                                      f"follow '{hit}', which the drag turns")
+                    raise PinvikError(f"Pin '{p}' cannot be held while '{bone}' is dragged: a constraint or driver "
+                                      f"makes it follow '{hit}', which the drag turns")
         if insert_keyframes is not None:
             pins.require_bool("insert_keyframes", insert_keyframes)
         self.key = (bpy.context.scene.tool_settings.use_keyframe_insert_auto if insert_keyframes is None
@@ -258,8 +258,8 @@ class DragSession:
         targets = [dragged] + self.pin_targets
         rows, iterations, best = set(), 0, None
         # With locked Euler axes each round's solve turns the bones as near as it can, the locks then put
-        # back; a few rounds from the pose the last one left bring the point nearer (LOCK_ROUNDS at most,
-        # while they gain).
+        # back; a few rounds from the pose the last one left may bring the point nearer (LOCK_ROUNDS at
+        # most, while they gain); the best round's pose is the one kept.
         for _ in range(1 + (LOCK_ROUNDS if self.held_modes else 0)):
             try:
                 result = pk.solve(self.skeleton, self.current, targets, self.options(max_iterations))
@@ -280,10 +280,15 @@ class DragSession:
                     residuals, rotation_residuals = self._residuals(targets)
             rows |= now
             miss = sum(residuals) + sum(rotation_residuals)
-            if not now or (best is not None and miss >= best - 1e-9 * (1.0 + best)) or \
+            if best is not None and miss >= best[0]:  # no gain: back to the best round's pose
+                _, self.current, snapshot, residuals, rotation_residuals = best
+                self.writer.restore(snapshot, rows)
+                break
+            if not self.held_modes or not now or \
                     (max(residuals) <= self.tolerance and max(rotation_residuals) <= self.tolerance):
                 break
-            best = miss
+            best = (miss - 1e-9 * (1.0 + miss), self.current.copy(), self.writer.snapshot(), residuals,
+                    rotation_residuals)
         for full, i in zip(self.saved, self.turning):
             if i in rows:
                 self.moved.add(full)

@@ -37,17 +37,26 @@ class _Interaction:
     def __init__(self, obj, state):
         from .drag import saved_channels
         self.state = state
+        self.frame = bpy.context.scene.frame_current
         self.saved = {pb.name: saved_channels(pb) for pb in obj.pose.bones}
         self.written = set()
 
 
+def _keying(obj):
+    return bpy.context.scene.tool_settings.use_keyframe_insert_auto or obj.pinvik.insert_keyframes
+
+
+# The modal operators that move goals as a user does: transforms (G, R, S and their tools) and gizmos.
+_MOVERS = ("TRANSFORM_OT_", "GIZMOGROUP_OT_")
+
+
 def _transform_running():
-    """Whether some window runs a modal operator (a transform a user is making); None when this
-    Blender cannot tell (before 4.2)."""
+    """Whether some window runs a transform (or gizmo) a user is making; None when this Blender cannot
+    tell (before 4.2). Other modal operators (a file browser, a screencast add-on) do not count."""
     if "modal_operators" not in bpy.types.Window.bl_rna.properties:
         return None
     wm = bpy.context.window_manager
-    return wm is not None and any(len(w.modal_operators) for w in wm.windows)
+    return wm is not None and any(op.bl_idname.startswith(_MOVERS) for w in wm.windows for op in w.modal_operators)
 
 
 def _goal_state(obj, depsgraph):
@@ -126,7 +135,7 @@ def _solve(key, obj, frame, before, state):
                 restore_channels(obj.pose.bones[name], act.saved[name])
             act.written.clear()
         else:
-            act.written.update(api.solve(obj, insert_keyframes=False).bones)
+            act.written.update(api.solve_pose(obj, insert_keyframes=False, keys_later=_keying(obj)).bones)
             solves.append((obj.name, frame))
     except PinvikError as exc:
         print(f"PinvIK live goals on '{obj.name}': {exc}")
@@ -159,8 +168,9 @@ def finish():
         obj = _live.get(key)
         del _open[key]
         try:
-            if obj is None or not (bpy.context.scene.tool_settings.use_keyframe_insert_auto
-                                   or obj.pinvik.insert_keyframes):
+            if obj is None or not _keying(obj):
+                continue
+            if bpy.context.scene.frame_current != act.frame:  # the frame changed under it: that pose is gone
                 continue
             bones = [obj.pose.bones[n] for n in sorted(act.written) if saved_channels(obj.pose.bones[n]) != act.saved[n]]
             keyframes.check_writable(obj, [c for pb in bones for c in keyframes.rotation_channels(
@@ -168,6 +178,8 @@ def finish():
             _busy.append(obj.name)
             try:
                 keyframes.key_rotations_now(obj, bones)
+                if bones and not bpy.app.background:  # the keys as an undo step of their own, after the transform's
+                    bpy.ops.ed.undo_push(message="PinvIK Live Goals Keys")
             finally:
                 _busy.clear()
         except (PinvikError, ReferenceError) as exc:
@@ -178,7 +190,7 @@ def _look_for_new():
     """Watches the armatures with the option on that are not watched yet (a duplicate, an append)."""
     _counted[0] = len(bpy.data.objects)
     for obj in bpy.data.objects:
-        if obj.type == 'ARMATURE' and obj.as_pointer() not in _live and obj.pinvik.live_goals:
+        if obj.type == 'ARMATURE' and obj.as_pointer() not in _live and obj.pinvik.live_goals and obj.library is None:
             remember(obj)
 
 

@@ -34,7 +34,7 @@ def _pin_lines(obj, region, rv3d, scale):
     mw = obj.matrix_world
     for pb in obj.pose.bones:
         pin = pb.pinvik_pin
-        if not pin.pinned or not compat.bone_shown(pb.bone):
+        if not pin.pinned or not compat.bone_shown(pb):
             continue
         at = view3d_utils.location_3d_to_region_2d(region, rv3d, mw @ pb.tail)
         if at is None:

@@ -73,6 +73,18 @@ class RotationWriter:
                     setattr(pb, prop, values[k])
                     self.values[mode][k] = values[k]
 
+    def snapshot(self):
+        """The values last written, to go back to with restore()."""
+        return {mode: v.copy() for mode, v in self.values.items()}
+
+    def restore(self, snapshot, rows):
+        """Writes the bones whose row is in `rows` back to their values in `snapshot`."""
+        for mode, (bones, at, prop) in self.groups.items():
+            for k, (pb, row) in enumerate(zip(bones, at)):
+                if row in rows:
+                    setattr(pb, prop, snapshot[mode][k])
+                    self.values[mode][k] = snapshot[mode][k]
+
     def values_of(self, row):
         """The channel values last written to (or read from) the bone of `row`."""
         for mode, (bones, at, _) in self.groups.items():

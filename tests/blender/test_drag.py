@@ -138,6 +138,46 @@ def test_transform_locks_hold_bit_for_bit_and_the_report_tells_what_blender_show
     assert ("B1" in report.bones) == (mode == 'XYZ' and locks != (False, False, True) or mode == 'ZXY')
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_rounds_of_solve_and_lock_never_leave_the_point_farther_than_one_round(seed, monkeypatch):
+    """Hinges about every axis, locked angles at 0 or not, a point in or out of reach: the rounds keep
+    the best one's pose, so the point is never farther than after the first round (a later round that
+    did worse once stayed written: 1.42 against 0.065 on one such rig), and the locks hold."""
+    from pinvik import drag as drag_module
+    rng = np.random.default_rng(seed)
+    layout = [(str(rng.choice(['XYZ', 'ZXY', 'YZX'])), rng.uniform(-0.8, 0.8, 3) * (seed % 2), int(rng.integers(3)))
+              for _ in range(3)]
+    offset = rng.normal(scale=0.8, size=3)
+    shown = []
+    for rounds in (0, drag_module.LOCK_ROUNDS):
+        monkeypatch.setattr(drag_module, "LOCK_ROUNDS", rounds)
+        obj = rigs.chain(name=f"Arm{rounds}", n=4)
+        for pb, (mode, euler, free) in zip(obj.pose.bones, layout):
+            pb.rotation_mode, pb.rotation_euler = mode, euler
+            pb.lock_rotation = [axis != free for axis in range(3)]
+        kept = [tuple(pb.rotation_euler) for pb in obj.pose.bones[:3]]
+        goal = tail_world(obj, "B3") + offset
+        report = pinvik.api.drag(obj, "B3", goal)
+        shown.append(np.linalg.norm(tail_world(obj, "B3") - goal))
+        assert shown[-1] == pytest.approx(report.residual, abs=1e-6)
+        for pb, before, (_, _, free) in zip(obj.pose.bones, kept, layout):
+            assert all(pb.rotation_euler[a] == before[a] for a in range(3) if a != free)
+    assert shown[1] <= shown[0] + 1e-9
+
+
+def test_the_best_round_is_kept_on_a_rig_where_a_later_one_did_worse():
+    obj = rigs.chain(n=4)
+    for name, mode, euler, locks in (('B0', 'XYZ', (0.0, -0.41, 0.0), (True, False, True)),
+                                     ('B1', 'ZXY', (0.0, 0.43, 0.0), (True, False, True)),
+                                     ('B2', 'YZX', (-0.22, 0.0, 0.0), (False, True, True))):
+        pb = obj.pose.bones[name]
+        pb.rotation_mode, pb.rotation_euler, pb.lock_rotation = mode, euler, locks
+    goal = tail_world(obj, "B3") + np.array([0.98, 0.54, -0.27])
+    report = pinvik.api.drag(obj, "B3", goal)
+    assert np.linalg.norm(tail_world(obj, "B3") - goal) == pytest.approx(report.residual, abs=1e-6)
+    assert report.residual < 0.07  # out of reach by 0.0651; the round that did worse left 1.42
+
+
 @pytest.mark.parametrize("autokey", [True, False], ids=["auto-keying", "no-keys"])
 def test_the_keys_a_drag_writes_play_back_the_pose_it_left(autokey):
     obj = pinned_metarig()
@@ -544,19 +584,94 @@ def test_a_duplicated_armature_with_live_goals_is_live_too():
 
 
 def test_pins_are_drawn_only_for_the_bones_the_armature_shows():
-    """compat.bone_shown, which the pin rings go by: a hidden bone, and one whose every bone collection
-    (3.4: layer) is hidden, are not shown."""
-    obj = rigs.chain(n=3)
-    bones = obj.data.bones
-    assert all(pinvik.compat.bone_shown(b) for b in bones)
-    bones["B0"].hide = True
+    """compat.bone_shown, which the pin rings go by: a hidden bone (as H hides it), one whose every bone
+    collection is hidden (3.4: layer), and one in a shown collection under a hidden parent are not."""
+    obj = rigs.chain(n=4)
+    bones, pose_bones = obj.data.bones, obj.pose.bones
+    assert all(pinvik.compat.bone_shown(pb) for pb in pose_bones)
+    for pb in pose_bones:
+        pinvik.compat.select_bone(obj, pb.name, pb.name == "B0")
+    bpy.ops.pose.hide()
     if hasattr(bones["B1"], "collections"):
+        def only(bone, collection):
+            collection.assign(bone)
+            for c in list(bone.collections):
+                if c != collection:
+                    c.unassign(bone)
         hidden = obj.data.collections.new("Hidden")
-        hidden.assign(bones["B1"])
-        for c in list(bones["B1"].collections):
-            if c != hidden:
-                c.unassign(bones["B1"])
+        only(bones["B1"], hidden)
         hidden.is_visible = False
+        if hasattr(hidden, "is_visible_effectively"):  # 4.1+: nested collections
+            parent = obj.data.collections.new("Parent")
+            child = obj.data.collections.new("Child", parent=parent)
+            only(bones["B2"], child)
+            parent.is_visible = False
+        else:
+            only(bones["B2"], hidden)
     else:
         bones["B1"].layers = [i == 5 for i in range(32)]
-    assert [pinvik.compat.bone_shown(b) for b in bones] == [False, False, True]
+        bones["B2"].layers = [i == 5 for i in range(32)]
+    assert [pinvik.compat.bone_shown(pb) for pb in pose_bones] == [False, False, False, True]
+
+
+def test_live_goals_write_nothing_when_the_keys_they_owe_could_not_be_written():
+    """Auto-keying on and the chain's F-curves locked: the goal's move is refused before the pose is
+    written (it would snap back at the next frame change), not keyed later or lost half-way."""
+    from pinvik import live_goals
+    obj = live_arm()
+    goal = obj.pinvik.targets[0].goal
+    try:
+        pinvik.keyframes.key_rotations_now(obj, list(obj.pose.bones))
+        curves = pinvik.keyframes.object_fcurves(obj, obj.animation_data.action)
+        for fc in curves:
+            fc.lock = True
+        bpy.context.view_layer.update()
+        before = channels(obj)
+        live_goals.solves.clear()
+        goal.location = (0.8, 0.3, 1.8)
+        for _ in range(3):
+            bpy.context.view_layer.update()
+        assert live_goals.solves == [] and channels(obj) == before
+        assert [len(fc.keyframe_points) for fc in curves] == [1] * len(curves)
+    finally:
+        bpy.context.scene.tool_settings.use_keyframe_insert_auto = False
+
+
+@pytest.mark.parametrize("tie", ["empty-on-chain", "driver", "armature", "copy-scale"])
+def test_a_pin_tied_to_the_dragged_chain_is_refused_and_one_that_only_copies_its_scale_holds(tie):
+    obj = rigs.chain(n=3)
+    bpy.ops.object.mode_set(mode='EDIT')
+    p = obj.data.edit_bones.new("P")
+    p.head, p.tail = (1.0, 0.0, 0.0), (1.0, 0.0, 0.5)
+    bpy.ops.object.mode_set(mode='POSE')
+    pb = obj.pose.bones["P"]
+    if tie == "empty-on-chain":  # P copies the location of an empty that hangs on B1
+        hook = rigs.empty("Hook", (0.0, 0.0, 2.0))
+        hook.parent, hook.parent_type, hook.parent_bone = obj, 'BONE', "B1"
+        con = pb.constraints.new('COPY_LOCATION')
+        con.target = hook
+    elif tie == "driver":  # P's location follows B1's rotation
+        fc = pb.driver_add("location", 0)
+        var = fc.driver.variables.new()
+        var.type = 'TRANSFORMS'
+        var.targets[0].id, var.targets[0].bone_target = obj, "B1"
+        var.targets[0].transform_type = 'ROT_X'
+        fc.driver.expression = var.name
+    elif tie == "armature":
+        con = pb.constraints.new('ARMATURE')
+        t = con.targets.new()
+        t.target, t.subtarget = obj, "B1"
+    else:
+        con = pb.constraints.new('COPY_SCALE')
+        con.target, con.subtarget = obj, "B1"
+    pinvik.api.pin(obj, "P")
+    pinned_at = tail_world(obj, "P")
+    goal = tail_world(obj, "B2") + np.array([0.6, 0.4, -0.5])
+    before = channels(obj)
+    if tie == "copy-scale":  # the drag turns B1 and keeps its scale: P stays
+        report = pinvik.api.drag(obj, "B2", goal)
+        assert report.converged and np.linalg.norm(tail_world(obj, "P") - pinned_at) <= 1e-6
+    else:
+        with pytest.raises(PinvikError, match=r"Pin 'P' cannot be held.*follow 'B1'"):
+            pinvik.api.drag(obj, "B2", goal)
+        assert channels(obj) == before
