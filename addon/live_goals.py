@@ -155,13 +155,14 @@ def _finish_when_over():
 def _poll():
     if _transform_running():
         return 0.1
-    finish()
+    finish(undo_step=True)
     return None
 
 
-def finish():
+def finish(undo_step=False):
     """Ends every interaction under way: with auto-keying (or the armature's Insert Keyframes), keys the
-    bones its solves left changed."""
+    bones its solves left changed; `undo_step` (from the timer, after the transform's own undo step)
+    makes the keys an undo step of their own."""
     from . import keyframes
     from .drag import saved_channels
     for key, act in list(_open.items()):
@@ -178,12 +179,19 @@ def finish():
             _busy.append(obj.name)
             try:
                 keyframes.key_rotations_now(obj, bones)
-                if bones and not bpy.app.background:  # the keys as an undo step of their own, after the transform's
-                    bpy.ops.ed.undo_push(message="PinvIK Live Goals Keys")
+                if bones and undo_step:
+                    _undo_push()
             finally:
                 _busy.clear()
         except (PinvikError, ReferenceError) as exc:
             print(f"PinvIK live goals: no keys written: {exc}")
+
+
+def _undo_push():
+    try:
+        bpy.ops.ed.undo_push(message="PinvIK Live Goals Keys")
+    except RuntimeError as exc:  # no window to push in: the keys join the next undo step
+        print(f"PinvIK live goals: keys written without an undo step of their own ({exc})")
 
 
 def _look_for_new():
