@@ -89,7 +89,10 @@ class PINVIK_OT_drag(bpy.types.Operator):
 
     def cancel(self, context):
         """Blender ends the drag from outside (a file loaded, the window closed): the pose goes back."""
-        self._session.cancel()
+        try:
+            self._session.cancel()
+        except ReferenceError:  # the armature is gone already
+            pass
         self._end(context, {'CANCELLED'})
 
     def _modal(self, context, event):

@@ -552,8 +552,10 @@ def test_live_goals_key_once_a_transform_is_over_and_a_cancelled_one_leaves_the_
         goal.location = (0.8, 0.3, 1.8)
         bpy.context.view_layer.update()
         assert keyed(obj) == []  # still moving
+        assert bpy.app.timers.is_registered(live_goals._poll)  # it looks again until the transform is over
+        assert live_goals._poll() == 0.1
         running[0] = False
-        live_goals.finish()
+        assert live_goals._poll() is None
         assert set(keyed(obj)) == {f'pose.bones["B{i}"].rotation_quaternion' for i in range(3)}
         posed = channels(obj)
         bpy.context.scene.frame_set(1)
