@@ -136,36 +136,44 @@ def _reads(con):
     return out
 
 
-def _driver_reads(ad, prefix):
-    """(object, bone name or "") pairs the drivers of the animation data `ad` on paths starting with
-    `prefix` read: a bone's transforms, a property path into a bone (pose.bones["X"]...), or an object."""
-    out = []
+def driver_index(ad):
+    """{bone name, or "" off the bones: [driver F-curves]} of the animation data `ad` (None: none), by the
+    bone their data path addresses; what they read is taken only for the bones looked at (_reads_of)."""
+    out = {}
     for fc in ad.drivers if ad is not None else ():
-        if not fc.data_path.startswith(prefix):
-            continue
+        m = _BONE_PATH.match(fc.data_path)
+        out.setdefault(_unescape(m.group(1)) if m else "", []).append(fc)
+    return out
+
+
+def _reads_of(fcurves):
+    """(object, bone name or "") pairs the drivers `fcurves` read: a bone's transforms, a property path
+    into a bone (pose.bones["X"]...), or an object."""
+    out = []
+    for fc in fcurves:
         for var in fc.driver.variables:
             for t in var.targets:
                 if t.id is None or not hasattr(t.id, "matrix_world"):
                     continue  # not an object (a material, the scene...): nothing a drag moves
                 bone = getattr(t, "bone_target", "") if var.type != 'SINGLE_PROP' else ""
-                m = _BONE_PATH.match(t.data_path or "") if var.type == 'SINGLE_PROP' else None
-                out.append((t.id, bone or (_unescape(m.group(1)) if m else "")))
+                path = _BONE_PATH.match(t.data_path or "") if var.type == 'SINGLE_PROP' else None
+                out.append((t.id, bone or (_unescape(path.group(1)) if path else "")))
     return out
 
 
-def _object_follows(obj, item, bone, moving, seen, turn_only):
+def _object_follows(obj, item, bone, moving, seen, turn_only, drivers=None):
     """The bone in `moving` that the object `item` (the bone `bone` when it is the armature `obj`)
     follows through its parents, constraints and drivers, or None."""
     while item is not None:
         if item == obj:
-            return follows(obj, bone, moving, seen, turn_only) if bone else None
+            return follows(obj, bone, moving, seen, turn_only, drivers) if bone else None
         if item.as_pointer() in seen:
             return None
         seen.add(item.as_pointer())
         reads = [r for con in item.constraints if acts(con) and not (turn_only and con.type == 'COPY_SCALE')
-                 for r in _reads(con)] + _driver_reads(item.animation_data, "")
+                 for r in _reads(con)] + _reads_of(item.animation_data.drivers if item.animation_data else ())
         for other, sub in reads:
-            hit = _object_follows(obj, other, sub, moving, seen, turn_only)
+            hit = _object_follows(obj, other, sub, moving, seen, turn_only, drivers)
             if hit:
                 return hit
         parent = item.parent
@@ -174,30 +182,26 @@ def _object_follows(obj, item, bone, moving, seen, turn_only):
     return None
 
 
-def follows(obj, bone_name, moving, seen=None, turn_only=False):
+def follows(obj, bone_name, moving, seen=None, turn_only=False, drivers=None):
     """The bone in `moving` (names of the armature `obj`'s bones) that the bone follows: itself, an
     ancestor, or what a constraint or driver of either reads (a bone, or an object and what it follows
     in turn); or None. `turn_only`: the bones in `moving` only turn (a drag), so what copies their scale
-    does not follow them."""
+    does not follow them. `drivers`: the armature's driver_index, when several bones are looked at."""
     seen = set() if seen is None else seen
+    drivers = driver_index(obj.animation_data) if drivers is None else drivers
     pb = obj.pose.bones.get(bone_name)
     while pb is not None and pb.name not in seen:
         seen.add(pb.name)
         if pb.name in moving:
             return pb.name
         reads = [r for con in pb.constraints if acts(con) and not (turn_only and con.type == 'COPY_SCALE')
-                 for r in _reads(con)]
-        reads += _driver_reads(obj.animation_data, f'pose.bones["{_escape(pb.name)}"]')
+                 for r in _reads(con)] + _reads_of(drivers.get(pb.name, ()))
         for other, sub in reads:
-            hit = _object_follows(obj, other, sub, moving, seen, turn_only)
+            hit = _object_follows(obj, other, sub, moving, seen, turn_only, drivers)
             if hit:
                 return hit
         pb = pb.parent
     return None
-
-
-def _escape(name):
-    return name.replace("\\", "\\\\").replace('"', '\\"')
 
 
 def check_goal(obj, goal, goal_bone, moving, what):

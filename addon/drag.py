@@ -155,9 +155,10 @@ class DragSession:
         turning = sorted(set(chains.dragged).union(*chains.pins.values()) | {b})
         self.rigid = sorted(rigid.intersection(turning))
         moving = {rig.names[i] for i in turning}
+        drivers = dependencies.driver_index(obj.animation_data)
         for p in pinned:  # a pin off the chains stays only if nothing ties it to them
             if rig.names.index(p) not in chains.pins and p != bone:
-                hit = dependencies.follows(obj, p, moving, turn_only=True)
+                hit = dependencies.follows(obj, p, moving, turn_only=True, drivers=drivers)
                 if hit:
                     raise PinvikError(f"Pin '{p}' cannot be held while '{bone}' is dragged: a constraint or driver "
                                       f"makes it follow '{hit}', which the drag turns")

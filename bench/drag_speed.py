@@ -13,7 +13,8 @@ evaluates the armature before it draws; that is its own work, not the drag's, an
              through the locked mechanism bone to the FK upper arm), the FK feet pinned, 400 moves
 
 Each row: median and 95th percentile of a move in ms, moves per second at the median, and the largest
-residual of the dragged bone and of the pins over the run. The target is 2 ms a move.
+residual of the dragged bone and of the pins over the run, and what the press cost (DragSession: the rig read,
+its checks, the chains). The target is 2 ms a move.
 """
 import os
 import sys
@@ -58,7 +59,9 @@ def run(name, obj, bone, pins):
         pinvik.api.pin(obj, p)
     rows = []
     for evaluate in (False, True):
-        session = DragSession(obj, bone)
+        t = time.perf_counter()
+        session = DragSession(obj, bone)  # the press: the rig read, its checks and the chains
+        press = 1e3 * (time.perf_counter() - t)
         start = np.array(session.grabbed)
         top = obj.pose.bones[session.chain[-1]]
         inward = np.array(obj.matrix_world @ top.head, dtype=np.float64) - start
@@ -75,7 +78,7 @@ def run(name, obj, bone, pins):
         session.cancel()
         ms = 1e3 * np.array(times)
         rows.append((f"{name}{' with evaluation' if evaluate else ''}", np.median(ms), np.percentile(ms, 95),
-                     1e3 / np.median(ms), worst, worst_pin, len(session.chain)))
+                     1e3 / np.median(ms), worst, worst_pin, len(session.chain), press))
     return rows
 
 
@@ -93,9 +96,10 @@ def main():
     bpy.ops.object.mode_set(mode='POSE')
     rows += run("rigify fk", rig, "hand_fk.L", ("foot_fk.L", "foot_fk.R"))
     print(f"Blender {bpy.app.version_string}, {MOVES} moves per row")
-    print(f"{'case':<28} {'median ms':>9} {'p95 ms':>7} {'moves/s':>8} {'residual':>9} {'pins':>9} {'chain':>5}")
+    print(f"{'case':<28} {'median ms':>9} {'p95 ms':>7} {'moves/s':>8} {'residual':>9} {'pins':>9} {'chain':>5} "
+          f"{'press ms':>8}")
     for r in rows:
-        print(f"{r[0]:<28} {r[1]:9.3f} {r[2]:7.3f} {r[3]:8.0f} {r[4]:9.1e} {r[5]:9.1e} {r[6]:5d}")
+        print(f"{r[0]:<28} {r[1]:9.3f} {r[2]:7.3f} {r[3]:8.0f} {r[4]:9.1e} {r[5]:9.1e} {r[6]:5d} {r[7]:8.1f}")
 
 
 main()
