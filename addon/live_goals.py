@@ -219,6 +219,10 @@ _HANDLERS = ((bpy.app.handlers.depsgraph_update_post, on_depsgraph_update), (bpy
 def register():
     for handlers, fn in _HANDLERS:
         handlers.append(fn)
+    try:  # enabled on a file in use: its live armatures are watched from now (at startup, load_post does it)
+        _rescan()
+    except AttributeError:  # bpy.data is not there yet while Blender starts
+        _counted[0] = -1
 
 
 def unregister():

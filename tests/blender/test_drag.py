@@ -677,3 +677,22 @@ def test_a_pin_tied_to_the_dragged_chain_is_refused_and_one_that_only_copies_its
         with pytest.raises(PinvikError, match=r"Pin 'P' cannot be held.*follow 'B1'"):
             pinvik.api.drag(obj, "B2", goal)
         assert channels(obj) == before
+
+
+def test_live_goals_come_back_with_the_add_on():
+    """Disabled and enabled again on a file in use: the armatures with the option on are live again."""
+    from pinvik import live_goals
+    obj = rigs.chain(n=3)
+    goal = rigs.empty("Goal", (0.5, 0.2, 2.0))
+    t = obj.pinvik.targets.add()
+    t.bone, t.goal, t.chain_count = "B2", goal, 3
+    obj.pinvik.live_goals = True
+    bpy.context.view_layer.update()
+    live_goals.unregister()
+    live_goals.register()
+    bpy.context.view_layer.update()
+    live_goals.solves.clear()
+    goal.location = (0.7, 0.1, 1.9)
+    for _ in range(3):
+        bpy.context.view_layer.update()
+    assert live_goals.solves == [("Arm", 1)]
