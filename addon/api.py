@@ -73,11 +73,12 @@ def native_targets(depsgraph, obj, rig, targets, frame_only=False):
     return out, poles
 
 
-def held_pose(depsgraph, obj, rig, moving):
+def held_pose(depsgraph, obj, rig, moving, rigid=()):
     """The basis to solve from: rig.basis, except that when a bone above the chains has an acting
     constraint (Rigify's torso and the MCH bones under it), every bone above the chains gets the basis
-    that makes the solver's FK give Blender's evaluated pose."""
-    held = sorted({a for b in moving for a in rig.ancestors(b)} - set(moving))
+    that makes the solver's FK give Blender's evaluated pose; so do the `rigid` bones a drag passes
+    through (also one at the top of its chain, or the dragged bone itself), and the bones above them."""
+    held = sorted({a for b in list(moving) + list(rigid) for a in rig.ancestors(b)} - set(moving))
     names = [rig.names[b] for b in held]
     if not any(any(dependencies.acts(c) for c in obj.pose.bones[n].constraints) for n in names):
         return rig.basis

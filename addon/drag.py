@@ -172,7 +172,7 @@ class DragSession:
                 rig.names[i], pose_bones[i].rotation_mode)])
 
         depsgraph = context.evaluated_depsgraph_get()
-        start = held_pose(depsgraph, obj, rig, [i for i in turning if i not in rigid])
+        start = held_pose(depsgraph, obj, rig, [i for i in turning if i not in rigid], rigid.intersection(turning))
         rig.ik = _with_transform_locks(obj, rig, locks, turning, self.rigid)
         pull = _weigh_by_cost(rig.ik, _cost(rig, b, turning, rigid), turning)
         sub = rig.subset(turning)

@@ -367,6 +367,16 @@ def test_the_fk_controls_of_a_generated_rigify_rig_drag_and_hold():
     report = pinvik.api.drag(rig, "hand_fk.L", goal)
     assert report.chain == ["hand_fk.L", "MCH-hand_fk.L", "forearm_fk.L", "upper_arm_fk.L"]
     assert report.converged and np.linalg.norm(tail_world(rig, "hand_fk.L") - goal) <= 1e-5
+    # A bone locked on every axis, under bones that constraints carry, dragged with a chain of 1: it
+    # cannot turn, and the report says where Blender shows it (its pose was once taken from its channels
+    # through the constrained bones above, off by 0.67).
+    rig.pose.bones["chest"].rotation_mode = 'XYZ'
+    rig.pose.bones["chest"].rotation_euler = (0.3, 0.2, -0.4)  # the constrained bones above now turn
+    for bone in ("ORG-brow.T.L.001", "f_index.01.L.001"):
+        goal = tail_world(rig, bone) + np.array([0.05, -0.05, 0.05])
+        report = pinvik.api.drag(rig, bone, goal, chain=1)
+        assert report.bones == [] and report.residual == pytest.approx(np.linalg.norm(tail_world(rig, bone) - goal),
+                                                                        abs=1e-6), bone
 
 
 def test_live_goals_solve_once_when_a_goal_moves_and_never_on_their_own_writes():
