@@ -706,3 +706,35 @@ def test_live_goals_come_back_with_the_add_on():
     for _ in range(3):
         bpy.context.view_layer.update()
     assert live_goals.solves == [("Arm", 1)]
+
+
+def test_random_drags_report_what_blender_shows_and_never_fail_otherwise_than_by_name():
+    """A sweep over the metarig: random bones (face, fingers, limbs, spine), pins (some holding their
+    rotation), chain lengths, tail or head. Each drag either is refused by name or reports the residual
+    Blender shows for the dragged point and for every pin (a pin it cannot hold is reported, not hidden)."""
+    rng = np.random.default_rng(11)
+    obj = rigs.metarig()
+    names = [pb.name for pb in obj.pose.bones]
+    done = 0
+    for _ in range(40):
+        pinvik.api.unpin_all(obj)
+        for p in rng.choice(names, size=int(rng.integers(0, 4)), replace=False):
+            pinvik.api.pin(obj, str(p), rotation=bool(rng.integers(2)))
+        bone, use_tail, chain = str(rng.choice(names)), bool(rng.integers(3)), int(rng.integers(0, 6))
+        pins = {n: tail_world(obj, n) for n in pinvik.pins.pinned(obj)}
+        pb = obj.pose.bones[bone]
+        goal = rigs.f64(obj.matrix_world @ (pb.tail if use_tail else pb.head)) + rng.normal(scale=0.1, size=3)
+        try:
+            report = pinvik.api.drag(obj, bone, goal, use_tail=use_tail, chain=chain)
+        except PinvikError:
+            continue
+        bpy.context.view_layer.update()
+        shown = rigs.f64(obj.matrix_world @ (pb.tail if use_tail else pb.head))
+        assert np.linalg.norm(shown - goal) == pytest.approx(report.residual, abs=2e-5), (bone, use_tail, chain)
+        for name, before in pins.items():
+            if name == bone and use_tail:
+                continue  # grabbed by its tail: the drag moves it
+            moved_by = np.linalg.norm(tail_world(obj, name) - before)
+            assert moved_by == pytest.approx(report.pins[name], abs=2e-5), (name, bone)
+        done += 1
+    assert done >= 30
