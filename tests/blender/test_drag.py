@@ -708,15 +708,24 @@ def test_live_goals_come_back_with_the_add_on():
     assert live_goals.solves == [("Arm", 1)]
 
 
-def test_random_drags_report_what_blender_shows_and_never_fail_otherwise_than_by_name():
-    """A sweep over the metarig: random bones (face, fingers, limbs, spine), pins (some holding their
-    rotation), chain lengths, tail or head. Each drag either is refused by name or reports the residual
-    Blender shows for the dragged point and for every pin (a pin it cannot hold is reported, not hidden)."""
+@pytest.mark.parametrize("rig", ["metarig", "rigify"])
+def test_random_drags_report_what_blender_shows_and_never_fail_otherwise_than_by_name(rig):
+    """A sweep over the metarig, and over the generated Rigify rig with its chest turned (so the bones its
+    constraints carry are not where their channels put them): random bones (face, fingers, limbs, spine,
+    mechanism bones), pins (some holding their rotation), chain lengths, tail or head. Each drag either
+    is refused by name or reports the residual Blender shows for the dragged point and for every pin (a
+    pin it cannot hold is reported, not hidden)."""
     rng = np.random.default_rng(11)
-    obj = rigs.metarig()
+    if rig == "rigify":
+        obj = rigs.rigify_rig()
+        bpy.ops.object.mode_set(mode='POSE')
+        chest = obj.pose.bones["chest"]
+        chest.rotation_mode, chest.rotation_euler = 'XYZ', (0.3, 0.2, -0.4)
+    else:
+        obj = rigs.metarig()
     names = [pb.name for pb in obj.pose.bones]
     done = 0
-    for _ in range(40):
+    for _ in range(40 if rig == "metarig" else 120):
         pinvik.api.unpin_all(obj)
         for p in rng.choice(names, size=int(rng.integers(0, 4)), replace=False):
             pinvik.api.pin(obj, str(p), rotation=bool(rng.integers(2)))
@@ -737,4 +746,4 @@ def test_random_drags_report_what_blender_shows_and_never_fail_otherwise_than_by
             moved_by = np.linalg.norm(tail_world(obj, name) - before)
             assert moved_by == pytest.approx(report.pins[name], abs=2e-5), (name, bone)
         done += 1
-    assert done >= 30
+    assert done >= (30 if rig == "metarig" else 15)  # most Rigify bones are refused: constraints act on them
