@@ -21,7 +21,7 @@ import numpy as np
 from . import dependencies, goals, keyframes, native, pins, pose_write, rotation_keys
 from .api import held_pose, options_from_settings
 from .drag_chains import drag_chains
-from .errors import PinvikError
+from .errors import PinvikError, require_bool
 from .rig_model import AXES, build_skeleton, named
 from .rig_read import check_armature, read_array, read_rig
 
@@ -70,15 +70,14 @@ def _lock_plan(pb, locked):
     return RIGID
 
 
-def blocked_bones(obj, rig, bones, locks):
+def blocked_bones(obj, rig, bones, plans):
     """({bone index: why}, {bone index}) for `bones`: those PinvIK may not turn, as a constraint or driver
     acts on them (see dependencies.overridden), and those a chain passes through rigidly: a turn would
     change a locked rotation channel of theirs (every axis locked, as on Rigify's mechanism bones, or one
     a turn cannot keep: see _lock_plan), and what acts on them, if anything, is a Copy
     Scale, which a drag that turns bones and keeps their scales leaves as it is. A rigid bone keeps the
-    basis that gives Blender's evaluated pose. `locks`: (n, 3) PoseBone.lock_rotation."""
+    basis that gives Blender's evaluated pose. `plans`: {bone index: _lock_plan} of `bones`."""
     out, rigid = {}, set()
-    pose_bones = obj.pose.bones
     scale_only = {}
     for name, why, what in dependencies.overridden(obj, [rig.names[b] for b in bones]):
         b = rig.names.index(name)
@@ -89,20 +88,19 @@ def blocked_bones(obj, rig, bones, locks):
     for b in bones:
         if b in out:
             continue
-        if _lock_plan(pose_bones[rig.names[b]], locks[b]) is RIGID:
+        if plans[b] is RIGID:
             rigid.add(b)
         elif b in scale_only:
             out[b] = scale_only[b]
     return out, rigid
 
 
-def _with_transform_locks(obj, rig, locks, bones, rigid):
-    """rig.ik with the IK locks _lock_plan gives `bones` for their transform locks added, and the `rigid`
-    bones locked on every axis."""
+def _with_transform_locks(rig, plans, bones, rigid):
+    """rig.ik with the IK locks the `plans` (_lock_plan) give `bones` for their transform locks added,
+    and the `rigid` bones locked on every axis."""
     ik = {k: v.copy() for k, v in rig.ik.items()}
-    pose_bones = obj.pose.bones
     for b in bones:
-        plan = _lock_plan(pose_bones[rig.names[b]], locks[b])
+        plan = plans[b]
         solve_locks = np.ones(3, bool) if b in rigid else np.zeros(3, bool) if plan is None else plan[1]
         for a, locked in zip(AXES, solve_locks):
             ik[f"lock_ik_{a}"][b] |= bool(locked)
@@ -126,7 +124,7 @@ class DragSession:
         if not isinstance(bone, str) or bone not in rig.names:
             raise PinvikError(f"Armature '{obj.name}' has no bone {bone!r} to drag")
         b = rig.names.index(bone)
-        pins.require_bool("use_tail", use_tail)
+        require_bool("use_tail", use_tail)
         if obj.data.pose_position == 'REST':
             raise PinvikError(f"Armature '{obj.name}' shows its Rest Position, where no pose is seen; switch it "
                               "to Pose Position to drag")
@@ -137,7 +135,8 @@ class DragSession:
         pinned = pins.pinned(obj)
         related = set(rig.ancestors(b)).union(*(rig.ancestors(rig.names.index(p)) for p in pinned))
         locks = read_array(obj.pose.bones, "lock_rotation", len(rig.names), bool, 3)
-        blocked, rigid = blocked_bones(obj, rig, sorted(related), locks)
+        plans = {i: _lock_plan(obj.pose.bones[rig.names[i]], locks[i]) for i in related}
+        blocked, rigid = blocked_bones(obj, rig, sorted(related), plans)
         if b in blocked:
             raise PinvikError(f"Cannot drag '{bone}': {blocked[b]}")
         try:
@@ -163,7 +162,7 @@ class DragSession:
                     raise PinvikError(f"Pin '{p}' cannot be held while '{bone}' is dragged: a constraint or driver "
                                       f"makes it follow '{hit}', which the drag turns")
         if insert_keyframes is not None:
-            pins.require_bool("insert_keyframes", insert_keyframes)
+            require_bool("insert_keyframes", insert_keyframes)
         self.key = (bpy.context.scene.tool_settings.use_keyframe_insert_auto if insert_keyframes is None
                     else bool(insert_keyframes))
         pose_bones = obj.pose.bones
@@ -172,8 +171,12 @@ class DragSession:
                 rig.names[i], pose_bones[i].rotation_mode)])
 
         depsgraph = context.evaluated_depsgraph_get()
+        world = np.array(obj.matrix_world, dtype=np.float64)  # as evaluated (a scale just set)
+        if not abs(np.linalg.det(world[:3, :3])) > 1e-12:
+            raise PinvikError(f"Armature '{obj.name}' has a singular object transform (a zero scale?); no point "
+                              "can be dragged to")
         start = held_pose(depsgraph, obj, rig, [i for i in turning if i not in rigid], rigid.intersection(turning))
-        rig.ik = _with_transform_locks(obj, rig, locks, turning, self.rigid)
+        rig.ik = _with_transform_locks(rig, plans, turning, self.rigid)
         pull = _weigh_by_cost(rig.ik, _cost(rig, b, turning, rigid), turning)
         sub = rig.subset(turning)
         sub.basis = start[sub.source]
@@ -208,25 +211,22 @@ class DragSession:
         self.still = [p for p in pinned if rig.names.index(p) not in chains.pins and p != bone]
         self.chain_count = len(chains.dragged) + (0 if self.use_tail else 1)
         self.effector = where[b]
-        world = np.array(obj.matrix_world, dtype=np.float64)
-        if not abs(np.linalg.det(world[:3, :3])) > 1e-12:
-            raise PinvikError(f"Armature '{obj.name}' has a singular object transform (a zero scale?); no point "
-                              "can be dragged to")
         self.to_armature = np.linalg.inv(world)
         self.turning = [where[i] for i in turning]
         self.saved = {i: saved_channels(pose_bones[rig.names[i]]) for i in turning}
         # Euler bones with some axes locked: the solve turns them about the free ones as near as its
         # swing-twist axes allow; the locked channels are then written back as they were and the pose
         # taken from the channels written, so a lock holds bit for bit and the report tells the truth.
-        held = {where[i]: (plan[0], np.array(pose_bones[rig.names[i]].rotation_euler, dtype=np.float64))
-                for i in turning if i not in rigid
-                if (plan := _lock_plan(pose_bones[rig.names[i]], locks[i])) not in (None, RIGID)}
+        held = {where[i]: (plans[i][0], np.array(pose_bones[rig.names[i]].rotation_euler, dtype=np.float64))
+                for i in turning if i not in rigid and plans[i] not in (None, RIGID)}
         self.held_modes = {where[i]: pose_bones[rig.names[i]].rotation_mode for i in turning if where[i] in held}
+        rows = sorted(self.held_modes)  # a drag turns, never scales: their scales as at the start
+        self.held_scales = dict(zip(rows, pk.basis_scales(self.start[None], rows)[0])) if rows else {}
         self.writer = pose_write.RotationWriter([pose_bones[rig.names[i]] for i in turning], self.turning, held)
         self.moved = set()
         i = self.effector
         point = pose[i] @ np.array([0.0, sub.lengths[i] if self.use_tail else 0.0, 0.0, 1.0])
-        self.grabbed = (np.array(obj.matrix_world, dtype=np.float64) @ point)[:3]  # world space, at the start
+        self.grabbed = (world @ point)[:3]  # world space, at the start
         _sessions.add(self)
 
     @property
@@ -276,7 +276,7 @@ class DragSession:
                 for i in locked:  # the pose of the channels written, the locked ones as they were
                     values = self.writer.values_of(i)
                     self.current[i, :3, :3] = rotation_keys.matrices(values[None], self.held_modes[i])[0] \
-                        @ np.diag(pk.basis_scales(self.current[None], [i])[0, 0])
+                        @ np.diag(self.held_scales[i])
                 if locked:
                     residuals, rotation_residuals = self._residuals(targets)
             rows |= now

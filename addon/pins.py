@@ -5,17 +5,10 @@ A pin lives on the pose bone (PoseBone.pinvik_pin), so it is saved with the file
 rename of the bone.
 """
 import bpy
-import numpy as np
 from bpy.props import BoolProperty
 
-from .errors import PinvikError
+from .errors import PinvikError, require_bool
 from .rig_read import check_armature
-
-
-def require_bool(name, value):
-    """Refuses, naming the argument, a value that is not True or False (a string "False" is true)."""
-    if not isinstance(value, (bool, np.bool_)):
-        raise PinvikError(f"{name} must be True or False, not {value!r}")
 
 
 class PINVIK_PG_pin(bpy.types.PropertyGroup):
