@@ -125,14 +125,19 @@ def overridden(obj, names, replaced=(), frame_only=True):
                                 "mute that constraint or shorten one of the chains"), 'IK_CHAIN'
 
 
-def _reads(con):
-    """(object, bone name or "") pairs a constraint reads: its target (and subtarget), its pole, or an
-    Armature constraint's targets."""
-    out = [(t.target, t.subtarget) for t in getattr(con, "targets", ())]
-    for attr, sub in (("target", "subtarget"), ("pole_target", "pole_subtarget")):
-        item = getattr(con, attr, None)
-        if item is not None:
-            out.append((item, getattr(con, sub, "") or ""))
+def _reads(constraints, turn_only):
+    """(object, bone name or "") pairs the acting `constraints` read: each one's target (and subtarget),
+    its pole, or an Armature constraint's targets; with `turn_only` (what they follow only turns) not
+    what a Copy Scale reads."""
+    out = []
+    for con in constraints:
+        if not acts(con) or (turn_only and con.type == 'COPY_SCALE'):
+            continue
+        out += [(t.target, t.subtarget) for t in getattr(con, "targets", ())]
+        for attr, sub in (("target", "subtarget"), ("pole_target", "pole_subtarget")):
+            item = getattr(con, attr, None)
+            if item is not None:
+                out.append((item, getattr(con, sub, "") or ""))
     return out
 
 
@@ -170,8 +175,7 @@ def _object_follows(obj, item, bone, moving, seen, turn_only, drivers=None):
         if item.as_pointer() in seen:
             return None
         seen.add(item.as_pointer())
-        reads = [r for con in item.constraints if acts(con) and not (turn_only and con.type == 'COPY_SCALE')
-                 for r in _reads(con)] + _reads_of(item.animation_data.drivers if item.animation_data else ())
+        reads = _reads(item.constraints, turn_only) + _reads_of(item.animation_data.drivers if item.animation_data else ())
         for other, sub in reads:
             hit = _object_follows(obj, other, sub, moving, seen, turn_only, drivers)
             if hit:
@@ -194,8 +198,7 @@ def follows(obj, bone_name, moving, seen=None, turn_only=False, drivers=None):
         seen.add(pb.name)
         if pb.name in moving:
             return pb.name
-        reads = [r for con in pb.constraints if acts(con) and not (turn_only and con.type == 'COPY_SCALE')
-                 for r in _reads(con)] + _reads_of(drivers.get(pb.name, ()))
+        reads = _reads(pb.constraints, turn_only) + _reads_of(drivers.get(pb.name, ()))
         for other, sub in reads:
             hit = _object_follows(obj, other, sub, moving, seen, turn_only, drivers)
             if hit:
