@@ -31,15 +31,28 @@ solves = []    # (armature name, frame) of each solve started here, for tests an
 
 
 class _Interaction:
-    """The goals and every pose bone's channels as they were when a transform began moving the goals,
-    and the bones the solves since then wrote."""
+    """The goals, and the channels of the bones the enabled targets' chains hold, as they were when a
+    transform began moving the goals; and the bones the solves since then wrote (only chain bones)."""
 
     def __init__(self, obj, state):
         from .drag import saved_channels
         self.state = state
         self.frame = bpy.context.scene.frame_current
-        self.saved = {pb.name: saved_channels(pb) for pb in obj.pose.bones}
+        self.saved = {pb.name: saved_channels(pb) for pb in _chain_bones(obj)}
         self.written = set()
+
+
+def _chain_bones(obj):
+    """The pose bones the armature's enabled targets may turn: each effector and the ancestors its chain
+    length reaches (all of them for 0; the effector's parent's chain too, for a head target)."""
+    out = {}
+    for t in obj.pinvik.targets:
+        pb = obj.pose.bones.get(t.bone) if t.enabled else None
+        count = 0
+        while pb is not None and (t.chain_count == 0 or count <= t.chain_count):
+            out[pb.name] = pb
+            pb, count = pb.parent, count + 1
+    return list(out.values())
 
 
 def _keying(obj):
