@@ -379,12 +379,18 @@ def test_the_fk_controls_of_a_generated_rigify_rig_drag_and_hold():
                                                                         abs=1e-6), bone
 
 
-def test_live_goals_solve_once_when_a_goal_moves_and_never_on_their_own_writes():
-    from pinvik import live_goals
+def goal_chain():
+    """A 3-bone chain B0-B2 with one PinvIK target on B2's tail, its goal the empty "Goal" off its tip."""
     obj = rigs.chain(n=3)
     goal = rigs.empty("Goal", (0.5, 0.2, 2.0))
     t = obj.pinvik.targets.add()
     t.bone, t.goal, t.chain_count = "B2", goal, 3
+    return obj, goal
+
+
+def test_live_goals_solve_once_when_a_goal_moves_and_never_on_their_own_writes():
+    from pinvik import live_goals
+    obj, goal = goal_chain()
     bpy.context.view_layer.update()
     live_goals.solves.clear()
     goal.location = (0.6, 0.1, 2.1)
@@ -466,10 +472,7 @@ def test_live_goals_follow_the_file_and_a_deleted_armature():
     """The option is saved with the armature: after the file is opened again its goals are live (the first
     update takes them as they are); a deleted armature drops out without an error."""
     from pinvik import live_goals
-    obj = rigs.chain(n=3)
-    goal = rigs.empty("Goal", (0.5, 0.2, 2.0))
-    t = obj.pinvik.targets.add()
-    t.bone, t.goal, t.chain_count = "B2", goal, 3
+    obj, goal = goal_chain()
     obj.pinvik.live_goals = True
     path = os.path.join(tempfile.mkdtemp(prefix="pinvik-live-"), "live.blend")
     bpy.ops.wm.save_as_mainfile(filepath=path, copy=True)
@@ -491,9 +494,8 @@ def test_live_goals_follow_the_file_and_a_deleted_armature():
 def live_arm(goal_bone=False):
     """A 3-bone chain whose target's goal is an empty (or, goal_bone, a bone G of the same armature off
     the chain), with live goals on and auto-keying on."""
-    obj = rigs.chain(n=3)
-    t = obj.pinvik.targets.add()
-    t.bone, t.chain_count = "B2", 3
+    obj, _ = goal_chain()
+    t = obj.pinvik.targets[0]
     if goal_bone:
         bpy.ops.object.mode_set(mode='EDIT')
         r = obj.data.edit_bones.new("R")
@@ -502,8 +504,6 @@ def live_arm(goal_bone=False):
         g.head, g.tail, g.parent, g.use_connect = (1.0, 0.0, 1.0), (1.0, 0.0, 1.5), r, True
         bpy.ops.object.mode_set(mode='POSE')
         t.goal, t.goal_bone = obj, "G"
-    else:
-        t.goal = rigs.empty("Goal", (0.5, 0.2, 2.0))
     bpy.context.scene.tool_settings.use_keyframe_insert_auto = True
     obj.pinvik.live_goals = True
     bpy.context.view_layer.update()
@@ -577,10 +577,7 @@ def test_live_goals_key_once_a_transform_is_over_and_a_cancelled_one_leaves_the_
 
 def test_a_duplicated_armature_with_live_goals_is_live_too():
     from pinvik import live_goals
-    obj = rigs.chain(n=3)
-    goal = rigs.empty("Goal", (0.5, 0.2, 2.0))
-    t = obj.pinvik.targets.add()
-    t.bone, t.goal, t.chain_count = "B2", goal, 3
+    obj, goal = goal_chain()
     obj.pinvik.live_goals = True
     bpy.context.view_layer.update()
     copy = obj.copy()
@@ -692,10 +689,7 @@ def test_a_pin_tied_to_the_dragged_chain_is_refused_and_one_that_only_copies_its
 def test_live_goals_come_back_with_the_add_on():
     """Disabled and enabled again on a file in use: the armatures with the option on are live again."""
     from pinvik import live_goals
-    obj = rigs.chain(n=3)
-    goal = rigs.empty("Goal", (0.5, 0.2, 2.0))
-    t = obj.pinvik.targets.add()
-    t.bone, t.goal, t.chain_count = "B2", goal, 3
+    obj, goal = goal_chain()
     obj.pinvik.live_goals = True
     bpy.context.view_layer.update()
     live_goals.unregister()
