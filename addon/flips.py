@@ -2,9 +2,14 @@
 """Pops in a bake: a bone that turns a lot between two frames while its goals hardly move (no bpy here).
 
 An IK solution can jump to another branch (an elbow flipping to the other side) when the goal barely
-moved; on playback that is a pop. A bake lists, per baked bone, the frames where its rotation changes
-by more than ANGLE radians from the frame before while every goal whose chain holds it moved less than
-GOAL_MOVE of that chain's length.
+moved; on playback that is a pop. A bake lists, per baked bone, the frames where it turns by more than
+ANGLE radians from the frame before, in the space of what its chain hangs from, while every goal whose
+chain holds it moved less than GOAL_MOVE of that chain's length.
+
+Measured in the chain's space, not in the bone's own basis: that is the turn an animator sees, and a
+bone whose parent turns one way and itself the other has not popped. It also keeps out the motion the
+goals do ask for: a straight two-bone limb whose goal comes 5% of its length closer must bend by about
+0.64 rad at the joint, but each bone then turns by only about half that in the limb's space.
 """
 import numpy as np
 
@@ -12,11 +17,42 @@ ANGLE = 0.5       # radians between two consecutive frames (about 29 degrees)
 GOAL_MOVE = 0.05  # of the chain's length between the same two frames
 
 
+def anchors(parents, chains):
+    """{bone: the bone its chains hang from (-1: the armature)} for every bone of `chains` (per target,
+    bone indices, effector first): the parent of the highest chain top among the chains that hold it."""
+    depth = {}
+
+    def depth_of(b):
+        if b not in depth:
+            depth[b] = 0 if parents[b] < 0 else depth_of(parents[b]) + 1
+        return depth[b]
+
+    out = {}
+    for chain in chains:
+        top = chain[-1]
+        for b in chain:
+            if b not in out or depth_of(top) < depth_of(out[b][0]):
+                out[b] = (top, parents[top])
+    return {b: anchor for b, (_, anchor) in out.items()}
+
+
+def in_anchor_space(poses, bones, anchor_of):
+    """(F, len(bones), 4, 4): the armature-space poses (F, n, 4, 4) of `bones` in the space of each one's
+    anchor (anchor_of[bone], -1: left in the armature's space)."""
+    poses, bones = np.asarray(poses, np.float64), list(bones)
+    own = poses[:, bones]
+    frame = np.broadcast_to(np.eye(4), own.shape).copy()
+    held = [j for j, b in enumerate(bones) if anchor_of.get(b, -1) >= 0]
+    if held:
+        frame[:, held] = poses[:, [anchor_of[bones[j]] for j in held]]
+    return np.linalg.solve(frame, own)
+
+
 def find(frames, turns, bones, names, chains, lengths, goals):
     """{bone name: [frames]} of the pops in a baked range.
 
-    frames (F,); turns (F-1, len(bones)) the angle each of the baked `bones` turns between frames
-    (pinvik_core.frame_turns of the baked bases); chains: per target, the bone indices its chain
+    frames (F,); turns (F-1, len(bones)) the angle each of the baked `bones` turns between frames in its
+    anchor's space (pinvik_core.frame_turns of in_anchor_space of the baked poses); chains: per target, the bone indices its chain
     moves; lengths (n,); goals (F, k, 3) the goal positions in the armature's space."""
     out = {}
     if len(frames) < 2:

@@ -274,23 +274,30 @@ class Peak:
 
 def residuals(rigs, effectors, n_frames):
     """(F, n_armatures * k) world distance effector tail -> goal, constraints already removed/muted, and
-    the pops in the baked motion: frames where a chain bone turns by more than pinvik.flips.ANGLE while
-    its goals move little, counted the same way for both tools (pinvik.flips.find on the keyed bases)."""
+    the pops in the baked motion: frames where a chain bone turns by more than pinvik.flips.ANGLE in the
+    space of what its chain hangs from while its goals move little, counted the same way for both tools
+    (pinvik.flips on the poses Blender evaluates)."""
     scene = bpy.context.scene
     for obj, _ in rigs:
         live = [c.name for b, _ in effectors for c in obj.pose.bones[b].constraints if not c.mute]
         assert not live, f"{obj.name}: constraints still active after the bake: {live}"
     out = np.empty((n_frames, len(rigs) * len(effectors)))
-    bones = [chain_bones(obj, effectors) for obj, _ in rigs]
-    basis = [np.empty((n_frames, len(names), 4, 4)) for names in bones]
+    every = [[pb.name for pb in obj.pose.bones] for obj, _ in rigs]
+    parents = [np.array([names.index(pb.parent.name) if pb.parent else -1 for pb in obj.pose.bones])
+               for names, (obj, _) in zip(every, rigs)]
+    chains = [[[names.index(b) for b in chain_bones(obj, [e])] for e in effectors]
+              for names, (obj, _) in zip(every, rigs)]
+    anchor_of = [flips.anchors(p, c) for p, c in zip(parents, chains)]
+    read = [sorted(set(a) | {x for x in a.values() if x >= 0}) for a in anchor_of]  # chain bones and anchors
+    poses = [np.tile(np.eye(4), (n_frames, len(names), 1, 1)) for names in every]
     goal_at = [np.empty((n_frames, len(effectors), 3)) for _ in rigs]
     for f in range(n_frames):
         scene.frame_set(f + 1)
         col = 0
         for r, (obj, goals) in enumerate(rigs):
             mw = obj.matrix_world
-            for j, name in enumerate(bones[r]):
-                basis[r][f, j] = np.array(obj.pose.bones[name].matrix_basis)
+            for j in read[r]:
+                poses[r][f, j] = np.array(obj.pose.bones[j].matrix)
             for i, ((bone, _), goal) in enumerate(zip(effectors, goals)):
                 out[f, col] = (mw @ obj.pose.bones[bone].tail - goal.matrix_world.translation).length
                 goal_at[r][f, i] = goal.matrix_world.translation
@@ -299,10 +306,10 @@ def residuals(rigs, effectors, n_frames):
     pops = 0
     frames = np.arange(1.0, n_frames + 1)
     for r, (obj, _) in enumerate(rigs):
-        names = bones[r]
-        chains = [[names.index(b) for b in chain_bones(obj, [e])] for e in effectors]
-        lengths = np.array([obj.data.bones[n].length for n in names])
-        found = flips.find(frames, pk.frame_turns(basis[r]), range(len(names)), names, chains, lengths, goal_at[r])
+        bones = sorted(anchor_of[r])
+        lengths = np.array([obj.data.bones[n].length for n in every[r]])
+        turns = pk.frame_turns(flips.in_anchor_space(poses[r], bones, anchor_of[r]))
+        found = flips.find(frames, turns, bones, every[r], chains[r], lengths, goal_at[r])
         pops += sum(len(v) for v in found.values())
     return out, pops
 

@@ -166,7 +166,26 @@ void bind_skeleton(py::module_& m) {
             return from_mat4_list(out, {frames, n});
           },
           py::arg("basis"),
-          "PoseBone.matrix of every bone from matrix_basis: (n,4,4) -> (n,4,4), or (F,n,4,4) -> (F,n,4,4).");
+          "PoseBone.matrix of every bone from matrix_basis: (n,4,4) -> (n,4,4), or (F,n,4,4) -> (F,n,4,4).")
+      .def(
+          "frame_turns",
+          [](const Skeleton& s, const py::handle& basis, const std::vector<int>& bones, const std::vector<int>& anchors) {
+            const py::ssize_t n = s.bone_count();
+            FloatArray a = as_float_array(basis, "basis");
+            require_shape(a, {-1, n, 4, 4}, "basis", "(frames, " + std::to_string(n) + ", 4, 4)");
+            const py::ssize_t frames = a.shape(0);
+            if (frames < 1) throw py::value_error("basis must hold at least one frame");
+            const Mat4List all = to_mat4_list(a.reshape({frames * n, py::ssize_t{4}, py::ssize_t{4}}), "basis", -1);
+            std::vector<double> turns;
+            {
+              py::gil_scoped_release release;
+              turns = anchored_turns(s, all, static_cast<int>(frames), bones, anchors);
+            }
+            return from_vec(turns, {frames - 1, static_cast<py::ssize_t>(bones.size())});
+          },
+          py::arg("basis"), py::arg("bones"), py::arg("anchors"),
+          "(F-1, len(bones)) angle in radians each of `bones` turns from one frame to the next in the space of "
+          "its anchor bone (anchors[i], -1: the armature), the poses by FK of basis (F,n,4,4).");
 
   m.def(
       "swing_twist",

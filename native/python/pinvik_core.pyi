@@ -44,6 +44,9 @@ class Skeleton:
         """matrix_basis of `bones` that gives PoseBone.matrix `pose` (n,4,4) -> (m,4,4), or (F,n,4,4) -> (F,m,4,4)."""
     def fk(self, basis: npt.ArrayLike) -> FloatArray:
         """PoseBone.matrix of every bone from matrix_basis: (n,4,4) -> (n,4,4), or (F,n,4,4) -> (F,n,4,4)."""
+    def frame_turns(self, basis: npt.ArrayLike, bones: Sequence[int], anchors: Sequence[int]) -> FloatArray:
+        """(F-1, len(bones)) angle each bone turns between frames in its anchor's space (-1: the armature),
+        the poses by FK of basis (F,n,4,4)."""
 
 def swing_twist(basis: npt.ArrayLike) -> FloatArray:
     """(n,3) angles (x, y, z) the limits bound: rotation = exp([x,0,z]) @ rotY(y)."""

@@ -1,5 +1,9 @@
 #include "pinvik/fk.hpp"
 
+#include <algorithm>
+#include <cmath>
+
+#include "pinvik/channels.hpp"
 #include "validate.hpp"
 
 namespace pinvik {
@@ -26,6 +30,50 @@ Mat4List forward_kinematics(const Skeleton& skel, const Mat4List& basis) {
   Mat4List pose;
   forward_kinematics(skel, basis, pose);
   return pose;
+}
+
+std::vector<double> anchored_turns(const Skeleton& skel, const Mat4List& basis, int frames,
+                                   const std::vector<int>& bones, const std::vector<int>& anchors) {
+  const int n = skel.bone_count();
+  detail::require(frames > 0 && basis.size() == static_cast<size_t>(frames) * n,
+                  "basis must hold frames x " + std::to_string(n) + " matrices");
+  detail::require(anchors.size() == bones.size(), "anchors must hold one bone (or -1) per bone");
+  for (size_t i = 0; i < bones.size(); ++i) {
+    detail::require(bones[i] >= 0 && bones[i] < n, "bones[" + std::to_string(i) + "] = " + std::to_string(bones[i]) +
+                                                       " is not a bone of the skeleton");
+    detail::require(anchors[i] >= -1 && anchors[i] < n, "anchors[" + std::to_string(i) + "] = " +
+                                                            std::to_string(anchors[i]) + " is neither -1 nor a bone");
+  }
+  const size_t m = bones.size();
+  // Only the bones and anchors, and what is above them, need a pose: parents before children.
+  std::vector<char> needed(n, 0);
+  for (size_t i = 0; i < m; ++i)
+    for (int b : {bones[i], anchors[i]})
+      for (; b >= 0 && !needed[b]; b = skel.parent(b)) needed[b] = 1;
+  std::vector<int> order;
+  for (int b = 0; b < n; ++b)
+    if (needed[b]) order.push_back(b);
+  std::vector<double> out(static_cast<size_t>(frames - 1) * m);
+  std::vector<Mat3> before(m), now(m);
+  Mat4List pose(n, Mat4::Identity());
+  for (int f = 0; f < frames; ++f) {
+    const Mat4* frame = basis.data() + static_cast<size_t>(f) * n;
+    for (int b : order) {
+      detail::require_affine(frame[b], [&] { return "basis[" + std::to_string(f) + ", " + std::to_string(b) + "]"; });
+      const int p = skel.parent(b);
+      if (skel.all_full()) pose[b].noalias() = (p < 0 ? skel.offset(b) : Mat4(pose[p] * skel.offset(b))) * frame[b];
+      else pose[b] = skel.compose(b, p < 0 ? nullptr : &pose[p], frame[b]);
+    }
+    for (size_t i = 0; i < m; ++i) {
+      now[i] = basis_rotation(pose[bones[i]]);
+      if (anchors[i] >= 0) now[i] = basis_rotation(pose[anchors[i]]).transpose() * now[i];
+      if (f == 0) continue;
+      const double trace = (before[i].transpose() * now[i]).trace();  // 1 + 2 cos(angle)
+      out[static_cast<size_t>(f - 1) * m + i] = std::acos(std::clamp((trace - 1.0) / 2.0, -1.0, 1.0));
+    }
+    std::swap(before, now);
+  }
+  return out;
 }
 
 }  // namespace pinvik

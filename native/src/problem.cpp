@@ -321,7 +321,7 @@ namespace {
 // The swing S = exp([x, 0, z]) of swing-twist angles, as a quaternion; t its angle, (hs, hc) the sine
 // and cosine of t / 2.
 Quat swing_of(const Vec3& a, double& t, double& hs, double& hc) {
-  t = std::hypot(a.x(), a.z());
+  t = std::sqrt(a.x() * a.x() + a.z() * a.z());  // swings stay below pi (project)
   hs = std::sin(0.5 * t), hc = std::cos(0.5 * t);
   const double k = t > 1e-300 ? hs / t : 0.5;
   return Quat(hc, k * a.x(), 0.0, k * a.z());

@@ -53,7 +53,7 @@ Mat3 so3_left_jacobian(const Vec3& w) {
 Vec3 swing_twist_angles(const Quat& q_in) {
   Quat q = q_in.normalized();
   if (q.w() < 0) q.coeffs() = -q.coeffs();
-  const double n = std::hypot(q.w(), q.y());
+  const double n = std::sqrt(q.w() * q.w() + q.y() * q.y());  // |q| = 1: no overflow for hypot to guard
   double twist = 0.0;
   Quat swing = q;
   if (n > 1e-12) {
@@ -97,7 +97,7 @@ Mat3 orthonormalize(const Mat3& A) {
       const Mat3 next = 0.5 * (R + Mat3(R.inverse().transpose()));
       const double change = (next - R).cwiseAbs().maxCoeff();
       R = next;
-      if (change <= 4e-16) break;
+      if (change <= 1e-8) break;  // quadratic: the error left is about change^2, below rounding
     }
     if (R.determinant() < 0) R = -R;
     return R;

@@ -8,9 +8,18 @@
 namespace pinvik::detail {
 namespace {
 
-// Basis rotation of a bone whose world-space linear part is turned by Q about its head.
-Quat turned(const Mat3& P_lin, const Quat& R, const Mat3& Q) {
-  const Mat3 M = P_lin.inverse() * Q * P_lin * R.toRotationMatrix();
+// Basis rotation of a bone at basis rotation R whose world-space linear part is turned by Q about its
+// head: F^-1 Q F R, F the frame its basis applies in. A frame that is a rotation times a uniform scale
+// (float32 data: near enough, the usual case) takes Q's axis into it as it is; any other frame has the
+// matrix taken to its nearest rotation.
+Quat turned(const Mat3& F, const Mat3& R, const Quat& Q) {
+  const Mat3 FtF = F.transpose() * F;
+  const double c2 = FtF.trace() / 3.0;
+  if ((FtF - c2 * Mat3::Identity()).cwiseAbs().maxCoeff() <= 1e-6 * c2 && F.determinant() > 0) {
+    const Vec3 axis = F.transpose() * Q.vec() / std::sqrt(c2);
+    return (Quat(Q.w(), axis.x(), axis.y(), axis.z()).normalized() * Quat(R)).normalized();
+  }
+  const Mat3 M = F.inverse() * Q.toRotationMatrix() * F * R;
   return Quat(orthonormalize(M)).normalized();
 }
 
@@ -74,11 +83,11 @@ void run_two_bone(Problem& P, VecX& theta) {
       n -= a * (a.dot(n) / (l1 * l1));
       if (n.norm() < 1e-12) n = a.unitOrthogonal();
     }
-    const Mat3 bend = Eigen::AngleAxisd(bend_wanted - bend_now, n.normalized()).toRotationMatrix();
+    const Quat bend(Eigen::AngleAxisd(bend_wanted - bend_now, n.normalized()));
 
     // Swing the bent limb onto the goal, then turn it about root->goal towards the pole.
     const Vec3 s_bent = h2 + bend * c;
-    Mat3 swing = Quat::FromTwoVectors(s_bent - h1, v).toRotationMatrix();
+    Quat swing = Quat::FromTwoVectors(s_bent - h1, v);
     if (tg.use_pole) {
       const Vec3 u = v / dist;
       Vec3 elbow = swing * a;
@@ -87,13 +96,11 @@ void run_two_bone(Problem& P, VecX& theta) {
       pole -= u * u.dot(pole);
       if (elbow.norm() > 1e-12 && pole.norm() > 1e-12) {
         const double turn = std::atan2(u.dot(elbow.cross(pole)), elbow.dot(pole)) + tg.pole_angle;
-        swing = Eigen::AngleAxisd(turn, u).toRotationMatrix() * swing;
+        swing = Quat(Eigen::AngleAxisd(turn, u)) * swing;
       }
     }
-    const Quat r1 = swing_twist_quat(P.angles(b1));
-    const Quat r2 = swing_twist_quat(P.angles(b2));
-    write_angles(P, b1, turned(P.frame_linear(b1), r1, swing), theta);
-    write_angles(P, b2, turned(P.frame_linear(b2), r2, bend), theta);
+    write_angles(P, b1, turned(P.frame_linear(b1), P.rotation(b1), swing), theta);
+    write_angles(P, b2, turned(P.frame_linear(b2), P.rotation(b2), bend), theta);
     P.project(theta);
   }
   P.evaluate(theta);

@@ -152,3 +152,20 @@ TEST(ForwardKinematics, ProblemPoseMatchesForwardKinematics) {
                     1e-12, "effector");
   }
 }
+
+// A bone that turns one way while its parent turns the other has not turned in the space its chain
+// hangs from; the parent has, by the whole angle, as it has in the armature's space.
+TEST(AnchoredTurns, CountTheTurnInTheAnchorsSpace) {
+  const Skeleton s = straight_chain({1.0, 1.0, 1.0});
+  Mat4List basis = identity_basis(3);
+  basis.push_back(Mat4::Identity());
+  basis.push_back(affine(rot_x(0.3), Vec3::Zero()));
+  basis.push_back(affine(rot_x(-0.3), Vec3::Zero()));
+  const std::vector<double> t = pinvik::anchored_turns(s, basis, 2, {1, 2, 2}, {0, 0, 1});
+  ASSERT_EQ(t.size(), 3u);
+  EXPECT_NEAR(t[0], 0.3, 1e-14);  // bone 1 in bone 0's space
+  EXPECT_NEAR(t[1], 0.0, 1e-14);  // bone 2 in bone 0's space: the turns cancel
+  EXPECT_NEAR(t[2], 0.3, 1e-14);  // bone 2 in its parent's space: its own basis turn
+  EXPECT_THROW(pinvik::anchored_turns(s, basis, 2, {3}, {0}), std::invalid_argument);
+  EXPECT_THROW(pinvik::anchored_turns(s, basis, 3, {1}, {0}), std::invalid_argument);
+}

@@ -33,6 +33,7 @@ class Problem {
   double length_scale() const { return scale_; }
   const Skeleton& skeleton() const { return skel_; }
   const Vec3& angles(int bone) const { return angles_[bone]; }  // swing-twist angles at the last evaluate
+  const Mat3& rotation(int bone) const { return rotation_[bone]; }  // what they turn by, S(x, z) T(y)
   int first_dof(int bone) const { return first_dof_[bone]; }     // -1 when the bone has no DOF
   // Bones of target t's chain (effector first), and whether `bone` is in it.
   const std::vector<int>& chain(int t) const { return chains_[t]; }
