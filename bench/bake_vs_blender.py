@@ -359,27 +359,15 @@ def sweep_seconds(rigs, n_frames):
     return seconds
 
 
-def floor_seconds(rigs, n_frames):
-    """The least evaluation that tells the goals on every frame, done bare: each goal moved only by its
-    own F-curves (what the bake reads without frame_set) has them evaluated on every frame; should any
-    goal need the scene, a frame_set sweep with every IK muted and the armatures disabled instead (what
-    the bake's sampler does)."""
-    from pinvik import fcurve_sampling, keyframes, sampling
-    scene = bpy.context.scene
-    enabled = sampling._enabled_objects(bpy.context.view_layer)
-    goals = [g for _, gs in rigs for g in gs]
-    frames = [float(f) for f in range(1, n_frames + 1)]
-    if all(fcurve_sampling.direct(g, scene, enabled) for g in goals):
-        curves = [fc.evaluate for g in goals for fc in keyframes.object_fcurves(g, g.animation_data.action)]
-        t0 = time.perf_counter()
-        for evaluate in curves:
-            [evaluate(f) for f in frames]
-        return time.perf_counter() - t0
+def frame_set_floor_seconds(rigs, n_frames):
+    """The issue's floor: a bare frame_set sweep of what the bake must evaluate, the goals, with every IK
+    muted and the armatures disabled (what the bake's sampler does when a goal needs the scene)."""
     cons = [c for obj, _ in rigs for pb in obj.pose.bones for c in pb.constraints if not c.mute]
     for c in cons:
         c.mute = True
     for obj, _ in rigs:
         obj.hide_viewport = True
+    scene = bpy.context.scene
     t0 = time.perf_counter()
     for f in range(1, n_frames + 1):
         scene.frame_set(f)
@@ -392,10 +380,29 @@ def floor_seconds(rigs, n_frames):
     return seconds
 
 
+def floor_seconds(rigs, n_frames):
+    """The least evaluation that tells the goals on every frame, done bare: each goal moved only by its
+    own F-curves (what the bake reads without frame_set) has them evaluated on every frame; should any
+    goal need the scene, the frame_set floor instead (what the bake's sampler does then)."""
+    from pinvik import fcurve_sampling, keyframes, sampling
+    scene = bpy.context.scene
+    enabled = sampling._enabled_objects(bpy.context.view_layer)
+    goals = [g for _, gs in rigs for g in gs]
+    frames = [float(f) for f in range(1, n_frames + 1)]
+    if not all(fcurve_sampling.direct(g, scene, enabled) for g in goals):
+        return frame_set_floor_seconds(rigs, n_frames)
+    curves = [fc.evaluate for g in goals for fc in keyframes.object_fcurves(g, g.animation_data.action)]
+    t0 = time.perf_counter()
+    for evaluate in curves:
+        [evaluate(f) for f in frames]
+    return time.perf_counter() - t0
+
+
 def bake_pinvik(effectors, n_frames, n_armatures, skin=False, rig="human", measure=True):
     rigs = build(effectors, n_frames, n_armatures, skin, rig)
     sweep = sweep_seconds(rigs, n_frames) if measure else None
     floor = floor_seconds(rigs, n_frames) if measure else None
+    frame_set_floor = frame_set_floor_seconds(rigs, n_frames) if measure else None
     reports, calls = [], []
     with Peak() as peak:
         t0 = time.perf_counter()  # several armatures: one api.bake call, one frame_set sweep for all
@@ -406,7 +413,7 @@ def bake_pinvik(effectors, n_frames, n_armatures, skin=False, rig="human", measu
     res, pops = residuals(rigs, effectors, n_frames) if measure else (None, None)
     not_conv = int(sum((~r.converged).sum() for r in reports))
     return {"seconds": seconds, "peak_mb": peak.mb, "bones": sum(len(r.bones) for r in reports),
-            "res": res, "pops": pops, "calls": calls, "sweep": sweep, "floor": floor,
+            "res": res, "pops": pops, "calls": calls, "sweep": sweep, "floor": floor, "frame_set_floor": frame_set_floor,
             "own_max": float(own.max()), "not_converged": not_conv,
             "iterations": float(np.mean([r.iterations.mean() for r in reports])),
             "timings": reports[0].timings, "flips": sum(r.summary()["flips"] for r in reports)}
@@ -478,12 +485,13 @@ def pinvik_detail(rows):
         p = r["p"]
         t = p["timings"]
         out.append([r["label"], r["frames"], r["armatures"], f"{p['iterations']:.1f}", p["not_converged"],
-                    e(p["own_max"]), e(stats(p["res"])[2]), f"{p['sweep']:.3f}", f"{p['floor']:.4f}",
+                    e(p["own_max"]), e(stats(p["res"])[2]), f"{p['sweep']:.3f}", f"{p['frame_set_floor']:.4f}",
+                    f"{min(p['calls']) / p['frame_set_floor']:.2f}x", f"{p['floor']:.4f}",
                     f"{min(p['calls']) / p['floor']:.1f}x",
                     " ".join(f"{c:.3f}" for c in p["calls"]),
                     " / ".join(f"{1000 * t[k]:.0f}" for k in ("sample", "solve", "write", "other")), p["flips"]])
     return table(["case", "frames", "rigs", "mean iter", "not conv", "reported max m", "measured max m",
-                  "sweep s", "floor s", "bake / floor", "api.bake calls s", "sample / solve / write / other ms", "flips"], out)
+                  "sweep s", "frame_set floor s", "bake / it", "strict floor s", "bake / it", "api.bake calls s", "sample / solve / write / other ms", "flips"], out)
 
 
 def main():
@@ -539,17 +547,25 @@ def main():
 
     print("\nPinvIK detail: mean solver iterations per frame, frames not converged, its reported max residual vs the "
           "measured one,\na bare frame_set sweep of the same scene with all IK muted and nothing hidden (what sampling would cost if it evaluated the armature), "
-          "\nthe floor: the least evaluation that tells the goals on every frame, done bare (their F-curves evaluated, "
-          "or a frame_set sweep with the armatures disabled when a goal needs the scene) and the bake's time over it, "
+          "\nthe frame_set floor (the issue's): a bare frame_set sweep of what the bake must evaluate (every IK muted, the "
+          "armatures disabled: the goals) and the bake's time over it,"
+          "\nthe strict floor: the least evaluation that tells the goals on every frame, done bare (their F-curves evaluated, "
+          "or the frame_set floor when a goal needs the scene) and the bake's time over it, "
           "each api.bake call's time, and where the fastest call's time went (BakeReport.timings: sample / solve / write / other)")
     print(pinvik_detail(cases + [r for r in by_frames if r is not limb_row] + [r for r in by_rigs if r is not limb_row]))
 
-    lb, lp = limb_row["b"], limb_row["p"]
-    speed = lb["seconds"] / lp["seconds"]
-    mb, mp = stats(lb["res"])[2], stats(lp["res"])[2]
-    print(f"\nGoal (limbs, {LIMB_FRAMES} frames): >= 30x faster with max residual no worse than Blender's: "
-          f"{speed:.1f}x, max {e(mp)} vs {e(mb)} m -> "
-          f"{'MET' if speed >= 30 and mp <= mb else 'NOT MET'}")
+    print("\nGoals per case: >= 30x Blender's bake, every target's max residual no worse than Blender's, within 2x "
+          "of the frame_set floor, no pops")
+    for r in cases:
+        b, p = r["b"], r["p"]
+        speed = b["seconds"] / p["seconds"]
+        worse = [i for i in range(p["res"].shape[1]) if p["res"][:, i].max() > b["res"][:, i].max()]
+        floor = p["seconds"] / p["frame_set_floor"]
+        print(f"  {r['label']}: {speed:.1f}x {'MET' if speed >= 30 else 'NOT MET'}; residual per target "
+              f"{'MET' if not worse else 'NOT MET (targets ' + ', '.join(str(i) for i in worse) + ')'}; "
+              f"{floor:.2f}x the frame_set floor {'MET' if floor <= 2 else 'NOT MET'} "
+              f"({p['seconds'] / p['floor']:.1f}x the strict floor); pops {p['pops']} "
+              f"{'MET' if p['pops'] == 0 else 'NOT MET'}")
     if len(by_frames) >= 2:
         a, z = by_frames[0], by_frames[-1]
         print(f"PinvIK per-frame time {1000 * a['p']['seconds'] / a['frames']:.3f} ms at {a['frames']} frames, "

@@ -266,8 +266,9 @@ int prioritise(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWor
 // spent, or -1 when every target has the same priority.
 int by_priority(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWork& extra) {
   const std::vector<Target>& all = P.targets();
-  int lowest = all.empty() ? 0 : all[0].priority;
-  for (const Target& t : all) lowest = std::min(lowest, t.priority);
+  int lowest = all.empty() ? 0 : all[0].priority, highest = lowest;
+  for (const Target& t : all) lowest = std::min(lowest, t.priority), highest = std::max(highest, t.priority);
+  if (highest == lowest) return -1;  // the usual case, before any allocation
   std::vector<Target> kept;
   std::vector<int> aside;
   for (int t = 0; t < static_cast<int>(all.size()); ++t)
