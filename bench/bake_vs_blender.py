@@ -20,8 +20,11 @@ rotations of the chain bones (a different phase per armature), recorded by Blend
 Residuals are measured the same way for both after the bake: frame_set over the baked range with the
 IK constraints removed (Blender) or muted (PinvIK), distance in world space from each effector's tail
 to its goal empty. "pops" counts, in the same sweep and for both tools alike, the frames where a chain
-bone's keyed rotation turns by more than 0.5 rad while its goals move less than 5% of the chain's length
-(pinvik.flips.find, the bake report's test). "peak MB" is how far the process's peak RSS rose above its RSS at the start of the bake
+bone turns by more than 0.5 rad in the space of what its chain hangs from while its goals move less than
+5% of the chain's length (pinvik.flips, the bake report's test, on the poses Blender evaluates).
+Two floors are printed for PinvIK: the frame_set floor (a bare frame_set sweep of what the bake must
+evaluate, the goals) and the strict floor (the goals' own F-curves evaluated, which is how the bake reads
+such goals). "peak MB" is how far the process's peak RSS rose above its RSS at the start of the bake
 (VmHWM is reset before each bake through /proc/self/clear_refs; falls back to ru_maxrss growth).
 A bake faster than 5 s is run 3 times (fresh scene each time) and the fastest run counts, for both tools.
 """
@@ -360,19 +363,26 @@ def sweep_seconds(rigs, n_frames):
 
 
 def frame_set_floor_seconds(rigs, n_frames):
-    """The issue's floor: a bare frame_set sweep of what the bake must evaluate, the goals, with every IK
-    muted and the armatures disabled (what the bake's sampler does when a goal needs the scene)."""
+    """The issue's floor: a bare frame_set sweep of exactly what the bake must evaluate, the goals (and
+    what they hang from): every other object disabled in the viewport, every IK muted."""
     cons = [c for obj, _ in rigs for pb in obj.pose.bones for c in pb.constraints if not c.mute]
+    needed = set()
+    for _, goals in rigs:
+        for goal in goals:
+            while goal is not None:
+                needed.add(goal.name)
+                goal = goal.parent
+    hidden = [obj for obj in bpy.context.scene.objects if obj.name not in needed and not obj.hide_viewport]
     for c in cons:
         c.mute = True
-    for obj, _ in rigs:
+    for obj in hidden:
         obj.hide_viewport = True
     scene = bpy.context.scene
     t0 = time.perf_counter()
     for f in range(1, n_frames + 1):
         scene.frame_set(f)
     seconds = time.perf_counter() - t0
-    for obj, _ in rigs:
+    for obj in hidden:
         obj.hide_viewport = False
     for c in cons:
         c.mute = False
@@ -547,8 +557,8 @@ def main():
 
     print("\nPinvIK detail: mean solver iterations per frame, frames not converged, its reported max residual vs the "
           "measured one,\na bare frame_set sweep of the same scene with all IK muted and nothing hidden (what sampling would cost if it evaluated the armature), "
-          "\nthe frame_set floor (the issue's): a bare frame_set sweep of what the bake must evaluate (every IK muted, the "
-          "armatures disabled: the goals) and the bake's time over it,"
+          "\nthe frame_set floor (the issue's): a bare frame_set sweep of what the bake must evaluate (the goals: every other "
+          "object disabled, every IK muted) and the bake's time over it,"
           "\nthe strict floor: the least evaluation that tells the goals on every frame, done bare (their F-curves evaluated, "
           "or the frame_set floor when a goal needs the scene) and the bake's time over it, "
           "each api.bake call's time, and where the fastest call's time went (BakeReport.timings: sample / solve / write / other)")
