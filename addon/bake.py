@@ -297,11 +297,9 @@ def _scaled(steps, low, high, clock, key):
         steps.close()
 
 
-_T = {}
 def _solve(pk, job, frames, options):
     """Generator: armature-space goals for all frames at once, solve_sequence over chunks of frames
     (yields the fraction of frames solved after each), poles applied; returns (skeleton, stats, basis)."""
-    import time as _t; _ts = _t.perf_counter()
     obj, rig = job.obj, job.rig
     try:
         local = _in_armature_space(job.arm_world, job.goal_world)
@@ -320,7 +318,6 @@ def _solve(pk, job, frames, options):
     stats = {"residuals": np.empty((n_frames, k)), "rotation_residuals": np.empty((n_frames, k)),
              "iterations": np.empty(n_frames, dtype=np.int32), "converged": np.empty(n_frames, dtype=bool),
              "target_converged": np.empty((n_frames, k), dtype=bool)}
-    _T["setup"] = _T.get("setup", 0) + _t.perf_counter() - _ts
     start = rig.basis
     held = job.poses if job.poses is not None else np.broadcast_to(rig.basis, basis.shape)
     try:
@@ -334,11 +331,9 @@ def _solve(pk, job, frames, options):
                 stats["residuals"][a:b] = stats["rotation_residuals"][a:b] = 0.0
                 stats["iterations"][a:b], stats["converged"][a:b], stats["target_converged"][a:b] = 0, True, True
             else:
-                import time as _t; _t0 = _t.perf_counter()
                 seq = pk.solve_sequence(skel, start, [job.core_targets[i] for i in on], positions[a:b, on],
                                         None if rotations is None else rotations[a:b, on], opt,
                                         None if job.poses is None else job.poses[a:b])
-                _t1 = _t.perf_counter()
                 basis[a:b] = seq.basis
                 for name, out in stats.items():
                     value = getattr(seq, name)
@@ -347,7 +342,6 @@ def _solve(pk, job, frames, options):
                         out[a:b, on] = value
                     else:
                         out[a:b] = value
-                _T["native"] = _T.get("native", 0) + _t1 - _t0; _T["after"] = _T.get("after", 0) + _t.perf_counter() - _t1
                 del seq  # the native copy of every bone's pose goes before the next chunk
             start = basis[b - 1]
             yield b / n_frames
@@ -362,16 +356,17 @@ def _solve(pk, job, frames, options):
                 root = rig.chain_bones(job.core_targets[i])[-1]
                 basis[on] = pole.apply_pole(skel, basis[on], root, positions[on, i], pole_positions[on, j],
                                             job.targets[i].pole_angle, rig.names[root])
-    import time as _t; _t0 = _t.perf_counter()
     chains = [rig.chain_bones(t) for t in job.core_targets]
     anchor_of = flips.anchors(rig.parents, chains)
-    turns = skel.frame_turns(basis, job.moving, [int(anchor_of.get(b, -1)) for b in job.moving])
+    try:
+        turns = skel.frame_turns(basis, job.moving, [int(anchor_of.get(b, -1)) for b in job.moving])
+    except ValueError as exc:
+        raise PinvikError(f"Armature '{obj.name}': {named(rig, str(exc))}") from None
     stats["flips"] = flips.find(frames, turns, job.moving, rig.names, chains, rig.lengths, positions)
     # A switch is the animator's cut: the turn it makes on its frame is not a pop.
     cuts = {float(frames[f + 1]) for f in np.flatnonzero(np.any(job.active[1:] != job.active[:-1], axis=1))}
     stats["flips"] = {bone: kept for bone, hits in stats["flips"].items()
                       if (kept := [f for f in hits if f not in cuts])}
-    _T["flips"] = _T.get("flips", 0) + _t.perf_counter() - _t0
     return skel, stats, basis
 
 

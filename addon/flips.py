@@ -20,40 +20,52 @@ GOAL_MOVE = 0.05  # of the chain's length between the same two frames
 def anchors(parents, chains):
     """{bone: the bone its chains hang from (-1: the armature)} for every bone of `chains` (per target,
     bone indices, effector first): the parent of the highest chain top among the chains that hold it."""
-    depth = {}
-
-    def depth_of(b):
-        if b not in depth:
-            depth[b] = 0 if parents[b] < 0 else depth_of(parents[b]) + 1
-        return depth[b]
+    def depth(b):
+        d = 0
+        while parents[b] >= 0:
+            b, d = parents[b], d + 1
+        return d
 
     out = {}
     for chain in chains:
         top = chain[-1]
         for b in chain:
-            if b not in out or depth_of(top) < depth_of(out[b][0]):
-                out[b] = (top, parents[top])
-    return {b: anchor for b, (_, anchor) in out.items()}
+            if b not in out or depth(top) < depth(out[b]):
+                out[b] = top
+    return {b: int(parents[top]) for b, top in out.items()}
+
+
+def _rotations(m):
+    """The nearest rotation to each 4x4's linear part in m (..., 4, 4), negated on a negative determinant
+    (Blender negates all three sizes): pinvik_core's orthonormalize, so that a parent's non-uniform scale,
+    which shears a pose, is not read as a turn."""
+    u, _, vt = np.linalg.svd(m[..., :3, :3])
+    r = u @ vt
+    return np.where(np.linalg.det(r)[..., None, None] < 0, -r, r)
 
 
 def in_anchor_space(poses, bones, anchor_of):
-    """(F, len(bones), 4, 4): the armature-space poses (F, n, 4, 4) of `bones` in the space of each one's
-    anchor (anchor_of[bone], -1: left in the armature's space)."""
+    """(F, len(bones), 4, 4): the rotation of each of `bones` in that of its anchor (anchor_of[bone], -1:
+    the armature), from armature-space poses (F, n, 4, 4): R_anchor^T R_bone, as Skeleton.frame_turns
+    measures the bake's own bases."""
     poses, bones = np.asarray(poses, np.float64), list(bones)
-    own = poses[:, bones]
-    frame = np.broadcast_to(np.eye(4), own.shape).copy()
+    own = _rotations(poses[:, bones])
+    frame = np.broadcast_to(np.eye(3), own.shape).copy()
     held = [j for j, b in enumerate(bones) if anchor_of.get(b, -1) >= 0]
     if held:
-        frame[:, held] = poses[:, [anchor_of[bones[j]] for j in held]]
-    return np.linalg.solve(frame, own)
+        frame[:, held] = _rotations(poses[:, [anchor_of[bones[j]] for j in held]])
+    out = np.broadcast_to(np.eye(4), own.shape[:2] + (4, 4)).copy()
+    out[..., :3, :3] = np.swapaxes(frame, -1, -2) @ own
+    return out
 
 
 def find(frames, turns, bones, names, chains, lengths, goals):
     """{bone name: [frames]} of the pops in a baked range.
 
     frames (F,); turns (F-1, len(bones)) the angle each of the baked `bones` turns between frames in its
-    anchor's space (pinvik_core.frame_turns of in_anchor_space of the baked poses); chains: per target, the bone indices its chain
-    moves; lengths (n,); goals (F, k, 3) the goal positions in the armature's space."""
+    anchor's space (Skeleton.frame_turns of the baked bases; pinvik_core.frame_turns of in_anchor_space
+    of evaluated poses); chains: per target, the bone indices its chain moves; lengths (n,); goals
+    (F, k, 3) the goal positions in the armature's space."""
     out = {}
     if len(frames) < 2:
         return out

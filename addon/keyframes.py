@@ -175,7 +175,8 @@ def _replace_range(fc, frames, values, interp):
     """Replace fc's keys in [frames[0], frames[-1]] (frames sorted) by (frames, values).
 
     Kept keys stay in their slots: only the replaced ones are removed and the new ones appended,
-    then fcurve.update() sorts (by swapping whole keys) and recomputes auto handles. Handle types
+    then fcurve.update() sorts (by swapping whole keys) and recomputes auto handles (a curve of new
+    keys only, already sorted, has its handles recomputed alone). Handle types
     are never written, because foreach_get("handle_left_type") returns garbage on 3.4 (measured);
     new keys keep the AUTO_CLAMPED handles keyframe_points.add gives them. The other fields are
     round-tripped with foreach_get/foreach_set, which leaves the kept keys' values identical.
@@ -212,9 +213,9 @@ def _replace_range(fc, frames, values, interp):
             kp.foreach_set(prop, np.full(total, default, np.float32))
         if interp is not None:
             kp.foreach_set("interpolation", np.full(total, interp, np.int32))
-        # Sorted, distinct keys need no sort: handles alone (3.5+) spare update()'s pass over the keys
-        # (the same handles; 0.9 ms of 3.3 for 32 curves of 1000 keys, measured on 4.5 and 5.3).
-        if hasattr(kp, "handles_recalc"):
+        # Keys sorted and distinct as stored (float32) need no sort: handles alone (3.5+) spare update()'s
+        # pass over the keys (the same handles; 0.9 ms of 3.3 for 32 curves of 1000 keys, on 4.5 and 5.3).
+        if hasattr(kp, "handles_recalc") and np.all(np.diff(new_co[:, 0]) > 0):
             kp.handles_recalc()
         else:
             fc.update()

@@ -373,34 +373,35 @@ def frame_set_floor_seconds(rigs, n_frames):
                 needed.add(goal.name)
                 goal = goal.parent
     hidden = [obj for obj in bpy.context.scene.objects if obj.name not in needed and not obj.hide_viewport]
-    for c in cons:
-        c.mute = True
-    for obj in hidden:
-        obj.hide_viewport = True
     scene = bpy.context.scene
-    t0 = time.perf_counter()
-    for f in range(1, n_frames + 1):
-        scene.frame_set(f)
-    seconds = time.perf_counter() - t0
-    for obj in hidden:
-        obj.hide_viewport = False
-    for c in cons:
-        c.mute = False
-    scene.frame_set(1)
-    return seconds
+    try:
+        for c in cons:
+            c.mute = True
+        for obj in hidden:
+            obj.hide_viewport = True
+        t0 = time.perf_counter()
+        for f in range(1, n_frames + 1):
+            scene.frame_set(f)
+        return time.perf_counter() - t0
+    finally:
+        for obj in hidden:
+            obj.hide_viewport = False
+        for c in cons:
+            c.mute = False
+        scene.frame_set(1)
 
 
-def floor_seconds(rigs, n_frames):
+def floor_seconds(rigs, n_frames, frame_set_floor):
     """The least evaluation that tells the goals on every frame, done bare: each goal moved only by its
     own F-curves (what the bake reads without frame_set) has them evaluated on every frame; should any
-    goal need the scene, the frame_set floor instead (what the bake's sampler does then)."""
+    goal need the scene, the frame_set floor (given) instead (what the bake's sampler does then)."""
     from pinvik import fcurve_sampling, keyframes, sampling
     scene = bpy.context.scene
     enabled = sampling._enabled_objects(bpy.context.view_layer)
     goals = [g for _, gs in rigs for g in gs]
     frames = [float(f) for f in range(1, n_frames + 1)]
     if not all(fcurve_sampling.direct(g, scene, enabled) for g in goals):
-        return frame_set_floor_seconds(rigs, n_frames)
+        return frame_set_floor
     curves = [fc.evaluate for g in goals for fc in keyframes.object_fcurves(g, g.animation_data.action)]
     t0 = time.perf_counter()
     for evaluate in curves:
@@ -411,8 +412,8 @@ def floor_seconds(rigs, n_frames):
 def bake_pinvik(effectors, n_frames, n_armatures, skin=False, rig="human", measure=True):
     rigs = build(effectors, n_frames, n_armatures, skin, rig)
     sweep = sweep_seconds(rigs, n_frames) if measure else None
-    floor = floor_seconds(rigs, n_frames) if measure else None
     frame_set_floor = frame_set_floor_seconds(rigs, n_frames) if measure else None
+    floor = floor_seconds(rigs, n_frames, frame_set_floor) if measure else None
     reports, calls = [], []
     with Peak() as peak:
         t0 = time.perf_counter()  # several armatures: one api.bake call, one frame_set sweep for all

@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "pinvik/channels.hpp"
+#include "pinvik/rotation.hpp"
 #include "validate.hpp"
 
 namespace pinvik {
@@ -63,10 +63,14 @@ std::vector<double> anchored_turns(const Skeleton& skel, const Mat4List& basis, 
       const int p = skel.parent(b);
       if (skel.all_full()) pose[b].noalias() = (p < 0 ? skel.offset(b) : Mat4(pose[p] * skel.offset(b))) * frame[b];
       else pose[b] = skel.compose(b, p < 0 ? nullptr : &pose[p], frame[b]);
+      detail::require(pose[b].cwiseAbs().maxCoeff() <= detail::kMaxPose, [&] {
+        return "basis[" + std::to_string(f) + "] gives bone " + std::to_string(b) +
+               " a pose beyond 1e15 in magnitude (the scales multiply down the chain)";
+      });
     }
-    for (size_t i = 0; i < m; ++i) {
-      now[i] = basis_rotation(pose[bones[i]]);
-      if (anchors[i] >= 0) now[i] = basis_rotation(pose[anchors[i]]).transpose() * now[i];
+    for (size_t i = 0; i < m; ++i) {  // the nearest rotations: a parent's non-uniform scale shears a pose
+      now[i] = orthonormalize(pose[bones[i]].topLeftCorner<3, 3>());
+      if (anchors[i] >= 0) now[i] = orthonormalize(pose[anchors[i]].topLeftCorner<3, 3>()).transpose() * now[i];
       if (f == 0) continue;
       const double trace = (before[i].transpose() * now[i]).trace();  // 1 + 2 cos(angle)
       out[static_cast<size_t>(f - 1) * m + i] = std::acos(std::clamp((trace - 1.0) / 2.0, -1.0, 1.0));

@@ -16,18 +16,20 @@ bool well_conditioned(const Eigen::LDLT<MatX, Eigen::Lower>& ldlt) {
   return ldlt.info() == Eigen::Success && top > 0 && D.minCoeff() > 1e-12 * top;
 }
 
-// J J^T (or J^T J with `transpose`), only its lower triangle filled: what LDLT and LLT read. A large
-// tree's J is mostly zeros (a target's rows see only its own chain's DOFs), so when the non-zeros make
-// it cheaper by a factor of four the products are summed column by column over each column's non-zero
-// rows; otherwise a dense rank update (half the products of a full J * J^T). Which way is taken depends
-// only on J's zeros, so the same J always gives the same bits.
+// J J^T (or J^T J with `transpose`), only its lower triangle filled: what LDLT and LLT read. A tree's J
+// is mostly zeros (a target's rows see only its own chain's DOFs), so when the non-zeros make it cheaper
+// by a factor of four the products are summed column by column over each column's non-zero rows;
+// otherwise a dense rank update (half the products of a full J * J^T), which for a small product (k <=
+// kSmallGram) is one dot product of contiguous columns per entry instead: a rank update's blocked kernel
+// cost a 15 x 63 Jacobian 44k instructions. Which way is taken depends only on J's shape and zeros, so
+// the same J always gives the same bits.
+constexpr Eigen::Index kSmallGram = 48;
+
 MatX gram(const MatX& J, bool transpose = false) {
   const MatX Jt = transpose ? MatX(J.transpose()) : MatX();
   const MatX& M = transpose ? Jt : J;  // the result is M M^T
   const Eigen::Index k = M.rows(), n = M.cols();
   MatX A = MatX::Zero(k, k);
-  std::vector<Eigen::Index> rows;
-  std::vector<double> values;
   double sparse_cost = 0.0;
   for (Eigen::Index c = 0; c < n; ++c) {
     Eigen::Index count = 0;
@@ -36,15 +38,26 @@ MatX gram(const MatX& J, bool transpose = false) {
   }
   const double dense_cost = 0.5 * static_cast<double>(k) * static_cast<double>(k + 1) * static_cast<double>(n);
   if (4.0 * sparse_cost > dense_cost) {
-    A.selfadjointView<Eigen::Lower>().rankUpdate(M);
+    if (k > kSmallGram) {
+      A.selfadjointView<Eigen::Lower>().rankUpdate(M);
+      return A;
+    }
+    const MatX C = M.transpose();  // M's rows as contiguous columns
+    for (Eigen::Index c = 0; c < k; ++c)
+      for (Eigen::Index r = c; r < k; ++r) A(r, c) = C.col(r).dot(C.col(c));
     return A;
   }
+  std::vector<Eigen::Index> rows(k);
+  std::vector<double> values(k);
   for (Eigen::Index c = 0; c < n; ++c) {
-    rows.clear(), values.clear();
+    const double* column = M.col(c).data();
+    size_t count = 0;
     for (Eigen::Index r = 0; r < k; ++r)
-      if (M(r, c) != 0.0) rows.push_back(r), values.push_back(M(r, c));
-    for (size_t a = 0; a < rows.size(); ++a)
-      for (size_t b = 0; b <= a; ++b) A(rows[a], rows[b]) += values[a] * values[b];
+      if (column[r] != 0.0) rows[count] = r, values[count] = column[r], ++count;
+    for (size_t a = 0; a < count; ++a) {
+      double* out = A.col(0).data() + rows[a];  // row rows[a] of A, stepping by k per column
+      for (size_t b = 0; b <= a; ++b) out[rows[b] * k] += values[a] * values[b];
+    }
   }
   return A;
 }

@@ -274,7 +274,6 @@ int by_priority(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWo
   for (int t = 0; t < static_cast<int>(all.size()); ++t)
     if (all[t].priority > lowest) kept.push_back(all[t]);
     else aside.push_back(t);
-  if (kept.empty()) return -1;
   return others_first(P, opt, kept, aside, budget, extra, theta);
 }
 

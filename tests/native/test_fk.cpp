@@ -169,3 +169,24 @@ TEST(AnchoredTurns, CountTheTurnInTheAnchorsSpace) {
   EXPECT_THROW(pinvik::anchored_turns(s, basis, 2, {3}, {0}), std::invalid_argument);
   EXPECT_THROW(pinvik::anchored_turns(s, basis, 3, {1}, {0}), std::invalid_argument);
 }
+
+// A bone that does not inherit rotation keeps its armature-space turn however its parent turns: in
+// the parent's space it then turns the other way. And poses that overflow down a chain are refused.
+TEST(AnchoredTurns, FollowTheBonesInheritanceAndRefuseOverflow) {
+  Skeleton s = straight_chain({1.0, 1.0, 1.0});
+  pinvik::Inheritance free_turning;
+  free_turning.rotation = false;
+  s.set_inheritance(2, free_turning);
+  Mat4List basis = identity_basis(3);
+  basis.push_back(Mat4::Identity());
+  basis.push_back(affine(rot_x(0.4), Vec3::Zero()));  // the parent turns, bone 2 keeps its basis
+  basis.push_back(Mat4::Identity());
+  const std::vector<double> t = pinvik::anchored_turns(s, basis, 2, {2, 2}, {-1, 1});
+  EXPECT_NEAR(t[0], 0.0, 1e-14);  // in the armature's space: still
+  EXPECT_NEAR(t[1], 0.4, 1e-14);  // in its parent's space: the parent's turn, the other way
+
+  const Skeleton deep = straight_chain(std::vector<double>(40, 1.0));
+  Mat4List big(80, affine(1e12 * Mat3::Identity(), Vec3::Zero()));
+  EXPECT_THROW(pinvik::anchored_turns(deep, big, 2, {39}, {-1}), std::invalid_argument);
+}
+

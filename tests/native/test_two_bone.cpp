@@ -72,6 +72,21 @@ TEST(TwoBone, ReachableGoalsInOneIteration) {
   }
 }
 
+// Under a mirrored parent (a negative uniform scale, as Blender's negative sizes) the limb's frame is
+// no rotation times a positive scale, so the bend and swing are taken into it as matrices: still exact.
+TEST(TwoBone, ReachableGoalsInOneIterationUnderAMirroredParent) {
+  Rng g(703);
+  for (int i = 0; i < 20; ++i) {
+    Limb L = random_limb(g, true);
+    L.basis[0] = trs(random_vec(g, 0.3), random_rotation(g), Vec3::Constant(-uniform(g, 0.8, 1.2)));
+    const Vec3 goal = goal_at(g, L, 0.05, 0.95);
+    const Result r = pinvik::solve(L.skel, L.basis, {limb_target(L, goal)}, analytic());
+    EXPECT_TRUE(r.converged) << "case " << i;
+    EXPECT_EQ(r.iterations, 1) << "case " << i;
+    EXPECT_LE((joints(L, r.basis).tip - goal).norm(), 1e-5) << "case " << i;
+  }
+}
+
 // Also from a random (non-rest) start pose of the limb.
 TEST(TwoBone, ReachableFromRandomStart) {
   Rng g(702);

@@ -42,6 +42,7 @@ def test_the_anchor_of_a_bone_is_what_the_highest_chain_holding_it_hangs_from():
     parents = [-1, 0, 1, 2, 3, 2]  # 0 root, 1 spine, 2 chest, 3 upper arm, 4 forearm; 5 neck on the chest
     assert flips.anchors(parents, [[4, 3]]) == {4: 2, 3: 2}
     assert flips.anchors(parents, [[4, 3], [4, 3, 2, 1]]) == {4: 0, 3: 0, 2: 0, 1: 0}
+    assert flips.anchors(parents, [[4, 3, 2, 1], [4, 3]]) == {4: 0, 3: 0, 2: 0, 1: 0}  # in either order
     assert flips.anchors(parents, [[5, 2, 1, 0], [4, 3]]) == {5: -1, 2: -1, 1: -1, 0: -1, 4: 2, 3: 2}
 
 
@@ -79,7 +80,7 @@ def test_the_native_anchored_turns_match_the_poses_taken_to_the_anchor_and_refus
     basis = np.tile(np.eye(4), (6, 5, 1, 1))
     for f in range(6):
         for b in range(5):
-            basis[f, b, :3, :3] = random_rotation(rng) * (1.0 + 0.5 * b)  # scales must not read as turns
+            basis[f, b, :3, :3] = random_rotation(rng) * [1.0 + 0.5 * b, 1.0, 0.6]  # scales are not turns
     bones, anchors = [4, 3, 2], [1, 1, -1]
     native = skel.frame_turns(basis, bones, anchors)
     taken = flips.in_anchor_space(skel.fk(basis), bones, dict(zip(bones, anchors)))
