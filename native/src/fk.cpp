@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "pinvik/channels.hpp"
 #include "pinvik/rotation.hpp"
 #include "validate.hpp"
 
@@ -31,6 +32,21 @@ Mat4List forward_kinematics(const Skeleton& skel, const Mat4List& basis) {
   forward_kinematics(skel, basis, pose);
   return pose;
 }
+
+namespace {
+
+// A pose's rotation: its columns over their lengths when it is a rotation times a near-uniform scale
+// (float32 rest data: 1e-7 off; the usual case, a tenth of the cost), else the nearest rotation, since a
+// parent's non-uniform scale shears a pose and its columns are then no rotation.
+Mat3 rotation_of(const Mat4& pose) {
+  const Mat3 A = pose.topLeftCorner<3, 3>();
+  const Mat3 AtA = A.transpose() * A;
+  const double c2 = AtA.trace() / 3.0;
+  if ((AtA - c2 * Mat3::Identity()).cwiseAbs().maxCoeff() <= 1e-6 * c2) return basis_rotation(pose);
+  return orthonormalize(A);
+}
+
+}  // namespace
 
 std::vector<double> anchored_turns(const Skeleton& skel, const Mat4List& basis, int frames,
                                    const std::vector<int>& bones, const std::vector<int>& anchors) {
@@ -68,9 +84,9 @@ std::vector<double> anchored_turns(const Skeleton& skel, const Mat4List& basis, 
                " a pose beyond 1e15 in magnitude (the scales multiply down the chain)";
       });
     }
-    for (size_t i = 0; i < m; ++i) {  // the nearest rotations: a parent's non-uniform scale shears a pose
-      now[i] = orthonormalize(pose[bones[i]].topLeftCorner<3, 3>());
-      if (anchors[i] >= 0) now[i] = orthonormalize(pose[anchors[i]].topLeftCorner<3, 3>()).transpose() * now[i];
+    for (size_t i = 0; i < m; ++i) {
+      now[i] = rotation_of(pose[bones[i]]);
+      if (anchors[i] >= 0) now[i] = rotation_of(pose[anchors[i]]).transpose() * now[i];
       if (f == 0) continue;
       const double trace = (before[i].transpose() * now[i]).trace();  // 1 + 2 cos(angle)
       out[static_cast<size_t>(f - 1) * m + i] = std::acos(std::clamp((trace - 1.0) / 2.0, -1.0, 1.0));
