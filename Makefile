@@ -87,6 +87,8 @@ bench: build
 	    echo "== $$b"; "$$b"; n=$$((n+1)); done; echo "bench: ran $$n native benchmark(s)"
 	@echo "== bench/tree_solve.py (the native core on a 300-bone tree, 40 rotation targets)"
 	@$(VENV)/bin/python bench/tree_solve.py
+	@echo "== bench/group_split.py (the native core: independent groups solved apart, or as one system)"
+	@$(VENV)/bin/python bench/group_split.py
 	@tools/blender_path.sh >/dev/null
 	@if tools/bpy.sh 5.3 -c "" 2>/dev/null; then \
 	    echo "== bench/bake_vs_blender.py (Blender 5.3 as a module: nla.bake against pinvik.api.bake)"; \

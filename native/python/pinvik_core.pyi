@@ -92,6 +92,7 @@ class Options:
     seed: int
     iteration_budget: int  # most iterations of one solve (one frame) over its first run and all restarts
     restart_budget: float  # most work beyond the first run (restarts, targets set aside); an iteration costs rows x DOFs
+    split_groups: bool  # each independent group its own problem; False: every target in one system (benchmarks)
     @property
     def preferred(self) -> Optional[FloatArray]: ...
     def __init__(
@@ -113,6 +114,7 @@ class Options:
         seed: int = 0,
         iteration_budget: int = 10000,
         restart_budget: float = 2e6,
+        split_groups: bool = True,
     ) -> None: ...
 
 class Result:

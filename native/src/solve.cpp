@@ -315,7 +315,9 @@ class GroupedProblem {
   // it must outlive this.
   GroupedProblem(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt,
                  Problem& all)
-      : k_(static_cast<int>(targets.size())), units_(all.solve_order()), place_(k_) {
+      : k_(static_cast<int>(targets.size())),
+        units_(opt.split_groups ? all.solve_order() : std::vector<Problem::Unit>{whole(k_)}),
+        place_(k_) {
     for (int u = 0; u < size(); ++u)
       for (size_t i = 0; i < units_[u].targets.size(); ++i) place_[units_[u].targets[i]] = {u, static_cast<int>(i)};
     if (units_.size() == 1) {
@@ -330,6 +332,11 @@ class GroupedProblem {
     }
   }
   int size() const { return static_cast<int>(units_.size()); }
+  static Problem::Unit whole(int k) {
+    Problem::Unit u;
+    for (int t = 0; t < k; ++t) u.targets.push_back(t);
+    return u;
+  }
   void reset(const Mat4List& basis) {
     for (auto& P : problems_) P->reset(basis);
   }

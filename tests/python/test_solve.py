@@ -237,3 +237,20 @@ def test_independent_groups_and_per_target_convergence():
     assert seq.target_converged.shape == (3, 2) and seq.target_converged[:, 0].all()
     assert not seq.target_converged[:, 1].any()
 
+
+
+def test_split_groups_false_solves_every_target_as_one_system():
+    """The same two limbs solved apart take one closed-form step each; as one system they take the
+    iterative path (no closed form for two targets at once), still converging: the benchmark's baseline."""
+    parents = np.array([-1, 0, 1, 0, 3])
+    rest = np.tile(np.eye(4), (5, 1, 1))
+    rest[1, :3, 3], rest[2, :3, 3] = [0.1, 1, 0], [0.1, 2, 0]
+    rest[3, :3, 3], rest[4, :3, 3] = [-0.1, 1, 0], [-0.1, 2, 0]
+    skel = pk.Skeleton(parents, rest, np.ones(5))
+    goals = [pk.Target(2, [1.0, 2.0, 0.5], chain=2), pk.Target(4, [-0.8, 1.5, -0.6], chain=2)]
+    apart = pk.solve(skel, identity(5), goals)
+    joint = pk.solve(skel, identity(5), goals, pk.Options(split_groups=False))
+    assert pk.Options().split_groups and not pk.Options(split_groups=False).split_groups
+    assert apart.converged and joint.converged
+    assert apart.iterations == 2 and joint.iterations > 2
+    assert not np.array_equal(apart.basis, joint.basis)
