@@ -92,7 +92,7 @@ class Options:
     seed: int
     iteration_budget: int  # most iterations of one solve (one frame) over its first run and all restarts
     restart_budget: float  # most work beyond the first run (restarts, targets set aside); an iteration costs rows x DOFs
-    split_groups: bool  # each independent group its own problem; False: every target in one system (benchmarks)
+    split_groups: bool  # each independent group its own problem, units upstream first; False: every target in one system (benchmarks)
     @property
     def preferred(self) -> Optional[FloatArray]: ...
     def __init__(

@@ -42,7 +42,8 @@ MatX gram(const MatX& J, bool transpose = false) {
       A.selfadjointView<Eigen::Lower>().rankUpdate(M);
       return A;
     }
-    const MatX C = M.transpose();  // M's rows as contiguous columns
+    const MatX Ct = transpose ? MatX() : MatX(J.transpose());
+    const MatX& C = transpose ? J : Ct;  // M's rows as contiguous columns
     for (Eigen::Index c = 0; c < k; ++c)
       for (Eigen::Index r = c; r < k; ++r) A(r, c) = C.col(r).dot(C.col(c));
     return A;

@@ -187,6 +187,11 @@ TEST(AnchoredTurns, FollowTheBonesInheritanceAndRefuseOverflow) {
 
   const Skeleton deep = straight_chain(std::vector<double>(40, 1.0));
   Mat4List big(80, affine(1e12 * Mat3::Identity(), Vec3::Zero()));
-  EXPECT_THROW(pinvik::anchored_turns(deep, big, 2, {39}, {-1}), std::invalid_argument);
+  try {
+    pinvik::anchored_turns(deep, big, 2, {39}, {-1});
+    ADD_FAILURE() << "a pose beyond 1e15 was not refused";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("beyond 1e15"), std::string::npos) << e.what();
+  }
 }
 

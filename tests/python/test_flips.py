@@ -43,6 +43,8 @@ def test_the_anchor_of_a_bone_is_what_the_highest_chain_holding_it_hangs_from():
     assert flips.anchors(parents, [[4, 3]]) == {4: 2, 3: 2}
     assert flips.anchors(parents, [[4, 3], [4, 3, 2, 1]]) == {4: 0, 3: 0, 2: 0, 1: 0}
     assert flips.anchors(parents, [[4, 3, 2, 1], [4, 3]]) == {4: 0, 3: 0, 2: 0, 1: 0}  # in either order
+    deep = [-1] + list(range(5000))  # deeper than Python's recursion limit
+    assert flips.anchors(deep, [[5000, 4999]]) == {5000: 4998, 4999: 4998}
     assert flips.anchors(parents, [[5, 2, 1, 0], [4, 3]]) == {5: -1, 2: -1, 1: -1, 0: -1, 4: 2, 3: 2}
 
 
@@ -94,6 +96,16 @@ def test_the_native_anchored_turns_match_the_poses_taken_to_the_anchor_and_refus
         skel.frame_turns(basis, [4, 3], [1])
     with pytest.raises(ValueError, match="basis"):
         skel.frame_turns(basis[:, :4], bones, anchors)
+    # Rotations times uniform scales, rounded to float32 as Blender's data: the native count takes their
+    # columns over their lengths, the numpy one the nearest rotation; they agree to float32 precision.
+    uniform = np.tile(np.eye(4), (6, 5, 1, 1))
+    for f in range(6):
+        for b in range(5):
+            uniform[f, b, :3, :3] = random_rotation(rng) * (0.5 + 0.3 * b)
+    uniform = uniform.astype(np.float32).astype(np.float64)
+    native = skel.frame_turns(uniform, bones, anchors)
+    taken = flips.in_anchor_space(skel.fk(uniform), bones, dict(zip(bones, anchors)))
+    assert np.allclose(native, pk.frame_turns(taken), atol=1e-5)
     bad = basis.copy()
     bad[3, 2, 0, 0] = np.nan
     with pytest.raises(ValueError, match=r"basis\[3, 2\]"):

@@ -254,3 +254,8 @@ def test_split_groups_false_solves_every_target_as_one_system():
     assert apart.converged and joint.converged
     assert apart.iterations == 2 and joint.iterations > 2
     assert not np.array_equal(apart.basis, joint.basis)
+    frames = np.array([[g.position for g in goals]] * 3)
+    seq_apart = pk.solve_sequence(skel, identity(5), goals, frames)
+    seq_joint = pk.solve_sequence(skel, identity(5), goals, frames, None, pk.Options(split_groups=False))
+    assert seq_apart.iterations[0] == 2 and seq_joint.iterations[0] == joint.iterations
+    assert np.array_equal(seq_joint.basis[0], joint.basis) and seq_joint.converged.all()

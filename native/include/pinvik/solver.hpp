@@ -46,8 +46,9 @@ struct Options {
   // costs as much as a thousand of those, and this keeps its extra cost near a small chain's (about
   // 50 ms here) rather than many times its first run. 0 leaves the first run alone.
   double restart_budget = 2e6;
-  // Solve the independent groups (see independent_groups) each as its own problem. false solves every
-  // target as one system, as PinvIK did before groups: what the split saves, for the benchmarks.
+  // Solve the independent groups (see independent_groups) each as its own problem, and within a group
+  // the units that share no bone upstream first (see Problem::solve_order). false solves every target
+  // as one system, as PinvIK did before groups: what the split saves, for the benchmarks.
   bool split_groups = true;
 };
 
