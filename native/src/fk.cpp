@@ -40,9 +40,8 @@ namespace {
 // parent's non-uniform scale shears a pose and its columns are then no rotation.
 Mat3 rotation_of(const Mat4& pose) {
   const Mat3 A = pose.topLeftCorner<3, 3>();
-  const Mat3 AtA = A.transpose() * A;
-  const double c2 = AtA.trace() / 3.0;
-  if ((AtA - c2 * Mat3::Identity()).cwiseAbs().maxCoeff() <= 1e-6 * c2) return basis_rotation(pose);
+  double c2;
+  if (off_similarity(A, c2) <= 1e-6 * c2) return basis_rotation(pose);
   return orthonormalize(A);
 }
 
@@ -66,11 +65,15 @@ std::vector<double> anchored_turns(const Skeleton& skel, const Mat4List& basis, 
   for (size_t i = 0; i < m; ++i)
     for (int b : {bones[i], anchors[i]})
       for (; b >= 0 && !needed[b]; b = skel.parent(b)) needed[b] = 1;
-  std::vector<int> order;
+  std::vector<int> order, measured;  // measured: the bones and anchors, each once
+  std::vector<char> is_measured(n, 0);
+  for (size_t i = 0; i < m; ++i)
+    for (int b : {bones[i], anchors[i]})
+      if (b >= 0 && !is_measured[b]) is_measured[b] = 1, measured.push_back(b);
   for (int b = 0; b < n; ++b)
     if (needed[b]) order.push_back(b);
   std::vector<double> out(static_cast<size_t>(frames - 1) * m);
-  std::vector<Mat3> before(m), now(m);
+  std::vector<Mat3> before(m), now(m), rotation(n);
   Mat4List pose(n, Mat4::Identity());
   for (int f = 0; f < frames; ++f) {
     const Mat4* frame = basis.data() + static_cast<size_t>(f) * n;
@@ -84,9 +87,9 @@ std::vector<double> anchored_turns(const Skeleton& skel, const Mat4List& basis, 
                " a pose beyond 1e15 in magnitude (the scales multiply down the chain)";
       });
     }
+    for (int b : measured) rotation[b] = rotation_of(pose[b]);  // an anchor shared by bones once
     for (size_t i = 0; i < m; ++i) {
-      now[i] = rotation_of(pose[bones[i]]);
-      if (anchors[i] >= 0) now[i] = rotation_of(pose[anchors[i]]).transpose() * now[i];
+      now[i] = anchors[i] >= 0 ? Mat3(rotation[anchors[i]].transpose() * rotation[bones[i]]) : rotation[bones[i]];
       if (f == 0) continue;
       const double trace = (before[i].transpose() * now[i]).trace();  // 1 + 2 cos(angle)
       out[static_cast<size_t>(f - 1) * m + i] = std::acos(std::clamp((trace - 1.0) / 2.0, -1.0, 1.0));

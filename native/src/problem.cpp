@@ -246,9 +246,8 @@ void Problem::check_differentiable() const {
     return a.maxCoeff() - a.minCoeff() <= 1e-5 * a.maxCoeff();  // float32 data: near enough to differentiate
   };
   auto rigid_times_scale = [](const Mat3& m) {
-    const Mat3 g = m.transpose() * m;
-    const double c = g.trace() / 3.0;
-    return (g - c * Mat3::Identity()).cwiseAbs().maxCoeff() <= 1e-5 * c;
+    double c2;
+    return off_similarity(m, c2) <= 1e-5 * c2;
   };
   for (int b : needed_) {
     const int p = skel_.parent(b);
@@ -600,9 +599,8 @@ void Problem::jacobian(MatX& J, MatX* coupling) const {
     swing_terms(b, swing_y, jl);
     const Mat3 Jl = Mat3::Identity() + jl[0] * W + jl[1] * W * W;  // so3_left_jacobian(swing)
     // A rotation times a uniform scale turns angular velocities into angular velocities unchanged.
-    const Mat3 AtA = A.transpose() * A;
-    const double c2 = AtA.trace() / 3.0;
-    const bool A_uniform = invertible && (AtA - c2 * Mat3::Identity()).cwiseAbs().maxCoeff() <= 1e-12 * c2;
+    double c2 = 0.0;
+    const bool A_uniform = invertible && off_similarity(A, c2) <= 1e-12 * c2;
     for (; j < d && dofs_[j].bone == b; ++j) {
       const DofKind kind = dofs_[j].kind;
       Vec3 v_local = Vec3::Zero();

@@ -76,22 +76,28 @@ Quat swing_twist_quat(const Vec3& a) {
   return swing * twist;
 }
 
+double off_similarity(const Mat3& A, double& c2) {
+  const Mat3 AtA = A.transpose() * A;
+  c2 = AtA.trace() / 3.0;
+  return (AtA - c2 * Mat3::Identity()).cwiseAbs().maxCoeff();
+}
+
 Mat3 orthonormalize(const Mat3& A) {
   // The polar factor U V^T (the nearest rotation; for a scaled rotation its rotation), negated for a
   // negative determinant as Blender negates all three sizes. Differentiable, see Problem::jacobian.
   for (int c = 0; c < 3; ++c)
     if (!(A.col(c).norm() > 1e-300)) return Mat3::Identity();
   // Fast path, the usual case: a rotation times a uniform scale is its own polar factor, scaled.
-  const Mat3 AtA = A.transpose() * A;
-  const double c2 = AtA.trace() / 3.0;
-  if ((AtA - c2 * Mat3::Identity()).cwiseAbs().maxCoeff() <= 1e-13 * c2) {
+  double c2;
+  const double off = off_similarity(A, c2);
+  if (off <= 1e-13 * c2) {
     Mat3 R = A / std::sqrt(c2);
     if (R.determinant() < 0) R = -R;
     return R;
   }
   // Nearly so (Blender's float32 matrices: 1e-7 off): Newton's iteration for the polar factor,
   // R <- (R + R^-T) / 2, converges quadratically to the same U V^T, at a tenth of an SVD's cost.
-  if ((AtA - c2 * Mat3::Identity()).cwiseAbs().maxCoeff() <= 1e-4 * c2) {
+  if (off <= 1e-4 * c2) {
     Mat3 R = A / std::sqrt(c2);
     for (int i = 0; i < 8; ++i) {
       const Mat3 next = 0.5 * (R + Mat3(R.inverse().transpose()));

@@ -13,9 +13,8 @@ namespace {
 // (float32 data: near enough, the usual case) takes Q's axis into it as it is; any other frame has the
 // matrix taken to its nearest rotation.
 Quat turned(const Mat3& F, const Mat3& R, const Quat& Q) {
-  const Mat3 FtF = F.transpose() * F;
-  const double c2 = FtF.trace() / 3.0;
-  if ((FtF - c2 * Mat3::Identity()).cwiseAbs().maxCoeff() <= 1e-6 * c2 && F.determinant() > 0) {
+  double c2;
+  if (off_similarity(F, c2) <= 1e-6 * c2 && F.determinant() > 0) {
     const Vec3 axis = F.transpose() * Q.vec() / std::sqrt(c2);
     return (Quat(Q.w(), axis.x(), axis.y(), axis.z()).normalized() * Quat(R)).normalized();
   }

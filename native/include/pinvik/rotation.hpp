@@ -32,6 +32,11 @@ Vec3 signed_scale(const Mat3& A);
 // copied bit for bit.
 Mat4 replace_rotation(const Mat4& original, const BasisParts& parts, const Mat3& R, double stretch);
 
+// How far A is from a rotation times a uniform scale: max |A^T A - c2 I| with c2 = tr(A^T A) / 3 (the
+// squared scale it would have), to compare against a tolerance times c2. Every "is this frame
+// similar?" test of the core goes through it.
+double off_similarity(const Mat3& A, double& c2);
+
 // The orthonormal rotation nearest a (possibly scaled) 3x3 matrix.
 Mat3 orthonormalize(const Mat3& A);
 
