@@ -11,7 +11,7 @@ import bpy
 import numpy as np
 
 from . import compat, dependencies, goals, keyframes, native, pins, pole, pose_write, sampling
-from .errors import PinvikError
+from .errors import PinvikError, require_bool
 from .rig_model import basis_from_pose, build_skeleton, named
 from .rig_read import check_armature, read_rig
 
@@ -103,6 +103,8 @@ def solve_pose(armature_object, targets=None, options=None, insert_keyframes=Non
     once a transform is over: nothing is written when they could not be)."""
     obj = armature_object
     check_armature(obj)
+    if insert_keyframes is not None:  # a string "no" is true: it would key
+        require_bool("insert_keyframes", insert_keyframes)
     settings = obj.pinvik
     targets = enabled_targets(obj) if targets is None else list(targets)
     if not targets:

@@ -40,6 +40,10 @@ POSE_BONE_SELECTION = "select" not in _BONE
 SLOTTED = "slots" in _ACTION
 # Up to 4.5: Action.fcurves exists (on 4.4/4.5 it sees the first slot only).
 ACTION_FCURVES = "fcurves" in _ACTION
+# 5.0+: Pose Mode hides the pose bone (Bone.hide then hides it in Edit Mode only).
+POSE_BONE_HIDE = "hide" in bpy.types.PoseBone.bl_rna.properties
+# 4.2+: a window lists the modal operators it runs.
+MODAL_OPERATORS = "modal_operators" in bpy.types.Window.bl_rna.properties
 
 
 def _selectable(obj, name):
@@ -92,12 +96,18 @@ def channelbags(action, slot):
 
 def bone_shown(pose_bone):
     """Whether the armature shows the pose bone in Pose Mode: not hidden (5.0+ hides the pose bone, 3.4-4.5
-    the Bone), and in a bone collection shown with all its parents (4.0+; a bone in none is shown) or on
+    the Bone), and in a bone collection shown with all its parents (4.5+; a bone in none is shown) or on
     a visible layer (3.4)."""
     bone = pose_bone.bone
-    if bone.hide or getattr(pose_bone, "hide", False):
+    if pose_bone.hide if POSE_BONE_HIDE else bone.hide:
         return False
     if hasattr(bone, "collections"):
-        return not len(bone.collections) or any(getattr(c, "is_visible_effectively", c.is_visible)
-                                                for c in bone.collections)
+        return not len(bone.collections) or any(c.is_visible_effectively for c in bone.collections)
     return any(a and b for a, b in zip(bone.layers, bone.id_data.layers))
+
+
+def modal_operator_ids(window_manager):
+    """The bl_idname of every modal operator the windows run (4.2+); None when Blender cannot tell."""
+    if not MODAL_OPERATORS:
+        return None
+    return [op.bl_idname for w in window_manager.windows for op in w.modal_operators]

@@ -20,6 +20,7 @@ import bpy
 import numpy as np
 from bpy.app.handlers import persistent
 
+from . import compat
 from .errors import PinvikError
 
 _live = {}     # armature pointer -> the armature object, for those with the option on
@@ -66,10 +67,10 @@ _MOVERS = ("TRANSFORM_OT_", "GIZMOGROUP_OT_")
 def _transform_running():
     """Whether some window runs a transform (or gizmo) a user is making; None when this Blender cannot
     tell (before 4.2). Other modal operators (a file browser, a screencast add-on) do not count."""
-    if "modal_operators" not in bpy.types.Window.bl_rna.properties:
+    if not compat.MODAL_OPERATORS:
         return None
     wm = bpy.context.window_manager
-    return wm is not None and any(op.bl_idname.startswith(_MOVERS) for w in wm.windows for op in w.modal_operators)
+    return wm is not None and any(name.startswith(_MOVERS) for name in compat.modal_operator_ids(wm))
 
 
 def _goal_state(obj, depsgraph):

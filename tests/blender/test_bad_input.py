@@ -219,3 +219,15 @@ def test_nothing_to_move_through_the_add_on_does_not_crash(method, case):
     report = pinvik.api.solve(obj)
     assert not report.converged and report.bones == [] and np.isfinite(report.residuals).all()
     assert file_state() == before
+
+
+@pytest.mark.parametrize("value", ["no", "False", 1])
+def test_a_solve_refuses_insert_keyframes_that_is_not_a_bool_before_it_writes(value):
+    """A string "no" is true in Python: taken as it is, the solve would key. It is refused by name,
+    with the pose and the keys as they were."""
+    obj, goal = arm_with_goal()
+    bpy.context.view_layer.update()
+    before = file_state()
+    with pytest.raises(PinvikError, match="insert_keyframes must be True or False"):
+        pinvik.api.solve(obj, insert_keyframes=value)
+    assert file_state() == before

@@ -534,6 +534,9 @@ def test_live_goals_leave_a_dragged_armature_alone_so_esc_restores_it():
         for _ in range(2):
             bpy.context.view_layer.update()
         assert channels(obj) == before and keyed(obj) == []
+        obj.pose.bones["R"].location = (0.0, 0.0, -0.3)  # the drag over, the goal's move is solved again
+        bpy.context.view_layer.update()
+        assert live_goals.solves == [("Arm", 1)]
     finally:
         bpy.context.scene.tool_settings.use_keyframe_insert_auto = False
 
@@ -621,9 +624,15 @@ def test_pins_are_drawn_only_for_the_bones_the_armature_shows():
         bones["B1"].layers = [i == 5 for i in range(32)]
         bones["B2"].layers = [i == 5 for i in range(32)]
     assert [pinvik.compat.bone_shown(pb) for pb in pose_bones] == [False, False, False, True]
+    if pinvik.compat.POSE_BONE_HIDE:  # 5.0+: Bone.hide hides a bone in Edit Mode only, not in Pose Mode
+        bones["B3"].hide = True
+        bpy.ops.pose.select_all(action='SELECT')  # Pose Mode still shows it: select all takes it
+        assert pinvik.compat.bone_selected(obj, "B3") and pinvik.compat.bone_shown(pose_bones["B3"])
+        pose_bones["B3"].hide = True
+        assert not pinvik.compat.bone_shown(pose_bones["B3"])
 
 
-def test_live_goals_write_nothing_when_the_keys_they_owe_could_not_be_written():
+def test_live_goals_write_nothing_when_the_keys_they_owe_could_not_be_written(capsys):
     """Auto-keying on and the chain's F-curves locked: the goal's move is refused before the pose is
     written (it would snap back at the next frame change), not keyed later or lost half-way."""
     from pinvik import live_goals
@@ -642,6 +651,12 @@ def test_live_goals_write_nothing_when_the_keys_they_owe_could_not_be_written():
             bpy.context.view_layer.update()
         assert live_goals.solves == [] and channels(obj) == before
         assert [len(fc.keyframe_points) for fc in curves] == [1] * len(curves)
+        assert "is locked; unlock it to key it" in capsys.readouterr().out  # refused, not skipped
+        for fc in curves:
+            fc.lock = False
+        goal.location = (0.7, 0.2, 1.9)
+        bpy.context.view_layer.update()
+        assert live_goals.solves == [("Arm", 1)] and channels(obj) != before
     finally:
         bpy.context.scene.tool_settings.use_keyframe_insert_auto = False
 
