@@ -50,7 +50,8 @@ class DragReport:
 
 def _lock_plan(pb, locked):
     """How a drag keeps the rotation channels `locked` (PoseBone.lock_rotation) of `pb`: None (nothing
-    locked), RIGID (it does not turn), or (mask of its Euler channels to keep, IK locks to solve with).
+    locked), RIGID (it does not turn), or the mask of its Euler channels to keep, which are also the IK
+    axes it solves with locked.
     An Euler bone free about one axis turns about it (its IK axes locked but that one: exact when the
     locked angles are 0, else near it, see DragSession.step); one with the axis applied first locked at 0
     and Y in the middle (XYZ, ZYX) turns exactly as swing about the last and twist. Every other lock
@@ -63,10 +64,10 @@ def _lock_plan(pb, locked):
     if not locked.any():
         return None
     if locked.sum() == 2:
-        return locked, locked
+        return locked
     first = "XYZ".index(pb.rotation_mode[0])
     if locked.sum() == 1 and locked[first] and pb.rotation_mode[1] == 'Y' and pb.rotation_euler[first] == 0.0:
-        return locked, locked
+        return locked
     return RIGID
 
 
@@ -101,7 +102,7 @@ def _with_transform_locks(rig, plans, bones, rigid):
     ik = {k: v.copy() for k, v in rig.ik.items()}
     for b in bones:
         plan = plans[b]
-        solve_locks = np.ones(3, bool) if b in rigid else np.zeros(3, bool) if plan is None else plan[1]
+        solve_locks = np.ones(3, bool) if b in rigid else np.zeros(3, bool) if plan is None else plan
         for a, locked in zip(AXES, solve_locks):
             ik[f"lock_ik_{a}"][b] |= bool(locked)
     return ik
@@ -217,8 +218,8 @@ class DragSession:
         # Euler bones with some axes locked: the solve turns them about the free ones as near as its
         # swing-twist axes allow; the locked channels are then written back as they were and the pose
         # taken from the channels written, so a lock holds bit for bit and the report tells the truth.
-        held = {where[i]: (plans[i][0], np.array(pose_bones[rig.names[i]].rotation_euler, dtype=np.float64))
-                for i in turning if i not in rigid and plans[i] not in (None, RIGID)}
+        held = {where[i]: (plans[i], np.array(pose_bones[rig.names[i]].rotation_euler, dtype=np.float64))
+                for i in turning if i not in rigid and plans[i] is not None and plans[i] is not RIGID}
         self.held_modes = {where[i]: pose_bones[rig.names[i]].rotation_mode for i in turning if where[i] in held}
         rows = sorted(self.held_modes)  # a drag turns, never scales: their scales as at the start
         self.held_scales = dict(zip(rows, pk.basis_scales(self.start[None], rows)[0])) if rows else {}
@@ -268,7 +269,8 @@ class DragSession:
                 raise PinvikError(f"Armature '{self.obj.name}': {named(self.rig, str(exc))}") from None
             iterations += int(result.iterations)
             before, self.current = self.current, np.array(result.basis)  # the pose bones hold `before`
-            now = {i for i in self.turning if not np.array_equal(self.current[i], before[i])}
+            turning = np.asarray(self.turning)
+            now = set(turning[np.any(self.current[turning] != before[turning], axis=(1, 2))].tolist())
             residuals, rotation_residuals = list(result.residuals), list(result.rotation_residuals)
             if now:
                 self.writer.write(self.current, now)
