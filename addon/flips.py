@@ -26,13 +26,13 @@ def anchors(parents, chains):
             b, d = parents[b], d + 1
         return d
 
-    out = {}
+    out = {}  # bone -> (depth of the highest top holding it, that top)
     for chain in chains:
-        top = chain[-1]
+        top = (depth(chain[-1]), chain[-1])
         for b in chain:
-            if b not in out or depth(top) < depth(out[b]):
+            if b not in out or top[0] < out[b][0]:
                 out[b] = top
-    return {b: int(parents[top]) for b, top in out.items()}
+    return {b: int(parents[top]) for b, (_, top) in out.items()}
 
 
 def _rotations(m):

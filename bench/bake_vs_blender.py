@@ -41,7 +41,7 @@ import numpy as np
 
 import pinvik
 import pinvik_core as pk
-from pinvik import compat, flips, keyframes
+from pinvik import compat, flips, keyframes, sampling
 
 ARGS = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
 QUICK = "--quick" in ARGS
@@ -293,14 +293,15 @@ def residuals(rigs, effectors, n_frames):
     anchor_of = [flips.anchors(p, c) for p, c in zip(parents, chains)]
     read = [sorted(set(a) | {x for x in a.values() if x >= 0}) for a in anchor_of]  # chain bones and anchors
     poses = [np.tile(np.eye(4), (n_frames, len(names), 1, 1)) for names in every]
+    buffers = [np.empty(len(names) * 16, dtype=np.float32) for names in every]
     goal_at = [np.empty((n_frames, len(effectors), 3)) for _ in rigs]
     for f in range(n_frames):
         scene.frame_set(f + 1)
+        depsgraph = bpy.context.evaluated_depsgraph_get()
         col = 0
         for r, (obj, goals) in enumerate(rigs):
             mw = obj.matrix_world
-            for j in read[r]:
-                poses[r][f, j] = np.array(obj.pose.bones[j].matrix)
+            poses[r][f, read[r]] = sampling.pose_matrices(obj, depsgraph, read[r], buffers[r])
             for i, ((bone, _), goal) in enumerate(zip(effectors, goals)):
                 out[f, col] = (mw @ obj.pose.bones[bone].tail - goal.matrix_world.translation).length
                 goal_at[r][f, i] = goal.matrix_world.translation

@@ -15,16 +15,9 @@ import time
 import numpy as np
 import pinvik_core as pk
 
+from tree_solve import rotation  # bench/ is the script's directory, so on sys.path
+
 FRAMES = 1000
-
-
-def rotation(v):
-    angle = float(np.linalg.norm(v))
-    if angle < 1e-12:
-        return np.eye(3)
-    k = np.asarray(v) / angle
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
 
 
 def limbs(k, rng):

@@ -17,7 +17,10 @@ import pinvik_core as pk
 
 
 def rotation(v):
+    """The rotation by the axis-angle vector v (Rodrigues)."""
     angle = float(np.linalg.norm(v))
+    if angle < 1e-12:
+        return np.eye(3)
     k = np.asarray(v) / angle
     K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
