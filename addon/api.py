@@ -45,20 +45,20 @@ def options_from_settings(settings):
                       rest_weight=settings.rest_weight, restarts=settings.restarts)
 
 
-def native_targets(depsgraph, obj, rig, targets, frame_only=False):
+def native_targets(depsgraph, obj, rig, targets, frame_only=False, world=None):
     """pinvik_core.Target per target item, goals in armature space, and the pole position per target
     (None without a pole); PinvikError names what is wrong. `frame_only`: for a solve of this frame
-    (see dependencies.check_chains)."""
+    (see dependencies.check_chains). `world`: see goals.armature_space."""
     pk = native.require()
     out, poles = [], []
     for i, t in enumerate(targets):
         what = f"Target {i + 1} ('{t.bone}')"
         bone = rig.index(t.bone, what=f"{what}: effector bone")
-        m = goals.armature_space(depsgraph, obj, t.goal, t.goal_bone, what)
+        m = goals.armature_space(depsgraph, obj, t.goal, t.goal_bone, what, world)
         rotation = goals.rotation_of(m) if t.use_rotation else None
         out.append(pk.Target(bone, m[:3, 3], rotation=rotation, weight=t.weight, rotation_weight=t.rotation_weight,
                              chain=t.chain_count, use_tail=t.use_tail))
-        poles.append(goals.armature_space(depsgraph, obj, t.pole, t.pole_bone, f"{what} pole")[:3, 3]
+        poles.append(goals.armature_space(depsgraph, obj, t.pole, t.pole_bone, f"{what} pole", world)[:3, 3]
                      if t.pole is not None else None)
     # The native FK composes every inheritance mode as Blender does; the bones above the chains are
     # taken as Blender evaluates them all the same (held_pose, and the bake's sampled poses).

@@ -9,7 +9,8 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from . import api, compat, flips, goals, key_reduction, keyframes, native, pole, pose_write, rotation_keys, sampling
+from . import api, compat, fcurve_sampling, flips, goals, key_reduction, keyframes, native, pole, pose_write
+from . import rotation_keys, sampling
 from . import switching as switching_mod
 from . import targets as targets_mod
 from .errors import PinvikError
@@ -136,11 +137,12 @@ class _Job:
                               f"frame ({exc})") from None
 
 
-def _prepare(job, depsgraph):
-    """Reads the rig at the first frame and decides what the job solves and samples."""
+def _prepare(job, depsgraph, world=None):
+    """Reads the rig at the first frame and decides what the job solves and samples (`world`: see
+    goals.armature_space)."""
     full = read_rig(job.obj)  # only the effectors' bones and their ancestors are solved
     job.rig = full.subset([full.names.index(t.bone) for t in job.targets if t.bone in full.names])
-    job.core_targets, _ = api.native_targets(depsgraph, job.obj, job.rig, job.targets)  # checks names
+    job.core_targets, _ = api.native_targets(depsgraph, job.obj, job.rig, job.targets, world=world)  # checks names
     job.moving = sorted({b for t in job.core_targets for b in job.rig.chain_bones(t)})
     still = [b for b in range(len(job.rig.names)) if b not in job.moving]
     # Sampled on every frame when keys, drivers or constraints move the bones above the chains, or
@@ -205,15 +207,33 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
     disabled = [job.obj for job in jobs if job.obj.hide_viewport]  # not evaluated: show them meanwhile
     started = time.perf_counter()
     clock = {"sample": 0.0, "solve": 0.0, "write": 0.0, "paused": 0.0}
+    # When sampling sets no frame (every goal moved by its own F-curves only, no pose read), nothing is
+    # evaluated while the IK is silenced, so nothing need be evaluated again once it is back: the rig is
+    # read as it stands, the goals from their F-curves at the first frame, and the scene is left as it
+    # was (its next evaluation shows the keys, as after any key written). Otherwise the first frame is
+    # set with the IK silenced, and the frame the scene was on set again after. On 3.4 each of those
+    # two re-evaluates what the armature deforms: 33 ms for the benchmark's subdivided mesh, more than
+    # its whole sampling floor.
+    quiet = not disabled and not switched and all(o is not None for o, _ in _sources(jobs)) and \
+        not sampling.sets_frames(scene, _sources(jobs), objects)
+    if quiet:
+        depsgraph = bpy.context.evaluated_depsgraph_get()  # as it stands: nothing is silenced yet
     try:
         for obj in disabled:
             obj.hide_viewport = False
         for job in jobs:  # Blender must not solve what we replace while we sample
             job.switching.silence()
-        scene.frame_set(int(frames[0]))
-        depsgraph = bpy.context.evaluated_depsgraph_get()
-        for job in jobs:
-            _prepare(job, depsgraph)
+        if quiet:  # a silenced IK counts for what is posed: prepared after silence(), nothing evaluated
+            def first_frame(goal):
+                return fcurve_sampling.world_matrices(goal, frames[:1])[0]
+            for job in jobs:
+                _prepare(job, depsgraph, first_frame)
+            quiet = not any(job.posed for job in jobs)
+        if not quiet:
+            scene.frame_set(int(frames[0]))
+            depsgraph = bpy.context.evaluated_depsgraph_get()
+            for job in jobs:
+                _prepare(job, depsgraph)
         sources = _sources(jobs)
         posed_jobs = [job for job in jobs if job.posed]
         probe = (lambda dg: [x for job in switched for x in job.switching.probe(dg)]) if switched else None
@@ -226,7 +246,8 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
             job.switching.restore()
         for obj in disabled:
             obj.hide_viewport = True
-        scene.frame_set(frame_before)
+        if not quiet:
+            scene.frame_set(frame_before)
 
     at = 0
     for job, row in zip(jobs, now):
@@ -411,9 +432,12 @@ def _plan(job, frames, skel, basis, max_error, rotation_mode):
     given = job.poses if job.poses is not None else rig.basis[None]  # the scale the user keyed
     modes, channels, columns, per_bone = [], [], [], []
     # Scales and rotation values of every changed bone on every frame in one native call each (per mode).
+    # Only a stretch changes a scale: every other solve rebuilds a basis on the scale it started from.
     pk = native.require()
-    scale_all = pk.basis_scales(basis, changed)
-    given_scale = pk.basis_scales(given, changed)
+    stretchy = rig.ik.get("ik_stretch")
+    scaled = stretchy is not None and len(changed) > 0 and bool(np.any(stretchy[changed] > 0))
+    scale_all = pk.basis_scales(basis, changed) if scaled else None
+    given_scale = pk.basis_scales(given, changed) if scaled else None
     bones, currents = [], []
     for b in changed:
         pb = obj.pose.bones[rig.names[b]]
@@ -434,8 +458,8 @@ def _plan(job, frames, skel, basis, max_error, rotation_mode):
         channels += keyframes.rotation_channels(pb.name, mode)
         columns.append(rotation_of[i])
         per_bone.append((mode, rotation_of[i]))
-        scale = scale_all[:, i]
-        if np.abs(scale - given_scale[:, i]).max() > 1e-6:
+        if scaled and np.abs(scale_all[:, i] - given_scale[:, i]).max() > 1e-6:
+            scale = scale_all[:, i]
             channels += keyframes.pose_bone_channels(pb.name, "scale", 3)
             columns.append(scale)
     keep = np.arange(len(frames))

@@ -15,13 +15,15 @@ def world_matrix(depsgraph, obj, bone_name, what):
     return m
 
 
-def armature_space(depsgraph, armature, obj, bone_name, what):
-    """The goal's 4x4 in the armature's space (its object transform taken out)."""
+def armature_space(depsgraph, armature, obj, bone_name, what, world=None):
+    """The goal's 4x4 in the armature's space (its object transform taken out). `world(obj)`, when
+    given, is the world matrix of a goal that is no bone, instead of the depsgraph's."""
     if obj is None:
         raise PinvikError(f"{what} has no goal object (was it deleted?)")
     arm = np.array(armature.evaluated_get(depsgraph).matrix_world, dtype=np.float64)
+    goal = world(obj) if world is not None and not bone_name else world_matrix(depsgraph, obj, bone_name, what)
     try:
-        m = np.linalg.solve(arm, world_matrix(depsgraph, obj, bone_name, what))
+        m = np.linalg.solve(arm, goal)
     except np.linalg.LinAlgError:
         raise PinvikError(f"Armature '{armature.name}' has a singular object transform (a scale of 0 on "
                           "some axis?), so no goal can be put in its space") from None

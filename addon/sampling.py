@@ -182,13 +182,8 @@ def sample(scene, frames, sources, armatures=(), poses=(), probe=None, probed_ar
     a goal and no pose is read, no frame is set at all. `probe(depsgraph)`, if given, is called on every
     frame set and returns a list of floats; the (F, m) array of them is returned third (else None). The
     `probed_armatures` it reads stay evaluated (never disabled)."""
-    enabled = _enabled_objects(bpy.context.view_layer)
-    direct = [i for i, (o, bone) in enumerate(sources)
-              if not bone and o not in armatures and fcurve_sampling.direct(o, scene, enabled)]
-    rest = [i for i in range(len(sources)) if i not in set(direct)]
+    direct, rest, sweep = _split(scene, sources, armatures, poses, probe)
     out = np.empty((len(frames), len(sources), 4, 4))
-    sweep = bool(poses) or probe is not None or not all(not sources[i][1] and sources[i][0] in armatures and
-                                   fixed_transform(sources[i][0]) for i in rest)
     posed, probed = [], None
     if sweep:
         out[:, rest], posed, probed = yield from _sweep(scene, frames, [sources[i] for i in rest], armatures, poses,
@@ -201,6 +196,23 @@ def sample(scene, frames, sources, armatures=(), poses=(), probe=None, probed_ar
         if not sweep:  # the progress is these then
             yield (n + 1) / len(direct)
     return out, posed, probed
+
+
+def _split(scene, sources, armatures, poses, probe):
+    """The indices of the sources evaluated from their F-curves, of the rest, and whether the rest need
+    a frame_set sweep (else they are armatures whose matrix cannot change)."""
+    enabled = _enabled_objects(bpy.context.view_layer)
+    direct = [i for i, (o, bone) in enumerate(sources)
+              if not bone and o not in armatures and fcurve_sampling.direct(o, scene, enabled)]
+    rest = [i for i in range(len(sources)) if i not in set(direct)]
+    sweep = bool(poses) or probe is not None or not all(not sources[i][1] and sources[i][0] in armatures and
+                                                        fixed_transform(sources[i][0]) for i in rest)
+    return direct, rest, sweep
+
+
+def sets_frames(scene, sources, armatures=(), poses=(), probe=None):
+    """Whether sample() with these arguments sets frames (else it evaluates nothing of the scene)."""
+    return _split(scene, sources, armatures, poses, probe)[2]
 
 
 def _sweep(scene, frames, sources, armatures, poses, probe, probed_armatures):

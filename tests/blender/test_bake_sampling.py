@@ -325,23 +325,29 @@ def test_a_solved_stretch_is_keyed_on_the_stretchy_bones_only():
 
 def test_goals_moved_by_their_own_fcurves_bake_without_a_sweep_as_with_one():
     """The same motion on a goal sampled from its F-curves and on one that needs frame_set: the same keys
-    (to Blender's single precision), and the first sets no frame while sampling."""
+    (to Blender's single precision), and the first sets no frame at all (not even to silence the IK and
+    put it back: nothing is evaluated meanwhile), so what the armature deforms is never re-evaluated."""
     obj = rigs.chain("Arm", n=3)
     goal = animated_goal()
     add_target(obj, "B2", goal)
+    scene = bpy.context.scene
+    scene.frame_set(7)
     frames_set = []
     bpy.app.handlers.frame_change_pre.append(lambda scene, *_: frames_set.append(scene.frame_current))
     try:
         pinvik.api.bake(obj, 1, 21)
+        assert frames_set == [] and scene.frame_current == 7
+        direct = [pose_at(obj, f) for f in FRAMES]
+        obj.animation_data.action = None
+        for pb in obj.pose.bones:  # the second bake starts where the first did
+            pb.matrix_basis = Matrix()
+        needs_sweep(goal)
+        scene.frame_set(7)
+        frames_set.clear()
+        pinvik.api.bake(obj, 1, 21)
+        assert len(frames_set) == 21 + 2 and scene.frame_current == 7  # the sweep, the first frame, frame 7
     finally:
         bpy.app.handlers.frame_change_pre.clear()
-    direct = [pose_at(obj, f) for f in FRAMES]
-    assert len(frames_set) <= 3  # the bake's first and last frame, none per sampled frame
-    obj.animation_data.action = None
-    for pb in obj.pose.bones:  # the second bake starts where the first did
-        pb.matrix_basis = Matrix()
-    needs_sweep(goal)
-    pinvik.api.bake(obj, 1, 21)
     for f, pose in zip(FRAMES, direct):
         np.testing.assert_allclose(pose_at(obj, f), pose, atol=2e-6)
     reaches_goal_in_world(obj, "B2", goal)
