@@ -35,13 +35,14 @@ Mat4List forward_kinematics(const Skeleton& skel, const Mat4List& basis) {
 
 namespace {
 
-// A pose's rotation: its columns over their lengths when it is a rotation times a near-uniform scale
-// (float32 rest data: 1e-7 off; the usual case, a tenth of the cost), else the nearest rotation, since a
-// parent's non-uniform scale shears a pose and its columns are then no rotation.
+// A pose's rotation: the pose over its scale when it is a rotation times a near-uniform scale (float32
+// rest data: 1e-7 off; the usual case, a tenth of the cost; off by 1e-6 at most, 1e-3 rad of turn, far
+// below a pop), else the nearest rotation, since a parent's non-uniform scale shears a pose and its
+// columns are then no rotation.
 Mat3 rotation_of(const Mat4& pose) {
   const Mat3 A = pose.topLeftCorner<3, 3>();
   double c2;
-  if (off_similarity(A, c2) <= 1e-6 * c2) return basis_rotation(pose);
+  if (off_similarity(A, c2) <= 1e-6 * c2 && c2 > 1e-300) return A * ((A.determinant() < 0 ? -1.0 : 1.0) / std::sqrt(c2));
   return orthonormalize(A);
 }
 
@@ -91,7 +92,7 @@ std::vector<double> anchored_turns(const Skeleton& skel, const Mat4List& basis, 
     for (size_t i = 0; i < m; ++i) {
       now[i] = anchors[i] >= 0 ? Mat3(rotation[anchors[i]].transpose() * rotation[bones[i]]) : rotation[bones[i]];
       if (f == 0) continue;
-      const double trace = (before[i].transpose() * now[i]).trace();  // 1 + 2 cos(angle)
+      const double trace = before[i].cwiseProduct(now[i]).sum();  // trace(before^T now) = 1 + 2 cos(angle)
       out[static_cast<size_t>(f - 1) * m + i] = std::acos(std::clamp((trace - 1.0) / 2.0, -1.0, 1.0));
     }
     std::swap(before, now);

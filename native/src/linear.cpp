@@ -166,21 +166,31 @@ void pinv_solve(const MatX& J, const VecX& e, VecX& x) {
   pinv_apply(J, e, x);
 }
 
+bool DampedSystem::factor(const MatX& J, double lambda2) {
+  ok_ = false;
+  if (empty(J)) return false;
+  J_ = J;
+  wide_ = J.rows() <= J.cols();
+  MatX A = gram(J, !wide_);
+  A.diagonal().array() += lambda2;
+  llt_.compute(A);
+  return ok_ = llt_.info() == Eigen::Success;
+}
+
+bool DampedSystem::solve(const VecX& e, VecX& x) const {
+  if (!ok_) return false;
+  if (wide_) x.noalias() = J_.transpose() * llt_.solve(e);
+  else x = llt_.solve(J_.transpose() * e);
+  return x.allFinite();
+}
+
 void dls_solve(const MatX& J, const VecX& e, double lambda2, VecX& x) {
   if (empty(J)) {
     x.setZero(J.cols());
     return;
   }
-  if (J.rows() <= J.cols()) {
-    MatX A = gram(J);
-    A.diagonal().array() += lambda2;
-    x.noalias() = J.transpose() * A.llt().solve(e);
-  } else {
-    MatX A = gram(J, true);
-    A.diagonal().array() += lambda2;
-    x = A.llt().solve(J.transpose() * e);
-  }
-  if (!x.allFinite()) pinv_solve(J, e, x);
+  DampedSystem system;
+  if (!system.factor(J, lambda2) || !system.solve(e, x)) pinv_solve(J, e, x);
 }
 
 MatX pinv_matrix(const MatX& J) {

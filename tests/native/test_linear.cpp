@@ -158,6 +158,28 @@ TEST(Linear, PinvMatrixEqualsPinvSolvePerColumn) {
   }
 }
 
+TEST(Linear, DampedSystemSolvesAsDlsSolveForEveryRightHandSide) {
+  Rng g(407);
+  for (int trial = 0; trial < 40; ++trial) {
+    const int m = uniform_int(g, 1, 9), n = uniform_int(g, 1, 9);
+    const MatX J = random_matx(g, m, n);
+    const double lambda2 = std::pow(10.0, uniform(g, -6, 0));
+    pinvik::DampedSystem system;
+    ASSERT_TRUE(system.factor(J, lambda2)) << m << "x" << n;
+    for (int r = 0; r < 3; ++r) {  // one factorisation, several residuals: what a chord step reuses
+      const VecX e = random_vecx(g, m);
+      VecX x, want;
+      ASSERT_TRUE(system.solve(e, x));
+      dls_solve(J, e, lambda2, want);
+      EXPECT_EQ(x, want) << m << "x" << n;
+    }
+  }
+  pinvik::DampedSystem none;
+  VecX x;
+  EXPECT_FALSE(none.factor(MatX(0, 3), 1e-3));
+  EXPECT_FALSE(none.solve(VecX(0), x));
+}
+
 TEST(Linear, DlsSolveMatchesExplicitFormula) {
   Rng g(406);
   for (int trial = 0; trial < 100; ++trial) {
