@@ -228,7 +228,10 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
                 return fcurve_sampling.world_matrices(goal, frames[:1])[0]
             for job in jobs:
                 _prepare(job, depsgraph, first_frame)
-            quiet = not any(job.posed for job in jobs)
+            # The rig was read at the current frame: it must hold at the first frame too, so no key may
+            # turn a chain bone (the first frame starts from that pose).
+            quiet = not any(job.posed or not sampling.fixed_bones(job.obj, [job.rig.names[b] for b in job.moving])
+                            for job in jobs)
         if not quiet:
             scene.frame_set(int(frames[0]))
             depsgraph = bpy.context.evaluated_depsgraph_get()

@@ -351,3 +351,23 @@ def test_goals_moved_by_their_own_fcurves_bake_without_a_sweep_as_with_one():
     for f, pose in zip(FRAMES, direct):
         np.testing.assert_allclose(pose_at(obj, f), pose, atol=2e-6)
     reaches_goal_in_world(obj, "B2", goal)
+
+
+def test_a_chain_keyed_to_turn_starts_from_its_pose_at_the_first_frame_whatever_frame_the_scene_is_on():
+    """A chain whose rotations are keyed starts the bake from its keyed pose at the first frame (frames
+    set for it), so baking from frame 17 keys exactly what baking from frame 1 does."""
+    obj = rigs.chain("Arm", n=3)
+    for f, angle in ((1, 0.0), (21, 0.9)):
+        for pb in obj.pose.bones:
+            pb.rotation_quaternion = Matrix.Rotation(angle, 4, 'X').to_quaternion()
+            pb.keyframe_insert("rotation_quaternion", frame=f)
+    keyed = obj.animation_data.action
+    add_target(obj, "B2", animated_goal())
+    values = []
+    for start in (1, 17):
+        obj.animation_data.action = keyed
+        bpy.context.scene.frame_set(start)
+        pinvik.api.bake(obj, 1, 21)
+        curves = pinvik.keyframes.channel_fcurves(obj.animation_data.action, obj).fcurves
+        values.append({(fc.data_path, fc.array_index): [k.co[1] for k in fc.keyframe_points] for fc in curves})
+    assert values[0] == values[1]
