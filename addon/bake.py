@@ -223,9 +223,14 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
             obj.hide_viewport = False
         for job in jobs:  # Blender must not solve what we replace while we sample
             job.switching.silence()
+        known = {}  # goal pointer -> its world matrices on every frame, from its F-curves
         if quiet:  # a silenced IK counts for what is posed: prepared after silence(), nothing evaluated
-            def first_frame(goal):
-                return fcurve_sampling.world_matrices(goal, frames[:1])[0]
+            def first_frame(goal):  # all frames at once: what sampling takes, at the cost of one
+                if goal.as_pointer() not in known:
+                    begun = time.perf_counter()  # sampling, done early
+                    known[goal.as_pointer()] = fcurve_sampling.world_matrices(goal, frames)
+                    clock["sample"] += time.perf_counter() - begun
+                return known[goal.as_pointer()][0]
             for job in jobs:
                 _prepare(job, depsgraph, first_frame)
             # The rig was read at the current frame: it must hold at the first frame too, so no key may
@@ -242,7 +247,8 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
         probe = (lambda dg: [x for job in switched for x in job.switching.probe(dg)]) if switched else None
         world, poses, probed = yield from _scaled(
             sampling.sample(scene, frames, sources, [job.obj for job in jobs],
-                            [(job.obj, job.rig.source) for job in posed_jobs], probe, [job.obj for job in switched]),
+                            [(job.obj, job.rig.source) for job in posed_jobs], probe, [job.obj for job in switched],
+                            known),
             0.0, SAMPLING_SHARE, clock, "sample")
     finally:
         for job in jobs:

@@ -172,7 +172,7 @@ def _check_sources(view_layer, sources, armatures, fixed):
     return [o for o in objects if o.hide_viewport and not _animated_visibility(o)], not pulled
 
 
-def sample(scene, frames, sources, armatures=(), poses=(), probe=None, probed_armatures=()):
+def sample(scene, frames, sources, armatures=(), poses=(), probe=None, probed_armatures=(), known=None):
     """Generator: steps `scene` through `frames` (F,), yields the fraction done after each frame and
     returns (F, len(sources), 4, 4) world matrices of `sources`, (object, bone name or None) pairs, a
     bone's matrix being object world @ PoseBone.matrix (the bones must exist), and a list with the
@@ -181,7 +181,8 @@ def sample(scene, frames, sources, armatures=(), poses=(), probe=None, probed_ar
     F-curves are evaluated from those (fcurve_sampling) and need no sweep; when every source is such
     a goal and no pose is read, no frame is set at all. `probe(depsgraph)`, if given, is called on every
     frame set and returns a list of floats; the (F, m) array of them is returned third (else None). The
-    `probed_armatures` it reads stay evaluated (never disabled)."""
+    `probed_armatures` it reads stay evaluated (never disabled). `known` maps the pointer of a goal moved
+    by its own F-curves to its (F, 4, 4) world matrices on `frames`, when already evaluated."""
     direct, rest, sweep = _split(scene, sources, armatures, poses, probe)
     out = np.empty((len(frames), len(sources), 4, 4))
     posed, probed = [], None
@@ -192,7 +193,8 @@ def sample(scene, frames, sources, armatures=(), poses=(), probe=None, probed_ar
         for i in rest:
             out[:, i] = np.array(sources[i][0].matrix_basis, dtype=np.float64)
     for n, i in enumerate(direct):
-        out[:, i] = fcurve_sampling.world_matrices(sources[i][0], frames)
+        m = known.get(sources[i][0].as_pointer()) if known else None
+        out[:, i] = m if m is not None else fcurve_sampling.world_matrices(sources[i][0], frames)
         if not sweep:  # the progress is these then
             yield (n + 1) / len(direct)
     return out, posed, probed

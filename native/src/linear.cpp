@@ -16,13 +16,14 @@ bool well_conditioned(const Eigen::LDLT<MatX, Eigen::Lower>& ldlt) {
   return ldlt.info() == Eigen::Success && top > 0 && D.minCoeff() > 1e-12 * top;
 }
 
-// J J^T (or J^T J with `transpose`), only its lower triangle filled: what LDLT and LLT read. A tree's J
-// is mostly zeros (a target's rows see only its own chain's DOFs), so when the non-zeros make it cheaper
-// by a factor of four the products are summed column by column over each column's non-zero rows;
-// otherwise a dense rank update (half the products of a full J * J^T), which for a small product (k <=
-// kSmallGram) is one dot product of contiguous columns per entry instead: a rank update's blocked kernel
-// cost a 15 x 63 Jacobian 44k instructions. Which way is taken depends only on J's shape and zeros, so
-// the same J always gives the same bits.
+// J J^T (or J^T J with `transpose`), only its lower triangle filled: what LDLT and LLT read. A small
+// product (k <= kSmallGram) adds each column's outer product, one contiguous update of a column of A per
+// non-zero entry: a tree's J is mostly zeros (a target's rows see only its own chain's DOFs), and the
+// updates vectorise (a 15 x 63 body Jacobian: 0.5 us, against 1.5 us summing products over index lists
+// and 44k instructions for a rank update's blocked kernel). A larger one is a dense rank update, or,
+// when the non-zeros make it cheaper by a factor of four, products summed column by column over each
+// column's non-zero rows. Which way is taken depends only on J's shape and zeros, so the same J always
+// gives the same bits.
 constexpr Eigen::Index kSmallGram = 48;
 
 MatX gram(const MatX& J, bool transpose = false) {
@@ -30,6 +31,18 @@ MatX gram(const MatX& J, bool transpose = false) {
   const MatX& M = transpose ? Jt : J;  // the result is M M^T
   const Eigen::Index k = M.rows(), n = M.cols();
   MatX A = MatX::Zero(k, k);
+  if (k <= kSmallGram) {
+    for (Eigen::Index c = 0; c < n; ++c) {
+      const double* v = M.col(c).data();
+      for (Eigen::Index b = 0; b < k; ++b) {
+        if (v[b] == 0.0) continue;
+        const double s = v[b];
+        double* a = A.col(b).data();
+        for (Eigen::Index r = b; r < k; ++r) a[r] += s * v[r];
+      }
+    }
+    return A;
+  }
   double sparse_cost = 0.0;
   for (Eigen::Index c = 0; c < n; ++c) {
     Eigen::Index count = 0;
@@ -38,14 +51,7 @@ MatX gram(const MatX& J, bool transpose = false) {
   }
   const double dense_cost = 0.5 * static_cast<double>(k) * static_cast<double>(k + 1) * static_cast<double>(n);
   if (4.0 * sparse_cost > dense_cost) {
-    if (k > kSmallGram) {
-      A.selfadjointView<Eigen::Lower>().rankUpdate(M);
-      return A;
-    }
-    const MatX Ct = transpose ? MatX() : MatX(J.transpose());
-    const MatX& C = transpose ? J : Ct;  // M's rows as contiguous columns
-    for (Eigen::Index c = 0; c < k; ++c)
-      for (Eigen::Index r = c; r < k; ++r) A(r, c) = C.col(r).dot(C.col(c));
+    A.selfadjointView<Eigen::Lower>().rankUpdate(M);
     return A;
   }
   std::vector<Eigen::Index> rows(k);
