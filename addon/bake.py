@@ -250,6 +250,7 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
                             [(job.obj, job.rig.source) for job in posed_jobs], probe, [job.obj for job in switched],
                             known),
             0.0, SAMPLING_SHARE, clock, "sample")
+        known.clear()  # copied into `world`: not held through the solve (5 MB for 4 goals x 10000 frames)
     finally:
         for job in jobs:
             job.switching.restore()
