@@ -438,7 +438,13 @@ def _plan(job, frames, skel, basis, max_error, rotation_mode):
     changed it from the bases it started from."""
     obj, rig = job.obj, job.rig
     moving = np.array(job.moving, dtype=np.int64)
-    changed = moving[np.any(basis[:, moving] != rig.basis[None, moving], axis=(0, 2, 3))]
+    # A bone the solve turned differs on its first frame, as a rule: only the others are compared on
+    # every frame (the whole comparison cost the body 1.1-1.6 ms).
+    differs = np.any(basis[0, moving] != rig.basis[moving], axis=(1, 2))
+    if not differs.all():
+        others = moving[~differs]
+        differs[~differs] = np.any(basis[:, others] != rig.basis[None, others], axis=(0, 2, 3))
+    changed = moving[differs]
     given = job.poses if job.poses is not None else rig.basis[None]  # the scale the user keyed
     modes, channels, columns, per_bone = [], [], [], []
     # Scales and rotation values of every changed bone on every frame in one native call each (per mode).
