@@ -231,12 +231,18 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
                     known[goal.as_pointer()] = fcurve_sampling.world_matrices(goal, frames)
                     clock["sample"] += time.perf_counter() - begun
                 return known[goal.as_pointer()][0]
-            for job in jobs:
-                _prepare(job, depsgraph, first_frame)
-            # The rig was read at the current frame: it must hold at the first frame too, so no key may
-            # turn a chain bone (the first frame starts from that pose).
-            quiet = not any(job.posed or not sampling.fixed_bones(job.obj, [job.rig.names[b] for b in job.moving])
-                            for job in jobs)
+            # The rig and its constraints are read at the current frame: they must hold at the first frame
+            # too, so no key may turn a chain bone (the first frame starts from that pose) or set what a
+            # constraint does; a refusal as things stand now is decided at the first frame instead.
+            try:
+                for job in jobs:
+                    _prepare(job, depsgraph, first_frame)
+            except PinvikError:
+                quiet = False
+            else:
+                quiet = not any(job.posed or not sampling.fixed_bones(job.obj, [job.rig.names[b] for b in job.moving])
+                                or any(".constraints[" in path for path in keyframes.animated_paths(job.obj))
+                                for job in jobs)
         if not quiet:
             scene.frame_set(int(frames[0]))
             depsgraph = bpy.context.evaluated_depsgraph_get()

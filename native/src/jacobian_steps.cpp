@@ -243,7 +243,7 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
       }
       accepted = accepted || ok;
       at_theta = ok;
-      chord = ok && h == 1 && damped && !reached && scratch.reusable && E <= 1e-2 * E_before;
+      chord = ok && h == 1 && opt.method != Method::Pinv && !reached && scratch.reusable && E <= 1e-2 * E_before;
       if (damped || reached || (ok && h <= 3)) break;
     }
     if (!at_theta) P.evaluate(theta);

@@ -172,21 +172,35 @@ void pinv_solve(const MatX& J, const VecX& e, VecX& x) {
   pinv_apply(J, e, x);
 }
 
+namespace {
+
+// (J J^T + lambda2 I) when `wide`, else (J^T J + lambda2 I), factored: what dls_solve and DampedSystem
+// both solve with, so the two give the same bits.
+bool factor_damped(const MatX& J, double lambda2, bool wide, Eigen::LLT<MatX>& llt) {
+  MatX A = gram(J, !wide);
+  A.diagonal().array() += lambda2;
+  llt.compute(A);
+  return llt.info() == Eigen::Success;
+}
+
+void solve_damped(const MatX& J, bool wide, const Eigen::LLT<MatX>& llt, const VecX& e, VecX& x) {
+  if (wide) x.noalias() = J.transpose() * llt.solve(e);
+  else x = llt.solve(J.transpose() * e);
+}
+
+}  // namespace
+
 bool DampedSystem::factor(const MatX& J, double lambda2) {
   ok_ = false;
   if (empty(J)) return false;
   J_ = J;
   wide_ = J.rows() <= J.cols();
-  MatX A = gram(J, !wide_);
-  A.diagonal().array() += lambda2;
-  llt_.compute(A);
-  return ok_ = llt_.info() == Eigen::Success;
+  return ok_ = factor_damped(J_, lambda2, wide_, llt_);
 }
 
 bool DampedSystem::solve(const VecX& e, VecX& x) const {
   if (!ok_) return false;
-  if (wide_) x.noalias() = J_.transpose() * llt_.solve(e);
-  else x = llt_.solve(J_.transpose() * e);
+  solve_damped(J_, wide_, llt_, e, x);
   return x.allFinite();
 }
 
@@ -195,8 +209,10 @@ void dls_solve(const MatX& J, const VecX& e, double lambda2, VecX& x) {
     x.setZero(J.cols());
     return;
   }
-  DampedSystem system;
-  if (!system.factor(J, lambda2) || !system.solve(e, x)) pinv_solve(J, e, x);
+  const bool wide = J.rows() <= J.cols();
+  Eigen::LLT<MatX> llt;
+  if (factor_damped(J, lambda2, wide, llt)) solve_damped(J, wide, llt, e, x);
+  if (llt.info() != Eigen::Success || !x.allFinite()) pinv_solve(J, e, x);
 }
 
 MatX pinv_matrix(const MatX& J) {

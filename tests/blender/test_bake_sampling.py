@@ -371,3 +371,30 @@ def test_a_chain_keyed_to_turn_starts_from_its_pose_at_the_first_frame_whatever_
         curves = pinvik.keyframes.channel_fcurves(obj.animation_data.action, obj).fcurves
         values.append({(fc.data_path, fc.array_index): [k.co[1] for k in fc.keyframe_points] for fc in curves})
     assert values[0] == values[1]
+
+
+def test_what_a_keyed_constraint_does_is_read_at_the_first_frame_whatever_frame_the_scene_is_on():
+    """An IK the bake does not replace, muted on frame 1 and acting from frame 17 (a key on its mute):
+    baking from frame 17 ends as baking from frame 1 does, whatever the IK does on the frame the scene
+    happens to be on (here the same refusal, naming the keyed switch)."""
+    obj = rigs.chain("Arm", n=3)
+    add_target(obj, "B2", animated_goal())
+    other = obj.pose.bones["B1"].constraints.new('IK')
+    other.target, other.chain_count = rigs.empty("Other", (1.0, 0.0, 1.0)), 1
+    for f, mute in ((1, True), (17, False)):
+        other.mute = mute
+        other.keyframe_insert("mute", frame=f)
+    keyed = obj.animation_data.action
+    outcomes = []
+    for start in (1, 17):
+        obj.animation_data.action = keyed
+        bpy.context.scene.frame_set(start)
+        try:
+            pinvik.api.bake(obj, 1, 21)
+        except PinvikError as exc:
+            outcomes.append(str(exc))
+            continue
+        curves = pinvik.keyframes.channel_fcurves(obj.animation_data.action, obj).fcurves
+        outcomes.append({(fc.data_path, fc.array_index): [k.co[1] for k in fc.keyframe_points] for fc in curves
+                         if "constraints" not in fc.data_path})
+    assert outcomes[0] == outcomes[1] and "keys switch its constraint 'IK' (mute)" in outcomes[0]

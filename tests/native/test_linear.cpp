@@ -158,26 +158,42 @@ TEST(Linear, PinvMatrixEqualsPinvSolvePerColumn) {
   }
 }
 
-TEST(Linear, DampedSystemSolvesAsDlsSolveForEveryRightHandSide) {
+TEST(Linear, DampedSystemSolvesEveryRightHandSideWithOneFactorisation) {
   Rng g(407);
-  for (int trial = 0; trial < 40; ++trial) {
+  for (int trial = 0; trial < 40; ++trial) {  // wide and tall systems, sparse ones too
     const int m = uniform_int(g, 1, 9), n = uniform_int(g, 1, 9);
-    const MatX J = random_matx(g, m, n);
+    MatX J = random_matx(g, m, n);
+    for (int i = 0; i < m && trial % 3 == 0; ++i)  // a third of the systems with a third of J zero
+      for (int j = 0; j < n; ++j)
+        if ((i + j) % 3 == 1) J(i, j) = 0.0;
     const double lambda2 = std::pow(10.0, uniform(g, -6, 0));
     pinvik::DampedSystem system;
     ASSERT_TRUE(system.factor(J, lambda2)) << m << "x" << n;
+    const MatX A = J * J.transpose() + lambda2 * MatX::Identity(m, m);
     for (int r = 0; r < 3; ++r) {  // one factorisation, several residuals: what a chord step reuses
       const VecX e = random_vecx(g, m);
-      VecX x, want;
+      VecX x, same;
       ASSERT_TRUE(system.solve(e, x));
-      dls_solve(J, e, lambda2, want);
-      EXPECT_EQ(x, want) << m << "x" << n;
+      const VecX want = J.transpose() * A.fullPivLu().solve(e);
+      EXPECT_LE((x - want).norm(), 1e-9 * (1 + want.norm()) / std::min(1.0, lambda2 * 1e3)) << m << "x" << n;
+      dls_solve(J, e, lambda2, same);
+      EXPECT_EQ(x, same) << m << "x" << n;  // the step a fresh solve takes, bit for bit
     }
   }
   pinvik::DampedSystem none;
   VecX x;
   EXPECT_FALSE(none.factor(MatX(0, 3), 1e-3));
   EXPECT_FALSE(none.solve(VecX(0), x));
+}
+
+TEST(Linear, DlsSolveWithoutDampingOfARankDeficientJIsTheMinimumNormStep) {
+  Rng g(408);
+  const MatX J = with_singular_values(g, 4, 6, {2.0, 1.0});  // rank 2: J J^T is singular, its LLT fails
+  const VecX e = J * random_vecx(g, 6);                       // consistent
+  VecX x;
+  dls_solve(J, e, 0.0, x);
+  ASSERT_TRUE(x.allFinite());
+  EXPECT_LE((x - svd_min_norm(J, e)).norm(), 1e-8 * (1 + x.norm()));
 }
 
 TEST(Linear, DlsSolveMatchesExplicitFormula) {
