@@ -28,6 +28,7 @@ such goals). "peak MB" is how far the process's peak RSS rose above its RSS at t
 (VmHWM is reset before each bake through /proc/self/clear_refs; falls back to ru_maxrss growth).
 A bake faster than 5 s is run 3 times (fresh scene each time) and the fastest run counts, for both tools.
 """
+import ctypes
 import gc
 import math
 import re
@@ -257,11 +258,22 @@ def _reset_peak():
         return False
 
 
+def _trim_heap():
+    """Hands the heap's free memory back to the system (glibc's malloc_trim), so that a measured peak
+    does not depend on how much memory earlier runs left free for reuse (a 10000-frame bake measured 1.8
+    KB per frame after some runs, 5.0 after others)."""
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+
+
 class Peak:
-    """Peak RSS growth (MB) over a `with` block."""
+    """Peak RSS growth (MB) over a `with` block, the heap trimmed first."""
 
     def __enter__(self):
         gc.collect()
+        _trim_heap()
         self.hwm = _reset_peak()
         self.rss0 = _status_kb("VmRSS")
         self.max0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss

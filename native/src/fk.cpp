@@ -35,14 +35,15 @@ Mat4List forward_kinematics(const Skeleton& skel, const Mat4List& basis) {
 
 namespace {
 
-// A pose's rotation: the pose over its scale when it is a rotation times a near-uniform scale (float32
-// rest data: 1e-7 off; the usual case, a tenth of the cost; off by 1e-6 at most, 1e-3 rad of turn, far
-// below a pop), else the nearest rotation, since a parent's non-uniform scale shears a pose and its
-// columns are then no rotation.
+// A pose's rotation: the pose over its scale when it is a rotation times a near-uniform scale, else the
+// nearest rotation, since a parent's non-uniform scale shears a pose and its columns are then no
+// rotation. Near-uniform is within 1e-4: float32 rest data is 1e-7 off per bone and more down a long
+// chain (the cat's ear and fingers went to the nearest-rotation path, 12% of the count's time), and
+// so little changes a turn between frames by a small fraction of it, far below a pop's 0.5 rad.
 Mat3 rotation_of(const Mat4& pose) {
   const Mat3 A = pose.topLeftCorner<3, 3>();
   double c2;
-  if (off_similarity(A, c2) <= 1e-6 * c2 && c2 > 1e-300) return A * ((A.determinant() < 0 ? -1.0 : 1.0) / std::sqrt(c2));
+  if (off_similarity(A, c2) <= 1e-4 * c2 && c2 > 1e-300) return A * ((A.determinant() < 0 ? -1.0 : 1.0) / std::sqrt(c2));
   return orthonormalize(A);
 }
 
