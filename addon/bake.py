@@ -152,6 +152,40 @@ def _prepare(job, depsgraph, world=None):
         not sampling.fixed_bones(job.obj, [names[b] for b in job.moving], ("location", "scale"))
 
 
+def _samples_quietly(scene, jobs, armatures):
+    """Whether sampling can do without frame sets: every goal and pole an object moved by its own
+    F-curves only, and the armatures' transforms fixed."""
+    sources = _sources(jobs)
+    return all(o is not None for o, _ in sources) and not sampling.sets_frames(scene, sources, armatures)
+
+
+def _prepare_quietly(jobs, depsgraph, frames, known, clock):
+    """_prepare of every job without a frame set (their goals sampled into `known` meanwhile, timed as
+    sampling); True when that holds for the whole bake.
+
+    Nothing is then evaluated while the IK is silenced, so nothing need be evaluated again once it is
+    back: the rig is read as it stands, the goals from their F-curves at the first frame, and the scene
+    is left as it was (its next evaluation shows the keys, as after any key written). On 3.4 each of the
+    two frame sets this spares re-evaluates what the armature deforms: 33 ms for the benchmark's
+    subdivided mesh, more than its whole sampling floor. The rig and its constraints are read at the
+    current frame, so they must hold at the first frame too: no key may turn a chain bone (the first
+    frame starts from that pose) or set what a constraint does, no pose may be read, and a refusal as
+    things stand now is left to be decided at the first frame (False)."""
+    def first_frame(goal):  # all frames at once: what sampling takes, at the cost of one
+        if goal.as_pointer() not in known:
+            begun = time.perf_counter()
+            known[goal.as_pointer()] = fcurve_sampling.world_matrices(goal, frames)
+            clock["sample"] += time.perf_counter() - begun
+        return known[goal.as_pointer()][0]
+    try:
+        for job in jobs:
+            _prepare(job, depsgraph, first_frame)
+    except PinvikError:
+        return False
+    return not any(job.posed or not sampling.fixed_bones(job.obj, [job.rig.names[b] for b in job.moving])
+                   or any(".constraints[" in path for path in keyframes.animated_paths(job.obj)) for job in jobs)
+
+
 def _sources(jobs):
     """What sampling reads on every frame: per job its armature, then its goals, then its poles."""
     sources = []
@@ -207,15 +241,8 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
     disabled = [job.obj for job in jobs if job.obj.hide_viewport]  # not evaluated: show them meanwhile
     started = time.perf_counter()
     clock = {"sample": 0.0, "solve": 0.0, "write": 0.0, "paused": 0.0}
-    # When sampling sets no frame (every goal moved by its own F-curves only, no pose read), nothing is
-    # evaluated while the IK is silenced, so nothing need be evaluated again once it is back: the rig is
-    # read as it stands, the goals from their F-curves at the first frame, and the scene is left as it
-    # was (its next evaluation shows the keys, as after any key written). Otherwise the first frame is
-    # set with the IK silenced, and the frame the scene was on set again after. On 3.4 each of those
-    # two re-evaluates what the armature deforms: 33 ms for the benchmark's subdivided mesh, more than
-    # its whole sampling floor.
-    quiet = not disabled and not switched and all(o is not None for o, _ in _sources(jobs)) and \
-        not sampling.sets_frames(scene, _sources(jobs), objects)
+    # Goals moved by their own F-curves only need no frame set at all (see _prepare_quietly).
+    quiet = not disabled and not switched and _samples_quietly(scene, jobs, objects)
     if quiet:
         depsgraph = bpy.context.evaluated_depsgraph_get()  # as it stands: nothing is silenced yet
     try:
@@ -225,24 +252,7 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
             job.switching.silence()
         known = {}  # goal pointer -> its world matrices on every frame, from its F-curves
         if quiet:  # a silenced IK counts for what is posed: prepared after silence(), nothing evaluated
-            def first_frame(goal):  # all frames at once: what sampling takes, at the cost of one
-                if goal.as_pointer() not in known:
-                    begun = time.perf_counter()  # sampling, done early
-                    known[goal.as_pointer()] = fcurve_sampling.world_matrices(goal, frames)
-                    clock["sample"] += time.perf_counter() - begun
-                return known[goal.as_pointer()][0]
-            # The rig and its constraints are read at the current frame: they must hold at the first frame
-            # too, so no key may turn a chain bone (the first frame starts from that pose) or set what a
-            # constraint does; a refusal as things stand now is decided at the first frame instead.
-            try:
-                for job in jobs:
-                    _prepare(job, depsgraph, first_frame)
-            except PinvikError:
-                quiet = False
-            else:
-                quiet = not any(job.posed or not sampling.fixed_bones(job.obj, [job.rig.names[b] for b in job.moving])
-                                or any(".constraints[" in path for path in keyframes.animated_paths(job.obj))
-                                for job in jobs)
+            quiet = _prepare_quietly(jobs, depsgraph, frames, known, clock)
         if not quiet:
             scene.frame_set(int(frames[0]))
             depsgraph = bpy.context.evaluated_depsgraph_get()

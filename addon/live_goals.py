@@ -67,10 +67,11 @@ _MOVERS = ("TRANSFORM_OT_", "GIZMOGROUP_OT_")
 def _transform_running():
     """Whether some window runs a transform (or gizmo) a user is making; None when this Blender cannot
     tell (before 4.2). Other modal operators (a file browser, a screencast add-on) do not count."""
-    if not compat.MODAL_OPERATORS:
-        return None
     wm = bpy.context.window_manager
-    return wm is not None and any(name.startswith(_MOVERS) for name in compat.modal_operator_ids(wm))
+    if wm is None:
+        return False
+    names = compat.modal_operator_ids(wm)
+    return None if names is None else any(name.startswith(_MOVERS) for name in names)
 
 
 def _goal_state(obj, depsgraph):

@@ -206,7 +206,8 @@ def _split(scene, sources, armatures, poses, probe):
     enabled = _enabled_objects(bpy.context.view_layer)
     direct = [i for i, (o, bone) in enumerate(sources)
               if not bone and o not in armatures and fcurve_sampling.direct(o, scene, enabled)]
-    rest = [i for i in range(len(sources)) if i not in set(direct)]
+    taken = set(direct)
+    rest = [i for i in range(len(sources)) if i not in taken]
     sweep = bool(poses) or probe is not None or not all(not sources[i][1] and sources[i][0] in armatures and
                                                         fixed_transform(sources[i][0]) for i in rest)
     return direct, rest, sweep

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 
-#include "pinvik/channels.hpp"
 #include "pinvik/rotation.hpp"
 #include "validate.hpp"
 
@@ -43,8 +42,8 @@ namespace {
 Mat3 rotation_of(const Mat4& pose) {
   const Mat3 A = pose.topLeftCorner<3, 3>();
   double c2;
-  if (off_similarity(A, c2) <= 1e-4 * c2 && c2 > 1e-300) return A * ((A.determinant() < 0 ? -1.0 : 1.0) / std::sqrt(c2));
-  return orthonormalize(A);
+  if (!(off_similarity(A, c2) <= 1e-4 * c2 && c2 > 1e-300)) return orthonormalize(A);
+  return A * ((A.determinant() < 0 ? -1.0 : 1.0) / std::sqrt(c2));
 }
 
 }  // namespace
@@ -82,8 +81,7 @@ std::vector<double> anchored_turns(const Skeleton& skel, const Mat4List& basis, 
     for (int b : order) {
       detail::require_affine(frame[b], [&] { return "basis[" + std::to_string(f) + ", " + std::to_string(b) + "]"; });
       const int p = skel.parent(b);
-      if (skel.all_full()) pose[b].noalias() = (p < 0 ? skel.offset(b) : Mat4(pose[p] * skel.offset(b))) * frame[b];
-      else pose[b] = skel.compose(b, p < 0 ? nullptr : &pose[p], frame[b]);
+      pose[b] = skel.compose(b, p < 0 ? nullptr : &pose[p], frame[b]);
       detail::require(pose[b].cwiseAbs().maxCoeff() <= detail::kMaxPose, [&] {
         return "basis[" + std::to_string(f) + "] gives bone " + std::to_string(b) +
                " a pose beyond 1e15 in magnitude (the scales multiply down the chain)";

@@ -398,3 +398,18 @@ def test_what_a_keyed_constraint_does_is_read_at_the_first_frame_whatever_frame_
         outcomes.append({(fc.data_path, fc.array_index): [k.co[1] for k in fc.keyframe_points] for fc in curves
                          if "constraints" not in fc.data_path})
     assert outcomes[0] == outcomes[1] and "keys switch its constraint 'IK' (mute)" in outcomes[0]
+
+
+def test_a_goal_keyed_to_nan_on_the_first_frame_is_refused_by_name_and_nothing_changes():
+    """A goal sampled from its own F-curves, NaN on the bake's first frame, the scene on another: refused
+    naming the goal's non-finite transform, before any key is written, the scene still on its frame."""
+    obj = rigs.chain("Arm", n=3)
+    goal = animated_goal()
+    goal.location = (float("nan"), 0.0, 0.0)
+    goal.keyframe_insert("location", frame=1)
+    add_target(obj, "B2", goal)
+    bpy.context.scene.frame_set(7)
+    with pytest.raises(PinvikError, match="non-finite"):
+        pinvik.api.bake(obj, 1, 21)
+    assert obj.animation_data is None or obj.animation_data.action is None
+    assert bpy.context.scene.frame_current == 7
