@@ -18,7 +18,7 @@ from .rig_model import basis_from_pose, build_skeleton, named
 from .rig_read import check_armature, read_rig
 
 
-SOLVE_CHUNK = 256      # frames per solve_sequence call: cancel and progress checks between them
+SOLVE_CHUNK = 256      # frames per SequenceSolver.solve call: cancel and progress checks between them
 SAMPLING_SHARE = 0.8   # of the progress fraction: sampling the frames, then solving them
 
 
@@ -345,7 +345,7 @@ def _scaled(steps, low, high, clock, key):
 
 
 def _solve(pk, job, frames, options):
-    """Generator: armature-space goals for all frames at once, solve_sequence over chunks of frames
+    """Generator: armature-space goals for all frames at once, a SequenceSolver over chunks of frames
     (yields the fraction of frames solved after each), poles applied; returns (skeleton, stats, basis)."""
     obj, rig = job.obj, job.rig
     try:
@@ -369,18 +369,21 @@ def _solve(pk, job, frames, options):
     held = job.poses if job.poses is not None else np.broadcast_to(rig.basis, basis.shape)
     try:
         skel = build_skeleton(rig)
-        # Runs of frames on which the same targets act; within a run, chunks, each starting from the last
-        # frame before it (what one call does between its frames, bit for bit), so a long bake can be
-        # cancelled and shows progress while it solves.
+        # Runs of frames on which the same targets act, each solved from the last frame before it; within
+        # a run, chunks of one SequenceSolver (together one call's bits), so a long bake can be cancelled
+        # and shows progress while it solves.
+        solver, solver_on = None, None
         for a, b, on in _runs(job.active, SOLVE_CHUNK):
             if not on:  # no IK acts: Blender shows the pose beneath
                 basis[a:b] = held[a:b]
                 stats["residuals"][a:b] = stats["rotation_residuals"][a:b] = 0.0
                 stats["iterations"][a:b], stats["converged"][a:b], stats["target_converged"][a:b] = 0, True, True
+                solver = None
             else:
-                seq = pk.solve_sequence(skel, start, [job.core_targets[i] for i in on], positions[a:b, on],
-                                        None if rotations is None else rotations[a:b, on], opt,
-                                        None if job.poses is None else job.poses[a:b])
+                if solver is None or on != solver_on:  # a run begins
+                    solver, solver_on = pk.SequenceSolver(skel, start, [job.core_targets[i] for i in on], opt), on
+                seq = solver.solve(positions[a:b, on], None if rotations is None else rotations[a:b, on],
+                                   None if job.poses is None else job.poses[a:b])
                 basis[a:b] = seq.basis
                 for name, out in stats.items():
                     value = getattr(seq, name)

@@ -1,4 +1,4 @@
-// pinvik_core.Target, Options, solve and solve_sequence.
+// pinvik_core.Target, Options, solve, solve_sequence and SequenceSolver.
 #include <pybind11/stl.h>
 
 #include "convert.hpp"
@@ -25,6 +25,38 @@ void set_rotation(Target& t, const py::handle& r) {
 py::array_t<double> vec3_array(const Vec3& v) {
   py::array_t<double> out(3);
   std::copy(v.data(), v.data() + 3, out.mutable_data());
+  return out;
+}
+
+// A sequence's per-frame input, checked for shape: positions (F,k,3), rotations (F,k,3,3) or None, poses
+// (F,n,4,4) or None.
+struct FrameGoals {
+  std::vector<Vec3> positions;
+  std::vector<Mat3> rotations;
+  Mat4List poses;
+};
+
+FrameGoals to_frame_goals(const Skeleton& skel, py::ssize_t k, const py::handle& positions,
+                          const py::handle& rotations, const py::handle& poses) {
+  FrameGoals out;
+  FloatArray pos = as_float_array(positions, "positions");
+  require_shape(pos, {-1, k, 3}, "positions", "(frames, " + std::to_string(k) + ", 3)");
+  const py::ssize_t frames = pos.shape(0);
+  out.positions.resize(frames * k);
+  for (size_t i = 0; i < out.positions.size(); ++i) out.positions[i] = Eigen::Map<const Vec3>(pos.data() + 3 * i);
+  if (!rotations.is_none()) {
+    FloatArray rot = as_float_array(rotations, "rotations");
+    require_shape(rot, {frames, k, 3, 3}, "rotations", "(" + std::to_string(frames) + ", " + std::to_string(k) + ", 3, 3)");
+    out.rotations.resize(frames * k);
+    for (size_t i = 0; i < out.rotations.size(); ++i) out.rotations[i] = Eigen::Map<const RowMat3>(rot.data() + 9 * i);
+  }
+  if (!poses.is_none()) {
+    FloatArray a = as_float_array(poses, "poses");
+    const std::string want = "(" + std::to_string(frames) + ", " + std::to_string(skel.bone_count()) + ", 4, 4)";
+    require_shape(a, {frames, skel.bone_count(), 4, 4}, "poses", want);
+    out.poses.resize(static_cast<size_t>(frames) * skel.bone_count());
+    for (size_t i = 0; i < out.poses.size(); ++i) out.poses[i] = Eigen::Map<const RowMat4>(a.data() + 16 * i);
+  }
   return out;
 }
 
@@ -235,35 +267,34 @@ void bind_solver(py::module_& m) {
          const py::handle& rotations, const py::object& options, const py::handle& poses) {
         const Mat4List b = to_mat4_list(basis0, "basis0", skel.bone_count());
         const std::vector<Target> t = to_targets(targets);
-        const auto k = static_cast<py::ssize_t>(t.size());
-        FloatArray pos = as_float_array(positions, "positions");
-        require_shape(pos, {-1, k, 3}, "positions", "(frames, " + std::to_string(k) + ", 3)");
-        const py::ssize_t frames = pos.shape(0);
-        std::vector<Vec3> p(frames * k);
-        for (size_t i = 0; i < p.size(); ++i) p[i] = Eigen::Map<const Vec3>(pos.data() + 3 * i);
-        std::vector<Mat3> r;
-        if (!rotations.is_none()) {
-          FloatArray rot = as_float_array(rotations, "rotations");
-          require_shape(rot, {frames, k, 3, 3}, "rotations",
-                        "(" + std::to_string(frames) + ", " + std::to_string(k) + ", 3, 3)");
-          r.resize(frames * k);
-          for (size_t i = 0; i < r.size(); ++i) r[i] = Eigen::Map<const RowMat3>(rot.data() + 9 * i);
-        }
+        const FrameGoals goals = to_frame_goals(skel, static_cast<py::ssize_t>(t.size()), positions, rotations, poses);
         const Options o = to_options(options);
-        Mat4List still;
-        if (!poses.is_none()) {
-          FloatArray a = as_float_array(poses, "poses");
-          const std::string want = "(" + std::to_string(frames) + ", " + std::to_string(skel.bone_count()) + ", 4, 4)";
-          require_shape(a, {frames, skel.bone_count(), 4, 4}, "poses", want);
-          still.resize(static_cast<size_t>(frames) * skel.bone_count());
-          for (size_t i = 0; i < still.size(); ++i) still[i] = Eigen::Map<const RowMat4>(a.data() + 16 * i);
-        }
         py::gil_scoped_release release;
-        return solve_sequence(skel, b, t, p, r, o, still);
+        return solve_sequence(skel, b, t, goals.positions, goals.rotations, o, goals.poses);
       },
       py::arg("skeleton"), py::arg("basis0"), py::arg("targets"), py::arg("positions"),
       py::arg("rotations") = py::none(), py::arg("options") = py::none(), py::arg("poses") = py::none(),
       "Solve F frames of goals in one call, each frame warm-started from the previous one; poses (F,n,4,4), "
       "when given, is each frame's matrix_basis: the bones no target moves follow it, the others take its "
       "location and scale.");
+
+  // The solver keeps its own copy of the skeleton, targets and options: nothing Python holds can change it.
+  py::class_<SequenceSolver>(m, "SequenceSolver")
+      .def(py::init([](const Skeleton& skel, const py::handle& basis0, const py::handle& targets,
+                       const py::object& options) {
+             const Mat4List b = to_mat4_list(basis0, "basis0", skel.bone_count());
+             return std::make_unique<SequenceSolver>(skel, b, to_targets(targets), to_options(options));
+           }),
+           py::arg("skeleton"), py::arg("basis0"), py::arg("targets"), py::arg("options") = py::none())
+      .def(
+          "solve",
+          [](SequenceSolver& self, const py::handle& positions, const py::handle& rotations, const py::handle& poses) {
+            const FrameGoals goals = to_frame_goals(self.skeleton(), self.target_count(), positions, rotations, poses);
+            // The GIL stays held: it keeps two Python threads from solving on one state at once.
+            return self.solve(goals.positions, goals.rotations, goals.poses);
+          },
+          py::arg("positions"), py::arg("rotations") = py::none(), py::arg("poses") = py::none(),
+          "The next F frames, going on from the last frame solved: the pieces together give one "
+          "solve_sequence's bits.")
+      .def_property_readonly("frames_done", &SequenceSolver::frames_done);
 }

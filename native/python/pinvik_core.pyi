@@ -157,7 +157,19 @@ def solve_sequence(skeleton: Skeleton, basis0: npt.ArrayLike, targets: Sequence[
                    options: Optional[Options] = None, poses: Optional[npt.ArrayLike] = None) -> SequenceResult:
     """positions (F,k,3); rotations (F,k,3,3) apply to the targets created with a rotation; poses
     (F,n,4,4) is each frame's matrix_basis: the bones no target moves follow it, the others take its
-    location and scale (their rotation is solved, starting from the previous frame's)."""
+    location and scale (their rotation is solved, starting from the previous frame's). Each frame is what
+    solve() gives from the previous frame's result to rounding: the angles a frame ends with carry over,
+    where solve() decomposes its basis again."""
+
+class SequenceSolver:
+    """solve_sequence in pieces: each solve() goes on from the last frame solved, so the pieces together
+    give one solve_sequence call's bits (a bake cut into chunks for progress and cancel)."""
+    def __init__(self, skeleton: Skeleton, basis0: npt.ArrayLike, targets: Sequence[Target],
+                 options: Optional[Options] = None) -> None: ...
+    def solve(self, positions: npt.ArrayLike, rotations: Optional[npt.ArrayLike] = None,
+              poses: Optional[npt.ArrayLike] = None) -> SequenceResult: ...
+    @property
+    def frames_done(self) -> int: ...
 
 # Baked bases as key values (basis (F, n, 4, 4); bones: indices into n, None for all).
 def rotation_channels(basis: npt.ArrayLike, bones: Optional[Sequence[int]] = None, mode: str = "QUATERNION",

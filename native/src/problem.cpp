@@ -190,21 +190,36 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
   reset(basis);
 }
 
+namespace {
+
+// Whether swing-twist angles lie where the decomposition puts them: a swing of at most pi, a twist in
+// [-pi, pi]. Free swings may leave that range while solving (project() wraps only limited ones); kept
+// past it, a frame would start nearer the swing's singularity at 2 pi and pull its rest objective
+// towards another representative than solve() would.
+bool in_chart(const Vec3& a) { return a.x() * a.x() + a.z() * a.z() <= M_PI * M_PI && std::abs(a.y()) <= M_PI; }
+
+}  // namespace
+
 void Problem::reset(const Mat4List& basis) {
   fresh_ = false;
   if (basis_in_.size() != basis.size()) {  // built on it: every bone
     basis_in_ = work_basis_ = basis;
     above_fresh_ = false;
   }
+  kept_.assign(n_, 0);
   for (int b : needed_) {  // no other bone is read
     // The poses above every DOF stay valid while those bones keep their basis (in a sequence without
     // poses, on every frame).
     if (above_fresh_ && !follows_dofs_[b] && basis[b] != basis_in_[b]) above_fresh_ = false;
+    // A basis this Problem made (without a stretch, which the split would take into the scale) keeps
+    // the angles and parts it was made of.
+    kept_[b] = follows_frames_ && first_dof_[b] >= 0 && stretch_[b] == 1.0 && in_chart(angles_[b]) &&
+               basis[b] == work_basis_[b];
     basis_in_[b] = work_basis_[b] = basis[b];
   }
   theta0_.resize(dof_count());
   for (int b = 0; b < n_; ++b) {
-    if (first_dof_[b] < 0) continue;
+    if (first_dof_[b] < 0 || kept_[b]) continue;
     parts_[b] = split_basis(basis[b]);
     angles_[b] = swing_twist_angles(parts_[b].rotation);
     stretch_[b] = 1.0;

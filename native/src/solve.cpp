@@ -73,8 +73,8 @@ constexpr int kMoreLooks = 1;
 
 // The start's pose must stay in range: scales within bounds still multiply down a chain. A bound by
 // norms (|pose| <= |parent pose| |offset| |basis|, row-sum norms) settles the usual case for a few
-// flops; only a rig it cannot clear gets its pose computed (which resets P to `basis`).
-void require_pose_in_range(Problem& P, const Mat4List& basis, const std::string& name) {
+// flops; only a rig it cannot clear gets its pose computed, by a Problem of its own (P keeps its state).
+void require_pose_in_range(const Problem& P, const Options& opt, const Mat4List& basis, const std::string& name) {
   const Skeleton& skel = P.skeleton();
   const auto norm = [](const Mat4& m) { return m.cwiseAbs().rowwise().sum().maxCoeff(); };
   std::vector<double> bound(skel.bone_count());
@@ -85,10 +85,10 @@ void require_pose_in_range(Problem& P, const Mat4List& basis, const std::string&
     top = std::max(top, bound[b]);
   }
   if (top <= detail::kMaxPose) return;
-  P.reset(basis);
-  P.evaluate(P.initial_theta());
+  Problem Q(skel, basis, P.targets(), opt);
+  Q.evaluate(Q.initial_theta());
   top = 0.0;
-  for (const Mat4& m : P.pose()) top = std::max(top, m.cwiseAbs().maxCoeff());
+  for (const Mat4& m : Q.pose()) top = std::max(top, m.cwiseAbs().maxCoeff());
   detail::require(top <= detail::kMaxPose, name + " gives a pose beyond 1e15 in magnitude (the bones' scales "
                                                   "multiply down the chain); PinvIK refuses it rather than overflow");
 }
@@ -340,6 +340,9 @@ class GroupedProblem {
   void reset(const Mat4List& basis) {
     for (auto& P : problems_) P->reset(basis);
   }
+  void follow_frames() {
+    for (auto& P : problems_) P->follow_frames();
+  }
   void set_goal(int t, const Vec3& position, const Mat3* rotation) {
     problems_[place_[t].first]->set_goal(place_[t].second, position, rotation);
   }
@@ -406,7 +409,7 @@ std::vector<std::vector<int>> independent_groups(const Skeleton& skel, const Mat
 Result solve(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt) {
   Problem P(skel, basis, targets, opt);
   if (opt.method == Method::Analytic) detail::check_two_bone(P);
-  require_pose_in_range(P, basis, "basis");
+  require_pose_in_range(P, opt, basis, "basis");
   Result r;
   GroupedProblem G(skel, basis, targets, opt, P);
   if (G.size() == 1)
@@ -416,15 +419,49 @@ Result solve(const Skeleton& skel, const Mat4List& basis, const std::vector<Targ
   return r;
 }
 
-SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, const std::vector<Target>& targets,
-                              const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
-                              const Options& opt, const Mat4List& poses) {
+// The frames solved so far are the state: the Problems (their angles and factorisations) and the last
+// frame's result, which the next frame starts from.
+struct SequenceSolver::State {
+  State(const Skeleton& s, const Mat4List& b, const std::vector<Target>& t, const Options& o)
+      : skel(s), basis0(b), targets(t), opt(o), P(skel, basis0, targets, opt), start(basis0) {}
+  Skeleton skel;  // a copy: the Problems refer to it, and the caller's may go
+  Mat4List basis0;
+  std::vector<Target> targets;
+  Options opt;
+  Problem P;
+  std::unique_ptr<GroupedProblem> G;
+  Mat4List start;  // the basis the next frame starts from (without poses)
+  Result r;        // the last frame's
+  int done = 0;
+};
+
+SequenceSolver::SequenceSolver(const Skeleton& skel, const Mat4List& basis0, const std::vector<Target>& targets,
+                               const Options& opt) {
   check_basis(skel, basis0, "basis0");
-  Problem P(skel, basis0, targets, opt);
-  if (opt.method == Method::Analytic) detail::check_two_bone(P);
-  if (poses.empty()) require_pose_in_range(P, basis0, "basis0");
+  state_ = std::make_unique<State>(skel, basis0, targets, opt);
+  State& st = *state_;
+  if (opt.method == Method::Analytic) detail::check_two_bone(st.P);
+  st.G = std::make_unique<GroupedProblem>(st.skel, st.basis0, st.targets, st.opt, st.P);
+  st.G->follow_frames();
+}
+
+SequenceSolver::~SequenceSolver() = default;
+
+int SequenceSolver::frames_done() const { return state_->done; }
+const Skeleton& SequenceSolver::skeleton() const { return state_->skel; }
+int SequenceSolver::target_count() const { return static_cast<int>(state_->targets.size()); }
+
+SequenceResult SequenceSolver::solve(const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
+                                     const Mat4List& poses) {
+  State& st = *state_;
+  const Skeleton& skel = st.skel;
+  const std::vector<Target>& targets = st.targets;
+  const Options& opt = st.opt;
+  Problem& P = st.P;
+  GroupedProblem& G = *st.G;
   const int k = static_cast<int>(targets.size());
   const int n = skel.bone_count();
+  if (st.done == 0 && poses.empty()) require_pose_in_range(P, opt, st.basis0, "basis0");
   detail::require(positions.size() % k == 0, "positions must hold frames x targets goals");
   const int frames = static_cast<int>(positions.size() / k);
   detail::require(rotations.empty() || rotations.size() == positions.size(),
@@ -443,10 +480,8 @@ SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, cons
   for (int f = 0; f < static_cast<int>(poses.size()) / std::max(n, 1); ++f) {
     const Mat4List frame(poses.begin() + static_cast<long>(f) * n, poses.begin() + static_cast<long>(f + 1) * n);
     check_basis(skel, frame, ("poses[" + std::to_string(f) + "]").c_str());
-    require_pose_in_range(P, frame, "poses[" + std::to_string(f) + "]");
+    require_pose_in_range(P, opt, frame, "poses[" + std::to_string(f) + "]");
   }
-  P.reset(basis0);
-  GroupedProblem G(skel, basis0, targets, opt, P);
   SequenceResult s;
   s.frames = frames, s.bones = n, s.targets = k;
   s.basis.resize(static_cast<size_t>(frames) * n);
@@ -455,20 +490,20 @@ SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, cons
   s.target_converged.resize(s.residuals.size());
   s.iterations.resize(frames);
   s.converged.resize(frames);
-  Result r;
-  Mat4List start = basis0;
-  for (int f = 0; f < frames; ++f) {
+  Result& r = st.r;
+  Mat4List& start = st.start;
+  for (int f = 0; f < frames; ++f, ++st.done) {
     if (!poses.empty()) {  // frame f's pose, the moved bones turned as the previous solution (basis0 at first)
-      const Mat4List& previous = f > 0 ? r.basis : basis0;
+      const Mat4List& previous = st.done > 0 ? r.basis : st.basis0;
       for (int b = 0; b < n; ++b) {
         const Mat4& pose = poses[static_cast<size_t>(f) * n + b];
         start[b] = P.first_dof(b) < 0 ? pose
                    : replace_rotation(pose, split_basis(pose), split_basis(previous[b]).rotation.toRotationMatrix(), 1.0);
       }
       G.reset(start);
-    } else if (f > 0) {
+    } else if (st.done > 0) {
       std::swap(start, r.basis);  // G.solve sets r.basis afresh
-      G.reset(start);  // warm start: exactly what solve() on the previous result sees
+      G.reset(start);  // warm start: what solve() on the previous result sees
     }
     for (int t = 0; t < k; ++t)
       G.set_goal(t, positions[f * k + t], rotations.empty() ? nullptr : &rotations[f * k + t]);
@@ -483,6 +518,12 @@ SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, cons
     s.converged[f] = r.converged;
   }
   return s;
+}
+
+SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, const std::vector<Target>& targets,
+                              const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
+                              const Options& opt, const Mat4List& poses) {
+  return SequenceSolver(skel, basis0, targets, opt).solve(positions, rotations, poses);
 }
 
 }  // namespace pinvik

@@ -177,7 +177,7 @@ def check_case(pk, case):
             broken.append(f"target {i}: residual {r.residuals[i]:.3e} but FK gives {d:.3e}")
     counted = np.array([t.weight > 0 for t in targets])  # a target of weight 0 does not count
     turned = counted & np.array([t.rotation is not None and t.rotation_weight > 0 for t in targets])
-    if r.iterations % 7 == 0:  # now and then the sequence path: solve() frame by frame, bit for bit
+    if r.iterations % 7 == 0:  # now and then the sequence path: solve() from its previous frame, to rounding
         positions = np.stack([[t.position for t in targets]] + [[t.position[::-1] for t in targets]] * 2)
         seq = pk.solve_sequence(skel, basis, targets, positions, None, opt)
         start = basis
@@ -186,10 +186,16 @@ def check_case(pk, case):
                                rotation_weight=t.rotation_weight, chain=t.chain, use_tail=t.use_tail, pole=t.pole,
                                pole_angle=t.pole_angle, priority=t.priority) for i, t in enumerate(targets)]
             one = pk.solve(skel, start, frame, opt)
-            if not (np.array_equal(seq.basis[f], one.basis) and np.array_equal(seq.residuals[f], one.residuals)):
-                broken.append(f"solve_sequence frame {f} differs from solve()")
+            apart = max(np.abs(seq.basis[f] - one.basis).max(), np.abs(seq.residuals[f] - one.residuals).max())
+            size = max(1.0, np.abs(one.basis).max(), np.abs(one.residuals).max())
+            # Starts rounding apart converge rounding apart. Where targets miss, the best reach is often
+            # a family of poses, and which of them a solve stops at (or which restart wins) is as
+            # sensitive as a stall test: the same targets miss, but the poses may differ.
+            if one.converged and not apart <= 1e-8 * size \
+                    or not np.array_equal(seq.target_converged[f], one.target_converged):
+                broken.append(f"solve_sequence frame {f} differs from solve() by {apart:.3g}")
                 break
-            start = one.basis
+            start = seq.basis[f]
     # The bases become keys: finite channel values in any rotation mode, sign-continuous quaternions.
     mode = str(rng_mode(r.iterations))
     both = np.stack([basis, r.basis])

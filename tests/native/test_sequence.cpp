@@ -1,5 +1,10 @@
-// solve_sequence equals chaining solve() frame by frame, bit for bit; identical solves are
-// bit-identical, restarts included.
+// solve_sequence solves each frame as solve() would from the previous frame's result (the same
+// targets converge, the poses agree to well within the tolerance's order), a bone held still keeps its
+// bits, and pieces of a sequence give one call's bits; identical solves are bit-identical, restarts
+// included.
+#include <algorithm>
+#include <type_traits>
+
 #include "rigs.hpp"
 
 using namespace rigs;
@@ -77,46 +82,86 @@ Scene tree_limbs_scene(Rng& g, int frames) {
   return sc;
 }
 
-// solve() frame by frame, each frame starting from the previous frame's result basis.
-std::vector<Result> chained(const Scene& sc, const Options& opt) {
+// Frame f's goals on `targets`.
+std::vector<Target> goals_of(const Scene& sc, int f) {
   const int k = static_cast<int>(sc.targets.size());
-  const int frames = static_cast<int>(sc.positions.size()) / k;
-  std::vector<Result> out;
-  Mat4List basis = sc.basis0;
-  for (int f = 0; f < frames; ++f) {
-    std::vector<Target> targets = sc.targets;
-    for (int t = 0; t < k; ++t) {
-      targets[t].position = sc.positions[f * k + t];
-      if (!sc.rotations.empty() && targets[t].use_rotation) targets[t].rotation = sc.rotations[f * k + t];
-    }
-    out.push_back(pinvik::solve(sc.skel, basis, targets, opt));
-    basis = out.back().basis;
+  std::vector<Target> targets = sc.targets;
+  for (int t = 0; t < k; ++t) {
+    targets[t].position = sc.positions[f * k + t];
+    if (!sc.rotations.empty() && targets[t].use_rotation) targets[t].rotation = sc.rotations[f * k + t];
   }
-  return out;
+  return targets;
 }
 
-void expect_sequence_equals_chained(const Scene& sc, const Options& opt, const std::string& label) {
+// Largest entry of a - b over frames x bones.
+double largest_difference(const Mat4List& a, const Mat4List& b) {
+  double d = 0.0;
+  for (size_t i = 0; i < a.size(); ++i) d = std::max(d, (a[i] - b[i]).cwiseAbs().maxCoeff());
+  return d;
+}
+
+// Each frame of solve_sequence against solve() from the sequence's own previous frame: the same targets
+// converge, to the same residuals, and the poses agree to rounding (the sequence keeps the angles a frame
+// ended with where solve() decomposes its basis again); the bones outside every chain are the start's,
+// bit for bit.
+void expect_sequence_matches_solve(const Scene& sc, const Options& opt, const std::string& label) {
   const SequenceResult seq = pinvik::solve_sequence(sc.skel, sc.basis0, sc.targets, sc.positions, sc.rotations, opt);
-  const std::vector<Result> ref = chained(sc, opt);
   const int n = sc.skel.bone_count(), k = static_cast<int>(sc.targets.size());
-  ASSERT_EQ(seq.frames, static_cast<int>(ref.size())) << label;
+  const int frames = static_cast<int>(sc.positions.size()) / k;
+  ASSERT_EQ(seq.frames, frames) << label;
   ASSERT_EQ(seq.bones, n);
   ASSERT_EQ(seq.targets, k);
-  ASSERT_EQ(seq.basis.size(), ref.size() * n);
+  ASSERT_EQ(seq.basis.size(), static_cast<size_t>(frames) * n);
+  std::vector<char> moved(n, 0);
+  for (const Target& t : sc.targets)
+    for (int b = 0; b < n; ++b) moved[b] = moved[b] || chain_members(sc.skel, t)[b];
   int converged = 0;
-  for (int f = 0; f < seq.frames; ++f) {
+  for (int f = 0; f < frames; ++f) {
+    const Mat4List start = f == 0 ? sc.basis0 : Mat4List(seq.basis.begin() + (f - 1) * n, seq.basis.begin() + f * n);
+    const Result ref = pinvik::solve(sc.skel, start, goals_of(sc, f), opt);
+    const Mat4List got(seq.basis.begin() + f * n, seq.basis.begin() + (f + 1) * n);
     for (int b = 0; b < n; ++b)
-      EXPECT_TRUE(same_bits(seq.basis[f * n + b], ref[f].basis[b])) << label << " frame " << f << " bone " << b;
+      if (!moved[b]) EXPECT_TRUE(same_bits(got[b], start[b])) << label << " frame " << f << " bone " << b;
+    EXPECT_LE(largest_difference(got, ref.basis), 1e-8) << label << " frame " << f;
+    EXPECT_EQ(seq.converged[f] != 0, ref.converged) << label << " frame " << f;
     for (int t = 0; t < k; ++t) {
-      EXPECT_EQ(seq.residuals[f * k + t], ref[f].residuals[t]) << label << " frame " << f;
-      EXPECT_EQ(seq.rotation_residuals[f * k + t], ref[f].rotation_residuals[t]) << label << " frame " << f;
+      EXPECT_EQ(seq.target_converged[f * k + t] != 0, ref.target_converged[t] != 0) << label << " frame " << f;
+      EXPECT_NEAR(seq.residuals[f * k + t], ref.residuals[t], 1e-8) << label << " frame " << f;
+      EXPECT_NEAR(seq.rotation_residuals[f * k + t], ref.rotation_residuals[t], 1e-8) << label << " frame " << f;
     }
-    EXPECT_EQ(seq.iterations[f], ref[f].iterations) << label << " frame " << f;
-    EXPECT_EQ(seq.converged[f] != 0, ref[f].converged) << label << " frame " << f;
-    converged += ref[f].converged;
+    converged += ref.converged;
   }
   // The scene is meant to mix reached and unreached frames.
   EXPECT_GT(converged, 0) << label;
+  EXPECT_LT(converged, frames) << label;
+}
+
+// solve_sequence in pieces of `sizes` frames (SequenceSolver) gives one call's bits.
+void expect_pieces_equal_one_call(const Scene& sc, const Options& opt, const std::vector<int>& sizes,
+                                  const Mat4List& poses = {}) {
+  const int n = sc.skel.bone_count(), k = static_cast<int>(sc.targets.size());
+  const SequenceResult one = pinvik::solve_sequence(sc.skel, sc.basis0, sc.targets, sc.positions, sc.rotations, opt, poses);
+  pinvik::SequenceSolver pieces(sc.skel, sc.basis0, sc.targets, opt);
+  int f = 0;
+  for (int size : sizes) {
+    const auto slice = [&](const auto& all, int per) {
+      using V = std::decay_t<decltype(all)>;
+      return all.empty() ? V{} : V(all.begin() + f * per, all.begin() + (f + size) * per);
+    };
+    const SequenceResult part = pieces.solve(slice(sc.positions, k), slice(sc.rotations, k), slice(poses, n));
+    ASSERT_EQ(part.frames, size);
+    for (int i = 0; i < size * n; ++i)
+      EXPECT_TRUE(same_bits(part.basis[i], one.basis[f * n + i])) << "frame " << f + i / n << " bone " << i % n;
+    for (int i = 0; i < size * k; ++i) {
+      EXPECT_EQ(part.residuals[i], one.residuals[f * k + i]);
+      EXPECT_EQ(part.rotation_residuals[i], one.rotation_residuals[f * k + i]);
+      EXPECT_EQ(part.target_converged[i], one.target_converged[f * k + i]);
+    }
+    for (int i = 0; i < size; ++i) EXPECT_EQ(part.iterations[i], one.iterations[f + i]) << "frame " << f + i;
+    f += size;
+    EXPECT_EQ(pieces.frames_done(), f);
+  }
+  ASSERT_EQ(f, one.frames);
 }
 
 constexpr int kFrames = 20;
@@ -125,38 +170,80 @@ constexpr int kFrames = 20;
 
 class Sequence : public ::testing::TestWithParam<Method> {};
 
-TEST_P(Sequence, EqualsFrameByFrameOnChain) {
+TEST_P(Sequence, MatchesSolveFrameByFrameOnChain) {
   Rng g(901);
   const Scene sc = chain_scene(g, kFrames, true);
-  expect_sequence_equals_chained(sc, options_for(GetParam()), std::string(pinvik::method_name(GetParam())) + " chain");
+  expect_sequence_matches_solve(sc, options_for(GetParam()), std::string(pinvik::method_name(GetParam())) + " chain");
   const Scene plain = chain_scene(g, kFrames, false);
-  expect_sequence_equals_chained(plain, options_for(GetParam()), std::string(pinvik::method_name(GetParam())) + " chain, no rotations");
+  expect_sequence_matches_solve(plain, options_for(GetParam()), std::string(pinvik::method_name(GetParam())) + " chain, no rotations");
 }
 
-TEST_P(Sequence, EqualsFrameByFrameWithRestartsAndRestWeight) {
+TEST_P(Sequence, MatchesSolveFrameByFrameWithRestartsAndRestWeight) {
   Rng g(902);
   const Scene sc = chain_scene(g, kFrames, false);
   Options opt = options_for(GetParam());
   opt.restarts = 2;
   opt.seed = 42;
   opt.rest_weight = 0.2;
-  expect_sequence_equals_chained(sc, opt, std::string(pinvik::method_name(GetParam())) + " restarts");
+  expect_sequence_matches_solve(sc, opt, std::string(pinvik::method_name(GetParam())) + " restarts");
 }
 
 INSTANTIATE_TEST_SUITE_P(Methods, Sequence, ::testing::Values(Method::Pinv, Method::Dls, Method::Lm),
                          [](const ::testing::TestParamInfo<Method>& i) { return std::string(pinvik::method_name(i.param)); });
 
-TEST(Sequence, AnalyticEqualsFrameByFrameOnTreeLimbs) {
+TEST(Sequence, AnalyticMatchesSolveFrameByFrameOnTreeLimbs) {
   Rng g(903);
   const Scene sc = tree_limbs_scene(g, kFrames);
-  expect_sequence_equals_chained(sc, options_for(Method::Analytic), "analytic tree limbs");
+  expect_sequence_matches_solve(sc, options_for(Method::Analytic), "analytic tree limbs");
 }
 
 TEST(Sequence, TreeFullChainsDls) {
   Rng g(904);
   Scene sc = tree_limbs_scene(g, kFrames);
   for (Target& t : sc.targets) t.chain = 0;
-  expect_sequence_equals_chained(sc, options_for(Method::Dls), "dls tree chains to the root");
+  expect_sequence_matches_solve(sc, options_for(Method::Dls), "dls tree chains to the root");
+}
+
+// A bake cut into chunks bakes what one call would: pieces of a sequence, of any sizes, with seeded
+// restarts and unreachable frames, and with each frame's poses.
+TEST(Sequence, PiecesGiveOneCallsBits) {
+  Rng g(910);
+  Scene sc = chain_scene(g, kFrames, true);
+  Options opt = options_for(Method::Dls);
+  opt.restarts = 2;
+  opt.seed = 7;
+  for (const std::vector<int>& sizes : {std::vector<int>{7, 1, 12}, {0, 20, 0}, {1, 1, 18}})
+    expect_pieces_equal_one_call(sc, opt, sizes);
+  Scene limbs = tree_limbs_scene(g, kFrames);
+  const int n = limbs.skel.bone_count();
+  Mat4List poses;
+  for (int f = 0; f < kFrames; ++f)
+    for (int b = 0; b < n; ++b) poses.push_back(affine(joint_rotation(Vec3(0.02 * f, 0.01 * b, 0.0)), Vec3(0, 0.01 * f, 0)));
+  expect_pieces_equal_one_call(limbs, options_for(Method::Dls), {5, 15}, poses);
+  expect_pieces_equal_one_call(limbs, options_for(Method::Analytic), {3, 3, 14});
+}
+
+// Goals that hold still after the first frame: every later frame is the first frame's basis bit for
+// bit, without an iteration (its angles carry over; decomposed again they would differ in the last
+// bits, and each frame's keys with them).
+TEST(Sequence, GoalsHeldStillKeepTheBasisBitForBit) {
+  Rng g(911);
+  for (const bool rotations : {false, true}) {
+    Scene sc = chain_scene(g, 1, rotations);
+    Scene still = sc;
+    for (int f = 1; f < kFrames; ++f) {
+      still.positions.insert(still.positions.end(), sc.positions.begin(), sc.positions.end());
+      still.rotations.insert(still.rotations.end(), sc.rotations.begin(), sc.rotations.end());
+    }
+    const SequenceResult s =
+        pinvik::solve_sequence(still.skel, still.basis0, still.targets, still.positions, still.rotations, Options{});
+    const int n = sc.skel.bone_count();
+    ASSERT_TRUE(s.converged[0]);
+    for (int f = 1; f < kFrames; ++f) {
+      EXPECT_EQ(s.iterations[f], 0) << "frame " << f;
+      for (int b = 0; b < n; ++b) EXPECT_TRUE(same_bits(s.basis[f * n + b], s.basis[b])) << "frame " << f << " bone " << b;
+    }
+  }
 }
 
 TEST(Sequence, ZeroFrames) {

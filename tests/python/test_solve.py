@@ -104,7 +104,7 @@ def test_limits_hold(rng):
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_sequence_equals_frame_by_frame(method):
+def test_sequence_matches_solve_frame_by_frame(method):
     parents, rest, lengths = chain_rig(4, seed=8)
     skel = pk.Skeleton(parents, rest, lengths)
     start = tail(numpy_fk(parents, rest, identity(4)), lengths, 3)
@@ -117,12 +117,33 @@ def test_sequence_equals_frame_by_frame(method):
     assert s.basis.shape == (frames, 4, 4, 4) and s.residuals.shape == (frames, 1)
     assert s.iterations.shape == (frames,) and s.converged.dtype == bool
     basis = identity(4)
-    for f in range(frames):
+    for f in range(frames):  # solve() from the sequence's previous frame, to rounding
         r = pk.solve(skel, basis, [pk.Target(3, positions[f, 0])], opt)
-        assert np.array_equal(r.basis, s.basis[f])
-        assert np.array_equal(r.residuals, s.residuals[f]) and r.iterations == s.iterations[f]
-        basis = r.basis
+        np.testing.assert_allclose(s.basis[f], r.basis, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(s.residuals[f], r.residuals, rtol=0, atol=1e-9)
+        assert r.converged == s.converged[f]
+        basis = s.basis[f]
     assert s.converged.all()
+
+
+def test_sequence_solver_pieces_give_one_calls_bits():
+    parents, rest, lengths = chain_rig(5, seed=12)
+    skel = pk.Skeleton(parents, rest, lengths)
+    start = tail(numpy_fk(parents, rest, identity(5)), lengths, 4)
+    positions = np.array([[start + 0.4 * np.array([np.sin(f / 4), np.cos(f / 5) - 1, 0.02 * f])] for f in range(30)])
+    targets = [pk.Target(4, start, rotation=np.eye(3))]
+    rotations = np.array([[np.eye(3)]] * 30)
+    one = pk.solve_sequence(skel, identity(5), targets, positions, rotations)
+    solver = pk.SequenceSolver(skel, identity(5), targets)
+    parts = [solver.solve(positions[a:b], rotations[a:b]) for a, b in ((0, 11), (11, 12), (12, 30))]
+    assert solver.frames_done == 30
+    assert np.array_equal(np.concatenate([p.basis for p in parts]), one.basis)
+    assert np.array_equal(np.concatenate([p.residuals for p in parts]), one.residuals)
+    assert np.array_equal(np.concatenate([p.iterations for p in parts]), one.iterations)
+    with pytest.raises(ValueError, match=r"positions must have shape \(frames, 1, 3\)"):
+        solver.solve(np.zeros((3, 2, 3)))
+    with pytest.raises(ValueError, match=r"targets\[0\]\.bone"):
+        pk.SequenceSolver(skel, identity(5), [pk.Target(9, start)])
 
 
 def test_sequence_rotations_apply_to_rotation_targets(rng):

@@ -43,6 +43,11 @@ class Problem {
   // everything above), what a new Problem on that basis would hold; basis_for keeps every other bone
   // as the Problem was built (solve_sequence merges only the bones with DOFs).
   void reset(const Mat4List& basis);
+  // For a Problem that solves frame after frame (solve_sequence): reset() keeps the angles of a bone
+  // whose new basis is bit for bit the one this Problem made of them, as long as they lie where the
+  // decomposition would put them (decomposing again gives them back only to rounding, at a fifth of a
+  // frame's cost). solve() decomposes its input.
+  void follow_frames() { follows_frames_ = true; }
   void set_goal(int t, const Vec3& position, const Mat3* rotation);
   void set_weight(int t, double weight) { targets_[t].weight = weight; }  // 0 sets a target aside
   const VecX& initial_theta() const { return theta0_; }
@@ -123,6 +128,7 @@ class Problem {
   std::vector<int> first_dof_;     // per bone: index of its first DOF or -1
   std::vector<BasisParts> parts_;  // split of the input basis per bone
   std::vector<Vec3> angles_;       // working swing-twist angles per bone
+  std::vector<char> kept_;         // per bone: reset() kept its angles (scratch)
   std::vector<double> stretch_;
   std::vector<Vec3> location_;
   std::vector<Mat3> rotation_;            // per bone: S(x, z) T(y) at the last apply
@@ -130,7 +136,8 @@ class Problem {
     int bone, jx, jz;  // its RotX and RotZ DOFs (-1: locked)
   };
   std::vector<BoxedSwing> boxed_swings_;  // swings with a limit or one axis locked (see project)
-  Mat4List work_basis_;
+  bool follows_frames_ = false;
+  Mat4List work_basis_;  // since the last apply, per DOF bone: what angles_, parts_ and stretch_ make of basis_in_
   Mat4List pose_;
   std::vector<Vec3> effector_, position_error_, rotation_error_;  // of the last evaluate
   VecX theta0_;

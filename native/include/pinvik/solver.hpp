@@ -1,6 +1,7 @@
 // The IK entry points: one pose (solve) or a whole frame sequence (solve_sequence).
 #pragma once
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -88,8 +89,32 @@ Result solve(const Skeleton& skel, const Mat4List& basis, const std::vector<Targ
 // poses: empty, or frames * bones matrix_basis (frame-major) of each frame: the bones no target moves
 // take it as it is (an animated spine under IK arms), the bones the targets move its location and
 // scale (an animated squash), their rotation starting from the previous frame's solution.
+// Each frame is solved as solve() solves it from the previous frame's result, except that the angles
+// the previous frame ended with carry over as they are, where solve() decomposes its basis again and
+// gets them back to rounding: the results agree to rounding, and the same call gives the same bits.
 SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, const std::vector<Target>& targets,
                               const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
                               const Options& opt, const Mat4List& poses = {});
+
+// solve_sequence in pieces: each solve() goes on from where the last stopped, so the pieces together
+// are one solve_sequence over all their frames, bit for bit (a bake cut into chunks for progress and
+// cancel bakes what one call would).
+class SequenceSolver {
+ public:
+  SequenceSolver(const Skeleton& skel, const Mat4List& basis0, const std::vector<Target>& targets, const Options& opt);
+  ~SequenceSolver();
+  SequenceSolver(const SequenceSolver&) = delete;
+  SequenceSolver& operator=(const SequenceSolver&) = delete;
+  // The next frames: arguments as solve_sequence's, frame indices in messages counted from this piece.
+  SequenceResult solve(const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
+                       const Mat4List& poses = {});
+  int frames_done() const;
+  const Skeleton& skeleton() const;
+  int target_count() const;
+
+ private:
+  struct State;
+  std::unique_ptr<State> state_;
+};
 
 }  // namespace pinvik
