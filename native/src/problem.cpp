@@ -202,6 +202,7 @@ bool in_chart(const Vec3& a) { return a.x() * a.x() + a.z() * a.z() <= M_PI * M_
 
 void Problem::reset(const Mat4List& basis) {
   fresh_ = false;
+  bool unchanged = posed_ && follows_frames_;  // every needed bone as the last evaluate left it
   if (basis_in_.size() != basis.size()) {  // built on it: every bone
     basis_in_ = work_basis_ = basis;
     above_fresh_ = false;
@@ -215,6 +216,7 @@ void Problem::reset(const Mat4List& basis) {
     // the angles and parts it was made of.
     kept_[b] = follows_frames_ && first_dof_[b] >= 0 && stretch_[b] == 1.0 && in_chart(angles_[b]) &&
                basis[b] == work_basis_[b];
+    if (unchanged) unchanged = first_dof_[b] >= 0 ? static_cast<bool>(kept_[b]) : basis[b] == work_basis_[b];
     basis_in_[b] = work_basis_[b] = basis[b];
   }
   theta0_.resize(dof_count());
@@ -245,6 +247,8 @@ void Problem::reset(const Mat4List& basis) {
     }
   }
   project(theta0_);
+  // A sequence's frame that starts where the last one ended: its first evaluate needs no FK.
+  posed_ = unchanged && theta0_.size() == evaluated_.size() && theta0_ == evaluated_;
 }
 
 // The Jacobian below is exact for a DOF whose frame is a rotation times a uniform scale: turning it is
@@ -383,13 +387,16 @@ void Problem::apply(const VecX& theta) {
 }
 
 void Problem::evaluate(const VecX& theta) {
-  if (fresh_ && theta.size() == evaluated_.size() && theta == evaluated_) return;  // bit for bit the same
-  apply(theta);
-  for (int i : needed_) {
-    if (above_fresh_ && !follows_dofs_[i]) continue;  // above every DOF: as at the last evaluate
-    const int p = skel_.parent(i);
-    if (skel_.all_full()) pose_[i].noalias() = (p < 0 ? skel_.offset(i) : Mat4(pose_[p] * skel_.offset(i))) * work_basis_[i];
-    else pose_[i] = skel_.compose(i, p < 0 ? nullptr : &pose_[p], work_basis_[i]);
+  const bool same = theta.size() == evaluated_.size() && theta == evaluated_;  // bit for bit
+  if (fresh_ && same) return;
+  if (!(posed_ && same)) {
+    apply(theta);
+    for (int i : needed_) {
+      if (above_fresh_ && !follows_dofs_[i]) continue;  // above every DOF: as at the last evaluate
+      const int p = skel_.parent(i);
+      if (skel_.all_full()) pose_[i].noalias() = (p < 0 ? skel_.offset(i) : Mat4(pose_[p] * skel_.offset(i))) * work_basis_[i];
+      else pose_[i] = skel_.compose(i, p < 0 ? nullptr : &pose_[p], work_basis_[i]);
+    }
   }
   for (size_t t = 0; t < targets_.size(); ++t) {
     const Target& tg = targets_[t];
@@ -402,7 +409,7 @@ void Problem::evaluate(const VecX& theta) {
       rotation_error_[t] = so3_log(tg.rotation * orthonormalize(M.topLeftCorner<3, 3>()).transpose());
   }
   evaluated_ = theta;
-  fresh_ = true;
+  fresh_ = posed_ = true;
   above_fresh_ = true;
 }
 
@@ -663,8 +670,8 @@ Mat3 Problem::frame_linear(int b) const {
 }
 
 const Mat4List& Problem::basis_for(const VecX& theta) {
-  if (fresh_ && theta.size() == evaluated_.size() && theta == evaluated_) return work_basis_;
-  fresh_ = false;  // the working rotations now belong to theta, the pose still to the last evaluate
+  if (posed_ && theta.size() == evaluated_.size() && theta == evaluated_) return work_basis_;
+  fresh_ = posed_ = false;  // the working rotations now belong to theta, the pose still to the last evaluate
   apply(theta);
   return work_basis_;
 }

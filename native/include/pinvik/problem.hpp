@@ -145,6 +145,9 @@ class Problem {
   // apply clear fresh_): evaluating it again is then free.
   VecX evaluated_;
   bool fresh_ = false;
+  // Whether pose_ and work_basis_ still belong to evaluated_ (a new goal keeps them: only the errors
+  // must be computed again; so does a reset to the basis they hold, in a sequence).
+  bool posed_ = false;
   // Bones above every DOF keep their pose from one evaluate to the next until a reset.
   std::vector<char> follows_dofs_;  // per bone: it has a DOF, or an ancestor has
   bool above_fresh_ = false;
