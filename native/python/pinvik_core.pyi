@@ -158,8 +158,9 @@ def solve_sequence(skeleton: Skeleton, basis0: npt.ArrayLike, targets: Sequence[
     """positions (F,k,3); rotations (F,k,3,3) apply to the targets created with a rotation; poses
     (F,n,4,4) is each frame's matrix_basis: the bones no target moves follow it, the others take its
     location and scale (their rotation is solved, starting from the previous frame's). Each frame is what
-    solve() gives from the previous frame's result to rounding: the angles a frame ends with carry over,
-    where solve() decomposes its basis again."""
+    solve() gives from the previous frame's result to rounding (the angles a frame ends with carry over,
+    where solve() decomposes its basis again), or a step apart where a solve ends on a threshold (a
+    stall short of an unreachable goal, the rest objective's last gain)."""
 
 class SequenceSolver:
     """solve_sequence in pieces: each solve() goes on from the last frame solved, so the pieces together

@@ -203,6 +203,7 @@ bool in_chart(const Vec3& a) { return a.x() * a.x() + a.z() * a.z() <= M_PI * M_
 void Problem::reset(const Mat4List& basis) {
   fresh_ = false;
   bool unchanged = posed_ && follows_frames_;  // every needed bone as the last evaluate left it
+  posed_ = false;  // until the end: a throw below leaves no stale pose
   if (basis_in_.size() != basis.size()) {  // built on it: every bone
     basis_in_ = work_basis_ = basis;
     above_fresh_ = false;

@@ -433,6 +433,7 @@ struct SequenceSolver::State {
   Mat4List start;  // the basis the next frame starts from (without poses)
   Result r;        // the last frame's
   int done = 0;
+  bool broken = false;  // a frame threw: the state is half a frame's
 };
 
 SequenceSolver::SequenceSolver(const Skeleton& skel, const Mat4List& basis0, const std::vector<Target>& targets,
@@ -454,6 +455,8 @@ int SequenceSolver::target_count() const { return static_cast<int>(state_->targe
 SequenceResult SequenceSolver::solve(const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
                                      const Mat4List& poses) {
   State& st = *state_;
+  detail::require(!st.broken, "this SequenceSolver stopped on bad input at frame " + std::to_string(st.done) +
+                                  " (frames_done); start a new one from the last good frame");
   const Skeleton& skel = st.skel;
   const std::vector<Target>& targets = st.targets;
   const Options& opt = st.opt;
@@ -492,6 +495,7 @@ SequenceResult SequenceSolver::solve(const std::vector<Vec3>& positions, const s
   s.converged.resize(frames);
   Result& r = st.r;
   Mat4List& start = st.start;
+  st.broken = true;  // until the frames are through: a throw below leaves the Problems mid-frame
   for (int f = 0; f < frames; ++f, ++st.done) {
     if (!poses.empty()) {  // frame f's pose, the moved bones turned as the previous solution (basis0 at first)
       const Mat4List& previous = st.done > 0 ? r.basis : st.basis0;
@@ -505,8 +509,8 @@ SequenceResult SequenceSolver::solve(const std::vector<Vec3>& positions, const s
       std::swap(start, r.basis);  // G.solve sets r.basis afresh
       G.reset(start);  // warm start: what solve() on the previous result sees
     }
-    for (int t = 0; t < k; ++t)
-      G.set_goal(t, positions[f * k + t], rotations.empty() ? nullptr : &rotations[f * k + t]);
+    for (int t = 0; t < k; ++t)  // without rotations, each target's own (as one call keeps it)
+      G.set_goal(t, positions[f * k + t], rotations.empty() ? &targets[t].rotation : &rotations[f * k + t]);
     G.solve(start, opt, r);
     std::copy(r.basis.begin(), r.basis.end(), s.basis.begin() + static_cast<long>(f) * n);
     std::copy(r.residuals.begin(), r.residuals.end(), s.residuals.begin() + static_cast<long>(f) * k);
@@ -517,6 +521,7 @@ SequenceResult SequenceSolver::solve(const std::vector<Vec3>& positions, const s
     s.iterations[f] = r.iterations;
     s.converged[f] = r.converged;
   }
+  st.broken = false;
   return s;
 }
 

@@ -104,7 +104,7 @@ double largest_difference(const Mat4List& a, const Mat4List& b) {
 // converge, to the same residuals, and the poses agree to rounding (the sequence keeps the angles a frame
 // ended with where solve() decomposes its basis again); the bones outside every chain are the start's,
 // bit for bit.
-void expect_sequence_matches_solve(const Scene& sc, const Options& opt, const std::string& label) {
+void expect_sequence_matches_solve(const Scene& sc, const Options& opt, const std::string& label, bool mixed = true) {
   const SequenceResult seq = pinvik::solve_sequence(sc.skel, sc.basis0, sc.targets, sc.positions, sc.rotations, opt);
   const int n = sc.skel.bone_count(), k = static_cast<int>(sc.targets.size());
   const int frames = static_cast<int>(sc.positions.size()) / k;
@@ -131,9 +131,9 @@ void expect_sequence_matches_solve(const Scene& sc, const Options& opt, const st
     }
     converged += ref.converged;
   }
-  // The scene is meant to mix reached and unreached frames.
+  // The scene is meant to mix reached and unreached frames (unless a translating root reaches them all).
   EXPECT_GT(converged, 0) << label;
-  EXPECT_LT(converged, frames) << label;
+  if (mixed) EXPECT_LT(converged, frames) << label;
 }
 
 // solve_sequence in pieces of `sizes` frames (SequenceSolver) gives one call's bits.
@@ -241,9 +241,89 @@ TEST(Sequence, GoalsHeldStillKeepTheBasisBitForBit) {
     ASSERT_TRUE(s.converged[0]);
     for (int f = 1; f < kFrames; ++f) {
       EXPECT_EQ(s.iterations[f], 0) << "frame " << f;
+      for (int t = 0; t < static_cast<int>(sc.targets.size()); ++t)  // from the goals, not the last frame's FK alone
+        EXPECT_EQ(s.residuals[f * sc.targets.size() + t], s.residuals[t]) << "frame " << f;
       for (int b = 0; b < n; ++b) EXPECT_TRUE(same_bits(s.basis[f * n + b], s.basis[b])) << "frame " << f << " bone " << b;
     }
   }
+}
+
+// The same on a chain with what the kept angles must carry besides rotations: a stretchy bone (a
+// stretched frame is decomposed again, its scale taken into the basis), a root that translates, and a
+// swing with one axis locked and the other limited (project()'s box).
+TEST(Sequence, MatchesSolveWithStretchRootTranslationAndABoxedSwing) {
+  Rng g(912);
+  Scene sc = chain_scene(g, kFrames, false);
+  pinvik::JointSettings stretchy;
+  stretchy.stretch = 0.3;
+  sc.skel.set_ik(3, stretchy);
+  pinvik::JointSettings boxed;
+  boxed.lock = {true, false, false};
+  boxed.use_limit = {false, false, true};
+  boxed.min = Vec3(0, 0, -0.6);
+  boxed.max = Vec3(0, 0, 0.6);
+  sc.skel.set_ik(4, boxed);
+  Options opt = options_for(Method::Dls);
+  opt.root_translation = true;
+  expect_sequence_matches_solve(sc, opt, "stretch, root translation, boxed swing", false);
+}
+
+// A frame that throws (here: a pose that scales the frame of a moved bone unevenly above a bone that
+// inherits scale otherwise than fully, which PinvIK cannot differentiate) stops the solver: the error
+// names the bone, frames_done counts the frames before it, and the solver refuses to go on from a
+// half-solved frame.
+TEST(Sequence, ASolverThatThrewRefusesToGoOn) {
+  Rng g(913);
+  Skeleton s = random_chain(g, 3);
+  pinvik::Inheritance aligned;
+  aligned.scale = pinvik::InheritScale::Aligned;
+  s.set_inheritance(2, aligned);
+  const Mat4List basis0 = identity_basis(3);
+  const Mat4List rest_pose = reference_fk(s, basis0);
+  Target t;
+  t.bone = 2;
+  t.chain = 2;
+  t.position = tail_of(rest_pose[2], s.length(2));
+  Mat4List poses;
+  for (int f = 0; f < 5; ++f) {
+    poses.insert(poses.end(), basis0.begin(), basis0.end());
+    if (f == 3) poses[f * 3] = trs(Vec3::Zero(), Mat3::Identity(), Vec3(1.0, 2.0, 0.5));
+  }
+  const std::vector<Vec3> goals(5, t.position);
+  pinvik::SequenceSolver solver(s, basis0, {t}, Options{});
+  EXPECT_EQ(solver.solve({goals.begin(), goals.begin() + 3}, {}, {poses.begin(), poses.begin() + 9}).frames, 3);
+  try {
+    solver.solve({goals.begin() + 3, goals.end()}, {}, {poses.begin() + 9, poses.end()});
+    FAIL() << "accepted a non-uniform frame above an ALIGNED bone";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("bone 1 turns in a non-uniformly scaled frame"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(solver.frames_done(), 3);
+  try {
+    solver.solve({goals.front()}, {}, {basis0.begin(), basis0.end()});
+    FAIL() << "went on from a frame that threw";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("stopped on bad input at frame 3"), std::string::npos) << e.what();
+  }
+}
+
+// Pieces without rotations use each target's own, as one call does, whatever an earlier piece gave.
+TEST(Sequence, APieceWithoutRotationsUsesTheTargetsOwn) {
+  Rng g(914);
+  const Scene sc = chain_scene(g, 4, true);
+  const int k = static_cast<int>(sc.targets.size());
+  const std::vector<Vec3> later(sc.positions.begin() + 2 * k, sc.positions.end());
+  pinvik::SequenceSolver solver(sc.skel, sc.basis0, sc.targets, Options{});
+  solver.solve({sc.positions.begin(), sc.positions.begin() + 2 * k}, {sc.rotations.begin(), sc.rotations.begin() + 2 * k});
+  const SequenceResult part = solver.solve(later, {});
+  pinvik::SequenceSolver plain(sc.skel, sc.basis0, sc.targets, Options{});
+  plain.solve({sc.positions.begin(), sc.positions.begin() + 2 * k}, {sc.rotations.begin(), sc.rotations.begin() + 2 * k});
+  std::vector<Mat3> own;
+  for (int f = 0; f < 2; ++f)
+    for (const Target& t : sc.targets) own.push_back(t.rotation);
+  const SequenceResult same = plain.solve(later, own);
+  ASSERT_EQ(part.basis.size(), same.basis.size());
+  for (size_t i = 0; i < part.basis.size(); ++i) EXPECT_TRUE(same_bits(part.basis[i], same.basis[i])) << i;
 }
 
 TEST(Sequence, ZeroFrames) {

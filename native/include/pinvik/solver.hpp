@@ -91,7 +91,9 @@ Result solve(const Skeleton& skel, const Mat4List& basis, const std::vector<Targ
 // scale (an animated squash), their rotation starting from the previous frame's solution.
 // Each frame is solved as solve() solves it from the previous frame's result, except that the angles
 // the previous frame ended with carry over as they are, where solve() decomposes its basis again and
-// gets them back to rounding: the results agree to rounding, and the same call gives the same bits.
+// gets them back to rounding. The results agree to rounding, but for a solve that ends on a threshold
+// (a stall short of an unreachable goal, the rest objective's last gain), which may end a step apart;
+// the same call gives the same bits.
 SequenceResult solve_sequence(const Skeleton& skel, const Mat4List& basis0, const std::vector<Target>& targets,
                               const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
                               const Options& opt, const Mat4List& poses = {});
@@ -106,6 +108,8 @@ class SequenceSolver {
   SequenceSolver(const SequenceSolver&) = delete;
   SequenceSolver& operator=(const SequenceSolver&) = delete;
   // The next frames: arguments as solve_sequence's, frame indices in messages counted from this piece.
+  // Bad input found before the first frame changes nothing; a frame that throws stops the solver (every
+  // later call refuses), and frames_done() then counts the frames before it.
   SequenceResult solve(const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
                        const Mat4List& poses = {});
   int frames_done() const;
