@@ -183,9 +183,32 @@ bool factor_damped(const MatX& J, double lambda2, bool wide, Eigen::LLT<MatX>& l
   return llt.info() == Eigen::Success;
 }
 
+// y <- (L L^T)^-1 y by forward and back substitution. The systems here are small (3 rows per target):
+// plain loops cost a third of the blocked triangular solver's dispatch at 15 x 15.
+void substitute(const MatX& L, VecX& y) {
+  const int n = static_cast<int>(L.rows());
+  for (int i = 0; i < n; ++i) {
+    double s = y[i];
+    for (int k = 0; k < i; ++k) s -= L(i, k) * y[k];
+    y[i] = s / L(i, i);
+  }
+  for (int i = n - 1; i >= 0; --i) {
+    double s = y[i];
+    for (int k = i + 1; k < n; ++k) s -= L(k, i) * y[k];
+    y[i] = s / L(i, i);
+  }
+}
+
 void solve_damped(const MatX& J, bool wide, const Eigen::LLT<MatX>& llt, const VecX& e, VecX& x) {
-  if (wide) x.noalias() = J.transpose() * llt.solve(e);
-  else x = llt.solve(J.transpose() * e);
+  thread_local VecX y;
+  if (wide) {
+    y = e;
+    substitute(llt.matrixLLT(), y);
+    x.noalias() = J.transpose() * y;
+  } else {
+    x.noalias() = J.transpose() * e;
+    substitute(llt.matrixLLT(), x);
+  }
 }
 
 }  // namespace
