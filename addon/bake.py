@@ -367,13 +367,21 @@ def _solve(pk, job, frames, options):
              "target_converged": np.empty((n_frames, k), dtype=bool)}
     start = rig.basis
     held = job.poses if job.poses is not None else np.broadcast_to(rig.basis, basis.shape)
+    chains = [rig.chain_bones(t) for t in job.core_targets]
+    anchor_of = flips.anchors(rig.parents, chains)
+    anchors = [int(anchor_of.get(b, -1)) for b in job.moving]
+    poles = [i for i, item in enumerate(job.targets) if item.pole is not None]
+    # The pop count's turns come with the solve when one solver makes every frame and nothing changes
+    # its bases after (poles do): measured on the poses it has just computed, not by FK of all again.
+    runs = _runs(job.active, SOLVE_CHUNK)
+    tracked = [] if runs and not poles and all(on and on == runs[0][2] for _, _, on in runs) else None
     try:
         skel = build_skeleton(rig)
         # Runs of frames on which the same targets act, each solved from the last frame before it; within
         # a run, chunks of one SequenceSolver (together one call's bits), so a long bake can be cancelled
         # and shows progress while it solves.
         solver, solver_on = None, None
-        for a, b, on in _runs(job.active, SOLVE_CHUNK):
+        for a, b, on in runs:
             if not on:  # no IK acts: Blender shows the pose beneath
                 basis[a:b] = held[a:b]
                 stats["residuals"][a:b] = stats["rotation_residuals"][a:b] = 0.0
@@ -382,9 +390,13 @@ def _solve(pk, job, frames, options):
             else:
                 if solver is None or on != solver_on:  # a run begins
                     solver, solver_on = pk.SequenceSolver(skel, start, [job.core_targets[i] for i in on], opt), on
+                    if tracked is not None:
+                        solver.track_turns(job.moving, anchors)
                 seq = solver.solve(positions[a:b, on], None if rotations is None else rotations[a:b, on],
                                    None if job.poses is None else job.poses[a:b])
                 basis[a:b] = seq.basis
+                if tracked is not None:
+                    tracked.append(seq.turns)
                 for name, out in stats.items():
                     value = getattr(seq, name)
                     if out.ndim == 2:
@@ -397,7 +409,6 @@ def _solve(pk, job, frames, options):
             yield b / n_frames
     except ValueError as exc:
         raise PinvikError(f"Armature '{obj.name}': {named(rig, str(exc))}") from None
-    poles = [i for i, item in enumerate(job.targets) if item.pole is not None]
     if poles:
         pole_positions = _in_armature_space(job.arm_world, job.pole_world)[:, :, :3, 3]
         for j, i in enumerate(poles):  # all the frames it acts on in one batch
@@ -406,12 +417,13 @@ def _solve(pk, job, frames, options):
                 root = rig.chain_bones(job.core_targets[i])[-1]
                 basis[on] = pole.apply_pole(skel, basis[on], root, positions[on, i], pole_positions[on, j],
                                             job.targets[i].pole_angle, rig.names[root])
-    chains = [rig.chain_bones(t) for t in job.core_targets]
-    anchor_of = flips.anchors(rig.parents, chains)
-    try:
-        turns = skel.frame_turns(basis, job.moving, [int(anchor_of.get(b, -1)) for b in job.moving])
-    except ValueError as exc:
-        raise PinvikError(f"Armature '{obj.name}': {named(rig, str(exc))}") from None
+    if tracked:
+        turns = np.concatenate(tracked)[1:]  # from each frame to the next; the first has none before it
+    else:
+        try:
+            turns = skel.frame_turns(basis, job.moving, anchors)
+        except ValueError as exc:
+            raise PinvikError(f"Armature '{obj.name}': {named(rig, str(exc))}") from None
     stats["flips"] = flips.find(frames, turns, job.moving, rig.names, chains, rig.lengths, positions)
     # A switch is the animator's cut: the turn it makes on its frame is not a pop.
     cuts = {float(frames[f + 1]) for f in np.flatnonzero(np.any(job.active[1:] != job.active[:-1], axis=1))}

@@ -3,6 +3,7 @@
 
 #include "convert.hpp"
 #include "pinvik/fk.hpp"
+#include "pinvik/turns.hpp"
 #include "pinvik/rotation.hpp"
 #include "pinvik/skeleton.hpp"
 

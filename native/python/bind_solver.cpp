@@ -234,6 +234,8 @@ void bind_solver(py::module_& m) {
                                std::copy(s.converged.begin(), s.converged.end(), out.mutable_data());
                                return out;
                              })
+      .def_property_readonly("turns",
+                             [](const SequenceResult& s) { return from_vec(s.turns, {s.frames, s.turn_bones}); })
       .def_property_readonly("target_converged", [](const SequenceResult& s) {
         py::array_t<bool> out({s.frames, s.targets});
         std::copy(s.target_converged.begin(), s.target_converged.end(), out.mutable_data());
@@ -296,5 +298,9 @@ void bind_solver(py::module_& m) {
           py::arg("positions"), py::arg("rotations") = py::none(), py::arg("poses") = py::none(),
           "The next F frames, going on from the last frame solved: the pieces together give one "
           "solve_sequence's bits.")
+      .def("track_turns", &SequenceSolver::track_turns, py::arg("bones"), py::arg("anchors"),
+           "From the next frame on, each result's turns (F, len(bones)): how far each bone turns from the frame "
+           "solved before in its anchor's space (anchors[i], -1: the armature), as Skeleton.frame_turns measures "
+           "it; 0 on the solver's first frame.")
       .def_property_readonly("frames_done", &SequenceSolver::frames_done);
 }

@@ -144,6 +144,8 @@ class SequenceResult:
     def converged(self) -> npt.NDArray[np.bool_]: ...  # (F,)
     @property
     def target_converged(self) -> npt.NDArray[np.bool_]: ...  # (F,k)
+    @property
+    def turns(self) -> FloatArray: ...  # (F, m) with SequenceSolver.track_turns, else (F, 0)
 
 def independent_groups(skeleton: Skeleton, basis: npt.ArrayLike, targets: Sequence[Target],
                        options: Optional[Options] = None) -> list[list[int]]:
@@ -169,6 +171,9 @@ class SequenceSolver:
                  options: Optional[Options] = None) -> None: ...
     def solve(self, positions: npt.ArrayLike, rotations: Optional[npt.ArrayLike] = None,
               poses: Optional[npt.ArrayLike] = None) -> SequenceResult: ...
+    def track_turns(self, bones: Sequence[int], anchors: Sequence[int]) -> None:
+        """From the next frame on, each result's turns: Skeleton.frame_turns' angles, measured on the poses
+        the solve has just computed, from the frame solved before (0 on the solver's first frame)."""
     @property
     def frames_done(self) -> int: ...
 

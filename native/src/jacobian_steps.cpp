@@ -178,7 +178,7 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
   const bool coupled = P.has_coupling();
   P.evaluate(theta);
   double E = P.weighted_error();
-  double H = P.secondary(theta);
+  double H = secondary ? P.secondary(theta) : 0.0;  // read only while the rest objective is on
   int it = 0, stalls = 0;
   bool pull = secondary;  // the rest term while the goals are not met; dropped when it holds them back
   int slow = 0;           // iterations in a row that cut the error by less than 10%
@@ -202,7 +202,7 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
         const double E2 = P.weighted_error();
         if (E2 < E) {
           const double E_before = E;
-          theta = trial, E = E2, H = P.secondary(trial);
+          theta = trial, E = E2, H = secondary ? P.secondary(trial) : 0.0;
           chord = E2 <= 1e-1 * E_before;
           slow = 0;
           if (stalled(E_before, E, stalls)) {
@@ -237,7 +237,7 @@ int run_jacobian_steps(Problem& P, VecX& theta, const Options& opt, int max_iter
         P.project(trial);
         P.evaluate(trial);
         const double E2 = P.weighted_error();
-        const double H2 = P.secondary(trial);
+        const double H2 = secondary ? P.secondary(trial) : 0.0;
         ok = reached ? (P.within_tolerance() && H2 < H_before) : (E2 < E);  // E: the best so far
         if (ok) theta = trial, E = E2, H = H2;
       }

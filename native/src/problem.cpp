@@ -95,6 +95,7 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
       if (targets_[t].use_tail || a != targets_[t].bone) moves_[t * n_ + a] = 1;
   for (int i = 0; i < n_; ++i)
     if (needed[i]) needed_.push_back(i);
+  posed_bone_ = needed;
   if (!skel.all_full()) {
     anchor_.assign(static_cast<size_t>(k) * n_, -1);
     partial_below_.assign(static_cast<size_t>(k) * n_, 0);

@@ -8,6 +8,7 @@
 #include "pinvik/problem.hpp"
 #include "pinvik/rotation.hpp"
 #include "pinvik/solver.hpp"
+#include "pinvik/turns.hpp"
 #include "validate.hpp"
 
 namespace pinvik {
@@ -434,6 +435,10 @@ struct SequenceSolver::State {
   Result r;        // the last frame's
   int done = 0;
   bool broken = false;  // a frame threw: the state is half a frame's
+  std::unique_ptr<TurnMeter> meter;
+  bool meter_reads_P = false;  // the one Problem poses every measured bone (else FK of the result)
+  Mat4List pose;               // that FK
+  std::vector<int> fk_order;   // the bones it needs, parents first
 };
 
 SequenceSolver::SequenceSolver(const Skeleton& skel, const Mat4List& basis0, const std::vector<Target>& targets,
@@ -449,6 +454,23 @@ SequenceSolver::SequenceSolver(const Skeleton& skel, const Mat4List& basis0, con
 SequenceSolver::~SequenceSolver() = default;
 
 int SequenceSolver::frames_done() const { return state_->done; }
+
+void SequenceSolver::track_turns(const std::vector<int>& bones, const std::vector<int>& anchors) {
+  State& st = *state_;
+  auto meter = std::make_unique<TurnMeter>(st.skel, bones, anchors);
+  const int n = st.skel.bone_count();
+  st.meter_reads_P = st.G->size() == 1;
+  std::vector<char> needed(n, 0);
+  for (int b : meter->measured()) {
+    st.meter_reads_P = st.meter_reads_P && st.P.poses_bone(b);
+    for (int a = b; a >= 0 && !needed[a]; a = st.skel.parent(a)) needed[a] = 1;
+  }
+  st.fk_order.clear();
+  for (int b = 0; b < n; ++b)
+    if (needed[b]) st.fk_order.push_back(b);
+  st.pose.assign(n, Mat4::Identity());
+  st.meter = std::move(meter);
+}
 const Skeleton& SequenceSolver::skeleton() const { return state_->skel; }
 int SequenceSolver::target_count() const { return static_cast<int>(state_->targets.size()); }
 
@@ -493,6 +515,7 @@ SequenceResult SequenceSolver::solve(const std::vector<Vec3>& positions, const s
   s.target_converged.resize(s.residuals.size());
   s.iterations.resize(frames);
   s.converged.resize(frames);
+  if (st.meter) s.turn_bones = st.meter->size(), s.turns.resize(static_cast<size_t>(frames) * s.turn_bones);
   Result& r = st.r;
   Mat4List& start = st.start;
   st.broken = true;  // until the frames are through: a throw below leaves the Problems mid-frame
@@ -520,6 +543,14 @@ SequenceResult SequenceSolver::solve(const std::vector<Vec3>& positions, const s
               s.target_converged.begin() + static_cast<long>(f) * k);
     s.iterations[f] = r.iterations;
     s.converged[f] = r.converged;
+    if (st.meter) {  // the poses the solve has just evaluated, or FK of its result
+      if (!st.meter_reads_P)
+        for (int b : st.fk_order) {
+          const int p = skel.parent(b);
+          st.pose[b] = skel.compose(b, p < 0 ? nullptr : &st.pose[p], r.basis[b]);
+        }
+      st.meter->next(st.meter_reads_P ? P.pose() : st.pose, s.turns.data() + static_cast<size_t>(f) * s.turn_bones);
+    }
   }
   st.broken = false;
   return s;

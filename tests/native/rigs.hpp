@@ -15,6 +15,7 @@
 #include <Eigen/SVD>
 
 #include "pinvik/fk.hpp"
+#include "pinvik/turns.hpp"
 #include "pinvik/linear.hpp"
 #include "pinvik/problem.hpp"
 #include "pinvik/rotation.hpp"

@@ -326,6 +326,49 @@ TEST(Sequence, APieceWithoutRotationsUsesTheTargetsOwn) {
   for (size_t i = 0; i < part.basis.size(); ++i) EXPECT_TRUE(same_bits(part.basis[i], same.basis[i])) << i;
 }
 
+// Turns measured during the solve are what anchored_turns measures on the bases it returns, piece after
+// piece (the first frame has none before it), whether the one Problem's poses are read (a chain) or the
+// result is taken through FK (limbs in independent groups).
+TEST(Sequence, TrackedTurnsAreThoseOfTheBasesItReturns) {
+  Rng g(915);
+  const Scene chain = chain_scene(g, kFrames, true);
+  const Scene limbs = tree_limbs_scene(g, kFrames);
+  for (const Scene* sc : {&chain, &limbs}) {
+    const int n = sc->skel.bone_count(), k = static_cast<int>(sc->targets.size());
+    std::vector<int> bones, anchors;
+    for (int b = 1; b < n; ++b) bones.push_back(b), anchors.push_back(b % 3 == 0 ? -1 : sc->skel.parent(b));
+    pinvik::SequenceSolver solver(sc->skel, sc->basis0, sc->targets, Options{});
+    solver.track_turns(bones, anchors);
+    Mat4List all;
+    std::vector<double> turns;
+    for (const auto& [a, b] : {std::pair<int, int>{0, 7}, {7, kFrames}}) {
+      const SequenceResult part = solver.solve(
+          {sc->positions.begin() + a * k, sc->positions.begin() + b * k},
+          sc->rotations.empty() ? std::vector<Mat3>{} : std::vector<Mat3>(sc->rotations.begin() + a * k, sc->rotations.begin() + b * k));
+      ASSERT_EQ(part.turn_bones, static_cast<int>(bones.size()));
+      all.insert(all.end(), part.basis.begin(), part.basis.end());
+      turns.insert(turns.end(), part.turns.begin(), part.turns.end());
+    }
+    const std::vector<double> want = pinvik::anchored_turns(sc->skel, all, kFrames, bones, anchors);
+    const size_t m = bones.size();
+    for (size_t i = 0; i < m; ++i) EXPECT_EQ(turns[i], 0.0);
+    double largest = 0.0;
+    for (size_t i = 0; i < want.size(); ++i) {
+      EXPECT_NEAR(turns[m + i], want[i], 1e-9) << "frame " << i / m + 1 << " bone " << bones[i % m];
+      largest = std::max(largest, want[i]);
+    }
+    EXPECT_GT(largest, 0.1);  // the bones do turn
+  }
+  pinvik::SequenceSolver solver(chain.skel, chain.basis0, chain.targets, Options{});
+  try {
+    solver.track_turns({1, 9}, {0, 0});
+    FAIL() << "accepted bone 9 of a 6-bone chain";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("bones[1] = 9"), std::string::npos) << e.what();
+  }
+  EXPECT_TRUE(solver.solve(chain.positions, chain.rotations).turns.empty());  // not tracking
+}
+
 TEST(Sequence, ZeroFrames) {
   Rng g(905);
   const Scene sc = chain_scene(g, 1, false);

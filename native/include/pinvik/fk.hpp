@@ -11,13 +11,6 @@ namespace pinvik {
 void forward_kinematics(const Skeleton& skel, const Mat4List& basis, Mat4List& pose);
 Mat4List forward_kinematics(const Skeleton& skel, const Mat4List& basis);
 
-// (frames - 1) x bones.size(): the angle (radians, [0, pi]) each of `bones` turns from one frame to the
-// next in the space of its anchor (anchors[i]: a bone, or -1 for the armature), its pose by FK of
-// `basis` (frames x the skeleton's bones, frame-major). What a bake's pop count measures: the turn an
-// animator sees relative to what the chain hangs from. Validates the bones, anchors and bases, naming them.
-std::vector<double> anchored_turns(const Skeleton& skel, const Mat4List& basis, int frames,
-                                   const std::vector<int>& bones, const std::vector<int>& anchors);
-
 // Validates a pose against the skeleton (count, finite, affine); names `name`.
 void check_basis(const Skeleton& skel, const Mat4List& basis, const char* name);
 

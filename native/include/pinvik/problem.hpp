@@ -56,7 +56,8 @@ class Problem {
 
   // FK of the bones the targets need at theta; then the quantities below refer to it.
   void evaluate(const VecX& theta);
-  const Mat4List& pose() const { return pose_; }
+  const Mat4List& pose() const { return pose_; }  // of the bones the targets need (poses_bone), else stale
+  bool poses_bone(int b) const { return posed_bone_[b] != 0; }
   const Vec3& effector(int t) const { return effector_[t]; }
   const Vec3& position_error(int t) const { return position_error_[t]; }  // goal - effector
   const Vec3& rotation_error(int t) const { return rotation_error_[t]; }  // log(goal * effector^T), or 0
@@ -125,6 +126,7 @@ class Problem {
   std::vector<char> partial_below_;
   bool check_basis_scales_ = false;
   std::vector<int> needed_;        // bones whose pose FK must compute, parents first
+  std::vector<char> posed_bone_;   // per bone: in needed_
   std::vector<int> first_dof_;     // per bone: index of its first DOF or -1
   std::vector<BasisParts> parts_;  // split of the input basis per bone
   std::vector<Vec3> angles_;       // working swing-twist angles per bone

@@ -70,6 +70,10 @@ struct SequenceResult {
   std::vector<char> target_converged;      // frames * targets
   std::vector<int> iterations;             // frames
   std::vector<char> converged;             // frames
+  // With SequenceSolver::track_turns: frames * its bones, each bone's turn from the frame solved before
+  // (0 on the solver's first frame); empty otherwise.
+  std::vector<double> turns;
+  int turn_bones = 0;
 };
 
 // Targets are solved in independent groups: two targets share a group when their chains share a
@@ -113,6 +117,10 @@ class SequenceSolver {
   SequenceResult solve(const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
                        const Mat4List& poses = {});
   int frames_done() const;
+  // From the next frame on, measure how far `bones` turn from frame to frame in their anchors' space
+  // (TurnMeter; anchors[i] -1 for the armature) on the poses the solve has just computed: a bake's pop
+  // count without FK of every frame again. Validates them, naming them.
+  void track_turns(const std::vector<int>& bones, const std::vector<int>& anchors);
   const Skeleton& skeleton() const;
   int target_count() const;
 
