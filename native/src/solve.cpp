@@ -469,6 +469,14 @@ void SequenceSolver::track_turns(const std::vector<int>& bones, const std::vecto
   for (int b = 0; b < n; ++b)
     if (needed[b]) st.fk_order.push_back(b);
   st.pose.assign(n, Mat4::Identity());
+  if (st.done > 0) {  // called mid-sequence: the next frame's turns are from the last one solved
+    for (int b : st.fk_order) {
+      const int p = st.skel.parent(b);
+      st.pose[b] = st.skel.compose(b, p < 0 ? nullptr : &st.pose[p], st.r.basis[b]);
+    }
+    std::vector<double> none(meter->size());
+    meter->next(st.pose, none.data());
+  }
   st.meter = std::move(meter);
 }
 const Skeleton& SequenceSolver::skeleton() const { return state_->skel; }

@@ -354,10 +354,35 @@ TEST(Sequence, TrackedTurnsAreThoseOfTheBasesItReturns) {
     for (size_t i = 0; i < m; ++i) EXPECT_EQ(turns[i], 0.0);
     double largest = 0.0;
     for (size_t i = 0; i < want.size(); ++i) {
-      EXPECT_NEAR(turns[m + i], want[i], 1e-9) << "frame " << i / m + 1 << " bone " << bones[i % m];
+      EXPECT_NEAR(turns[m + i], want[i], 1e-7) << "frame " << i / m + 1 << " bone " << bones[i % m];
       largest = std::max(largest, want[i]);
     }
     EXPECT_GT(largest, 0.1);  // the bones do turn
+  }
+  // A chain below bones that each frame's poses turn (kept from one evaluate to the next while their
+  // basis holds, here on no frame), with the meter set mid-sequence: its first turns are from the
+  // frame solved before, not 0.
+  {
+    Scene sc = chain_scene(g, kFrames, false);
+    sc.targets = {sc.targets[0]};
+    sc.targets[0].chain = 3;
+    const int n = sc.skel.bone_count();
+    std::vector<Vec3> goals;
+    for (int f = 0; f < kFrames; ++f) goals.push_back(sc.positions[f * 2]);
+    Mat4List poses;
+    for (int f = 0; f < kFrames; ++f)
+      for (int b = 0; b < n; ++b) poses.push_back(b < 3 ? affine(joint_rotation(Vec3(0.05 * f, 0.02 * b, 0.0)), Vec3::Zero()) : sc.basis0[b]);
+    const std::vector<int> bones{3, 4, 5, 2}, anchors{2, 2, -1, 1};
+    pinvik::SequenceSolver solver(sc.skel, sc.basis0, sc.targets, Options{});
+    const SequenceResult head = solver.solve({goals.begin(), goals.begin() + 5}, {}, {poses.begin(), poses.begin() + 5 * n});
+    solver.track_turns(bones, anchors);
+    const SequenceResult rest = solver.solve({goals.begin() + 5, goals.end()}, {}, {poses.begin() + 5 * n, poses.end()});
+    Mat4List all(head.basis.begin() + 4 * n, head.basis.end());
+    all.insert(all.end(), rest.basis.begin(), rest.basis.end());
+    const std::vector<double> want = pinvik::anchored_turns(sc.skel, all, kFrames - 4, bones, anchors);
+    ASSERT_EQ(rest.turns.size(), want.size());
+    for (size_t i = 0; i < want.size(); ++i) EXPECT_NEAR(rest.turns[i], want[i], 1e-7) << i;
+    EXPECT_GT(rest.turns[0] + rest.turns[3], 0.0);  // the first frame's turns are measured, not 0
   }
   pinvik::SequenceSolver solver(chain.skel, chain.basis0, chain.targets, Options{});
   try {

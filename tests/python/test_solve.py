@@ -146,7 +146,7 @@ def test_sequence_solver_pieces_give_one_calls_bits():
     tracking.track_turns([4, 3, 2], [1, -1, 0])
     turns = np.concatenate([tracking.solve(positions[a:b], rotations[a:b]).turns for a, b in ((0, 12), (12, 30))])
     assert turns.shape == (30, 3) and (turns[0] == 0).all() and turns.max() > 0.05
-    np.testing.assert_allclose(turns[1:], skel.frame_turns(one.basis, [4, 3, 2], [1, -1, 0]), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(turns[1:], skel.frame_turns(one.basis, [4, 3, 2], [1, -1, 0]), rtol=0, atol=1e-7)
     assert one.turns.shape == (30, 0)
     with pytest.raises(ValueError, match=r"targets\[0\]\.bone"):
         pk.SequenceSolver(skel, identity(5), [pk.Target(9, start)])

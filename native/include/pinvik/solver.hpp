@@ -119,7 +119,8 @@ class SequenceSolver {
   int frames_done() const;
   // From the next frame on, measure how far `bones` turn from frame to frame in their anchors' space
   // (TurnMeter; anchors[i] -1 for the armature) on the poses the solve has just computed: a bake's pop
-  // count without FK of every frame again. Validates them, naming them.
+  // count without FK of every frame again. Validates them, naming them. Unlike anchored_turns it does
+  // not refuse poses beyond 1e15 (the solve keeps them finite; a pop count is all they feed).
   void track_turns(const std::vector<int>& bones, const std::vector<int>& anchors);
   const Skeleton& skeleton() const;
   int target_count() const;
