@@ -200,9 +200,8 @@ void substitute(const MatX& L, VecX& y) {
 }
 
 void solve_damped(const MatX& J, bool wide, const Eigen::LLT<MatX>& llt, const VecX& e, VecX& x) {
-  thread_local VecX y;
   if (wide) {
-    y = e;
+    VecX y = e;
     substitute(llt.matrixLLT(), y);
     x.noalias() = J.transpose() * y;
   } else {

@@ -420,7 +420,7 @@ Result solve(const Skeleton& skel, const Mat4List& basis, const std::vector<Targ
   return r;
 }
 
-// The frames solved so far are the state: the Problems (their angles and factorisations) and the last
+// The frames solved so far are the state: the Problems (the angles they ended with) and the last
 // frame's result, which the next frame starts from.
 struct SequenceSolver::State {
   State(const Skeleton& s, const Mat4List& b, const std::vector<Target>& t, const Options& o)
@@ -438,7 +438,16 @@ struct SequenceSolver::State {
   std::unique_ptr<TurnMeter> meter;
   bool meter_reads_P = false;  // the one Problem poses every measured bone (else FK of the result)
   Mat4List pose;               // that FK
-  std::vector<int> fk_order;   // the bones it needs, parents first
+
+  // The meter's turns into `out` for the frame whose result is `basis`, P evaluated on it.
+  void measure(const Mat4List& basis, double* out) {
+    if (!meter_reads_P)
+      for (int b : meter->posed()) {
+        const int p = skel.parent(b);
+        pose[b] = skel.compose(b, p < 0 ? nullptr : &pose[p], basis[b]);
+      }
+    meter->next(meter_reads_P ? P.pose() : pose, out);
+  }
 };
 
 SequenceSolver::SequenceSolver(const Skeleton& skel, const Mat4List& basis0, const std::vector<Target>& targets,
@@ -457,27 +466,14 @@ int SequenceSolver::frames_done() const { return state_->done; }
 
 void SequenceSolver::track_turns(const std::vector<int>& bones, const std::vector<int>& anchors) {
   State& st = *state_;
-  auto meter = std::make_unique<TurnMeter>(st.skel, bones, anchors);
-  const int n = st.skel.bone_count();
+  st.meter = std::make_unique<TurnMeter>(st.skel, bones, anchors);  // validates before anything changes
   st.meter_reads_P = st.G->size() == 1;
-  std::vector<char> needed(n, 0);
-  for (int b : meter->measured()) {
-    st.meter_reads_P = st.meter_reads_P && st.P.poses_bone(b);
-    for (int a = b; a >= 0 && !needed[a]; a = st.skel.parent(a)) needed[a] = 1;
-  }
-  st.fk_order.clear();
-  for (int b = 0; b < n; ++b)
-    if (needed[b]) st.fk_order.push_back(b);
-  st.pose.assign(n, Mat4::Identity());
+  for (int b : st.meter->measured()) st.meter_reads_P = st.meter_reads_P && st.P.poses_bone(b);
+  st.pose.assign(st.skel.bone_count(), Mat4::Identity());
   if (st.done > 0) {  // called mid-sequence: the next frame's turns are from the last one solved
-    for (int b : st.fk_order) {
-      const int p = st.skel.parent(b);
-      st.pose[b] = st.skel.compose(b, p < 0 ? nullptr : &st.pose[p], st.r.basis[b]);
-    }
-    std::vector<double> none(meter->size());
-    meter->next(st.pose, none.data());
+    std::vector<double> none(st.meter->size());
+    st.measure(st.r.basis, none.data());
   }
-  st.meter = std::move(meter);
 }
 const Skeleton& SequenceSolver::skeleton() const { return state_->skel; }
 int SequenceSolver::target_count() const { return static_cast<int>(state_->targets.size()); }
@@ -551,14 +547,7 @@ SequenceResult SequenceSolver::solve(const std::vector<Vec3>& positions, const s
               s.target_converged.begin() + static_cast<long>(f) * k);
     s.iterations[f] = r.iterations;
     s.converged[f] = r.converged;
-    if (st.meter) {  // the poses the solve has just evaluated, or FK of its result
-      if (!st.meter_reads_P)
-        for (int b : st.fk_order) {
-          const int p = skel.parent(b);
-          st.pose[b] = skel.compose(b, p < 0 ? nullptr : &st.pose[p], r.basis[b]);
-        }
-      st.meter->next(st.meter_reads_P ? P.pose() : st.pose, s.turns.data() + static_cast<size_t>(f) * s.turn_bones);
-    }
+    if (st.meter) st.measure(r.basis, s.turns.data() + static_cast<size_t>(f) * s.turn_bones);
   }
   st.broken = false;
   return s;

@@ -39,6 +39,11 @@ TurnMeter::TurnMeter(const Skeleton& skel, std::vector<int> bones, std::vector<i
   for (size_t i = 0; i < bones_.size(); ++i)
     for (int b : {bones_[i], anchors_[i]})
       if (b >= 0 && !is_measured[b]) is_measured[b] = 1, measured_.push_back(b);
+  std::vector<char> above(n, 0);
+  for (int b : measured_)
+    for (; b >= 0 && !above[b]; b = skel.parent(b)) above[b] = 1;
+  for (int b = 0; b < n; ++b)  // parents come before their children
+    if (above[b]) posed_.push_back(b);
   rotation_.resize(n);
   before_.resize(bones_.size());
   now_.resize(bones_.size());
@@ -63,18 +68,11 @@ std::vector<double> anchored_turns(const Skeleton& skel, const Mat4List& basis, 
                   "basis must hold frames x " + std::to_string(n) + " matrices");
   TurnMeter meter(skel, bones, anchors);
   const size_t m = bones.size();
-  // Only the measured bones, and what is above them, need a pose: parents before children.
-  std::vector<char> needed(n, 0);
-  for (int b : meter.measured())
-    for (; b >= 0 && !needed[b]; b = skel.parent(b)) needed[b] = 1;
-  std::vector<int> order;
-  for (int b = 0; b < n; ++b)
-    if (needed[b]) order.push_back(b);
   std::vector<double> out(static_cast<size_t>(frames - 1) * m), first(m);
   Mat4List pose(n, Mat4::Identity());
   for (int f = 0; f < frames; ++f) {
     const Mat4* frame = basis.data() + static_cast<size_t>(f) * n;
-    for (int b : order) {
+    for (int b : meter.posed()) {
       detail::require_affine(frame[b], [&] { return "basis[" + std::to_string(f) + ", " + std::to_string(b) + "]"; });
       const int p = skel.parent(b);
       pose[b] = skel.compose(b, p < 0 ? nullptr : &pose[p], frame[b]);

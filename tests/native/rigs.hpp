@@ -246,6 +246,16 @@ inline Skeleton random_chain(Rng& g, int n, double max_bend = 0.8, double offset
   return Skeleton(parents, rest, lengths);
 }
 
+// A random 3-bone chain whose last bone inherits scale ALIGNED: a non-uniformly scaled frame above
+// it is one PinvIK cannot differentiate exactly (Problem refuses it, naming the bone that turns in it).
+inline Skeleton chain_with_aligned_tip(Rng& g) {
+  Skeleton s = random_chain(g, 3);
+  pinvik::Inheritance aligned;
+  aligned.scale = pinvik::InheritScale::Aligned;
+  s.set_inheritance(2, aligned);
+  return s;
+}
+
 // Humanoid tree: hips, spine, chest, neck; two arms (upper arm, forearm, hand) off the chest with
 // heads away from the chest's tail; two legs (thigh, shin, foot) off the hips. Armature Z is up.
 struct Tree {

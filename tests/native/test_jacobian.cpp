@@ -311,10 +311,7 @@ TEST(Jacobian, EveryInheritanceMode) {
 // a non-uniformly scaled frame above one that drops or evens out scale, or a stretchy bone above it.
 TEST(Jacobian, InexactInheritanceIsRefusedByBone) {
   Rng g(310);
-  Skeleton s = random_chain(g, 3);
-  pinvik::Inheritance aligned;
-  aligned.scale = pinvik::InheritScale::Aligned;
-  s.set_inheritance(2, aligned);
+  Skeleton s = chain_with_aligned_tip(g);
   Mat4List basis = random_basis(g, s);
   basis[0] = trs(Vec3::Zero(), random_rotation(g), Vec3(1.0, 2.0, 0.5));
   const std::vector<Target> targets{target(2, random_vec(g, 1), 2)};

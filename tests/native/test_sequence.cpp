@@ -274,10 +274,7 @@ TEST(Sequence, MatchesSolveWithStretchRootTranslationAndABoxedSwing) {
 // half-solved frame.
 TEST(Sequence, ASolverThatThrewRefusesToGoOn) {
   Rng g(913);
-  Skeleton s = random_chain(g, 3);
-  pinvik::Inheritance aligned;
-  aligned.scale = pinvik::InheritScale::Aligned;
-  s.set_inheritance(2, aligned);
+  Skeleton s = chain_with_aligned_tip(g);
   const Mat4List basis0 = identity_basis(3);
   const Mat4List rest_pose = reference_fk(s, basis0);
   Target t;

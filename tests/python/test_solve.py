@@ -135,7 +135,13 @@ def test_sequence_solver_pieces_give_one_calls_bits():
     rotations = np.array([[np.eye(3)]] * 30)
     one = pk.solve_sequence(skel, identity(5), targets, positions, rotations)
     solver = pk.SequenceSolver(skel, identity(5), targets)
-    parts = [solver.solve(positions[a:b], rotations[a:b]) for a, b in ((0, 11), (11, 12), (12, 30))]
+    parts = [solver.solve(positions[a:b], rotations[a:b]) for a, b in ((0, 11), (11, 12))]
+    bad = positions[12:14].copy()
+    bad[1, 0, 2] = np.nan  # refused before its first frame: the solver goes on as if it had not been called
+    with pytest.raises(ValueError, match=r"positions\[1, 0\]"):
+        solver.solve(bad, rotations[12:14])
+    assert solver.frames_done == 12
+    parts.append(solver.solve(positions[12:30], rotations[12:30]))
     assert solver.frames_done == 30
     assert np.array_equal(np.concatenate([p.basis for p in parts]), one.basis)
     assert np.array_equal(np.concatenate([p.residuals for p in parts]), one.residuals)
@@ -148,6 +154,10 @@ def test_sequence_solver_pieces_give_one_calls_bits():
     assert turns.shape == (30, 3) and (turns[0] == 0).all() and turns.max() > 0.05
     np.testing.assert_allclose(turns[1:], skel.frame_turns(one.basis, [4, 3, 2], [1, -1, 0]), rtol=0, atol=1e-7)
     assert one.turns.shape == (30, 0)
+    with pytest.raises(ValueError, match=r"bones\[1\] = 9"):
+        tracking.track_turns([4, 9], [1, 1])
+    with pytest.raises(ValueError, match=r"anchors\[0\] = -2"):
+        tracking.track_turns([4], [-2])
     with pytest.raises(ValueError, match=r"targets\[0\]\.bone"):
         pk.SequenceSolver(skel, identity(5), [pk.Target(9, start)])
 

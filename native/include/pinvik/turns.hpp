@@ -15,12 +15,14 @@ class TurnMeter {
   int size() const { return static_cast<int>(bones_.size()); }
   // The bones whose pose next() reads: the bones and anchors, each once.
   const std::vector<int>& measured() const { return measured_; }
+  // Those and every bone above them, parents first: what FK must pose for next().
+  const std::vector<int>& posed() const { return posed_; }
   // Reads the poses (armature space, one per skeleton bone; only measured() ones are read) and writes
   // into out[0, size()) each bone's turn since the last call, 0 on the first.
   void next(const Mat4List& pose, double* out);
 
  private:
-  std::vector<int> bones_, anchors_, measured_;
+  std::vector<int> bones_, anchors_, measured_, posed_;
   std::vector<Mat3> rotation_, before_, now_;
   bool first_ = true;
 };
