@@ -496,11 +496,13 @@ def _plan(job, frames, skel, basis, max_error, rotation_mode):
             currents.append(np.array(pose_write.rotation_values(pb), dtype=np.float64))
         bones.append((pb, mode))
     rotation_of = {}  # bone's place among the changed -> (F, C) channel values; one call per mode
+    blocks = []
     for mode in dict.fromkeys(mode for _, mode in bones):
         same = [i for i, (_, m_) in enumerate(bones) if m_ == mode]
         values = pk.rotation_channels(basis, changed[same], mode,
                                       None if mode == 'AXIS_ANGLE' else np.stack([currents[i] for i in same]))
         rotation_of.update((i, values[:, j]) for j, i in enumerate(same))
+        blocks.append(values)
     for i, (pb, mode) in enumerate(bones):
         channels += keyframes.rotation_channels(pb.name, mode)
         columns.append(rotation_of[i])
@@ -513,7 +515,14 @@ def _plan(job, frames, skel, basis, max_error, rotation_mode):
     if max_error is not None and channels:
         keep = key_reduction.reduce(skel, basis, job.core_targets, rig.lengths, [int(b) for b in changed], per_bone,
                                     max_error)
-    values = np.concatenate(columns, axis=1)[keep] if channels else np.empty((len(keep), 0))
+    if not channels:
+        values = np.empty((len(keep), 0))
+    elif len(blocks) == 1 and len(columns) == len(bones):  # one mode, no scale: the channels as they came
+        values = blocks[0].reshape(len(frames), -1)
+    else:
+        values = np.concatenate(columns, axis=1)
+    if max_error is not None:
+        values = values[keep]
     return _Plan(changed, modes, channels, values, keep, max_error is not None)
 
 

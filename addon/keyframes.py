@@ -34,6 +34,7 @@ FRAME_EPS = 0.01
 _NEW_KEY_DEFAULTS = (("back", 1.70158), ("amplitude", 0.8), ("period", 4.1))
 
 
+
 def ensure_action(obj, name=None):
     """The object's action, or a new one (named `name`, default "<obj>Action") assigned to it.
 
@@ -171,8 +172,30 @@ def _interpolation_value(name):
     return items[name].value
 
 
-def _replace_range(fc, frames, values, interp):
-    """Replace fc's keys in [frames[0], frames[-1]] (frames sorted) by (frames, values).
+class _NewKeys:
+    """The keys write_keys adds, made once for all its curves: every curve's (frame, value) pairs as
+    keyframe_points stores them (float32), and the columns new keys get."""
+
+    def __init__(self, frames, values, interp):
+        self.co = np.empty((values.shape[1], len(frames), 2), np.float32)
+        self.co[:, :, 0] = frames
+        self.co[:, :, 1] = values.T
+        self.interp = interp
+        x = self.co[0, :, 0]
+        # Sorted and distinct as stored (float32): handles_recalc (3.5+) may then stand for update().
+        self.rising = bool(np.all(x[1:] > x[:-1]))
+        self._columns = {}
+
+    def defaults(self, total):
+        """(prop, column) of _NEW_KEY_DEFAULTS for a curve of `total` new keys."""
+        if total not in self._columns:
+            self._columns[total] = [(prop, np.full(total, value, np.float32)) for prop, value in _NEW_KEY_DEFAULTS]
+        return self._columns[total]
+
+
+def _replace_range(fc, keys, c):
+    """Replace fc's keys in [frames[0], frames[-1]] by keys.co[c] (the new keys of channel c, frames
+    sorted and distinct).
 
     Kept keys stay in their slots: only the replaced ones are removed and the new ones appended,
     then fcurve.update() sorts (by swapping whole keys) and recomputes auto handles (a curve of new
@@ -184,13 +207,15 @@ def _replace_range(fc, frames, values, interp):
     if len(fc.sampled_points):
         raise ValueError(f"F-curve {fc.data_path}[{fc.array_index}] holds baked samples, "
                          "not keyframes; convert it to keyframes first")
+    co, interp = keys.co[c], keys.interp
     kp = fc.keyframe_points
     n_old = len(kp)
+    first, last = float(co[0, 0]), float(co[-1, 0])
     if n_old:
-        co = np.empty(2 * n_old, np.float32)
-        kp.foreach_get("co", co)
-        x = co[0::2]
-        gone = np.flatnonzero((x >= frames[0] - FRAME_EPS) & (x <= frames[-1] + FRAME_EPS))
+        old = np.empty(2 * n_old, np.float32)
+        kp.foreach_get("co", old)
+        x = old[0::2]
+        gone = np.flatnonzero((x >= first - FRAME_EPS) & (x <= last + FRAME_EPS))
         if len(gone) == n_old:
             kp.clear()
         else:
@@ -198,24 +223,21 @@ def _replace_range(fc, frames, values, interp):
             for i in gone[::-1].tolist():
                 kp.remove(kp[i], fast=True)
     n_keep = len(kp)
-    n_new = len(frames)
+    n_new = len(co)
     kp.add(n_new)
     total = n_keep + n_new
 
-    new_co = np.empty((n_new, 2), np.float32)
-    new_co[:, 0] = frames
-    new_co[:, 1] = values
     if n_keep == 0:  # a curve of new keys only (a bake into a new action): set, nothing to read back
         # update() computes the new keys' auto-clamped handles from their points alone: the same
         # handles whether or not they were set before (measured on 3.4 and 5.3), so they are not.
-        kp.foreach_set("co", new_co.ravel())
-        for prop, default in _NEW_KEY_DEFAULTS:
-            kp.foreach_set(prop, np.full(total, default, np.float32))
+        kp.foreach_set("co", co.ravel())
+        for prop, column in keys.defaults(total):
+            kp.foreach_set(prop, column)
         if interp is not None:
             kp.foreach_set("interpolation", np.full(total, interp, np.int32))
-        # Keys sorted and distinct as stored (float32) need no sort: handles alone (3.5+) spare update()'s
-        # pass over the keys (the same handles; 0.9 ms of 3.3 for 32 curves of 1000 keys, on 4.5 and 5.3).
-        if hasattr(kp, "handles_recalc") and np.all(np.diff(new_co[:, 0]) > 0):
+        # Keys sorted and distinct as stored need no sort: handles alone (3.5+) spare update()'s pass
+        # over the keys (the same handles; 0.9 ms of 3.3 for 32 curves of 1000 keys, on 4.5 and 5.3).
+        if keys.rising and hasattr(kp, "handles_recalc"):
             kp.handles_recalc()
         else:
             fc.update()
@@ -223,7 +245,7 @@ def _replace_range(fc, frames, values, interp):
     for prop in ("co", "handle_left", "handle_right"):
         buf = np.empty((total, 2), np.float32)
         kp.foreach_get(prop, buf.ravel())
-        buf[n_keep:] = new_co
+        buf[n_keep:] = co
         kp.foreach_set(prop, buf.ravel())
     for prop, default in _NEW_KEY_DEFAULTS:
         buf = np.empty(total, np.float32)
@@ -258,17 +280,19 @@ def write_keys(obj, action, channels, frames, values, interpolation=None, api=No
         raise ValueError("frames and values must be finite")
     if len(frames) == 0 or not channels:
         return []
-    order = np.argsort(frames, kind="stable")
-    frames, values = frames[order], values[order]
-    if np.any(np.diff(frames) <= FRAME_EPS):
+    step = np.diff(frames)
+    if np.any(step <= 0):  # the rule is rising frames: only then a sorted copy
+        order = np.argsort(frames, kind="stable")
+        frames, values = frames[order], values[order]
+        step = np.diff(frames)
+    if np.any(step <= FRAME_EPS):
         raise ValueError(f"frames must be distinct, more than {FRAME_EPS} apart")
-    interp = None if interpolation is None else _interpolation_value(interpolation)
-
+    keys = _NewKeys(frames, values, None if interpolation is None else _interpolation_value(interpolation))
     bag = channel_fcurves(action, obj, api)
     out = []
     for c, (data_path, index, group_name) in enumerate(channels):
         fc = bag.ensure(data_path, index, group_name)
-        _replace_range(fc, frames, values[:, c], interp)
+        _replace_range(fc, keys, c)
         out.append(fc)
     return out
 

@@ -1,6 +1,9 @@
 // pinvik_core.rotation_channels, basis_scales and frame_turns: baked bases as key values.
 #include <pybind11/stl.h>
 
+#include <algorithm>
+#include <cmath>
+
 #include "convert.hpp"
 #include "pinvik/channels.hpp"
 
@@ -10,16 +13,19 @@ using namespace pinvik::py_convert;
 
 namespace {
 
-// The matrices of `bones` (all when None) out of basis (frames, n, 4, 4), frame-major; frames, bones.
-Mat4List selected(const py::handle& basis, const py::handle& bones, py::ssize_t& frames, py::ssize_t& m) {
-  FloatArray a = as_float_array(basis, "basis");
+// basis (frames, n, 4, 4) as BasisRows of `bones` (all when None), read in place: `a` keeps the
+// (possibly converted) array alive while the rows are read.
+BasisRows selected(const py::handle& basis, const py::handle& bones, FloatArray& a) {
+  a = as_float_array(basis, "basis");
   require_shape(a, {-1, -1, 4, 4}, "basis", "(frames, bones, 4, 4)");
-  frames = a.shape(0);
+  BasisRows rows;
+  rows.frames = static_cast<int>(a.shape(0));
+  rows.stride = static_cast<int>(a.shape(1));
+  rows.rows = a.data();
+  if (rows.frames == 0) throw py::value_error("basis holds no frames");
   const py::ssize_t n = a.shape(1);
-  if (frames == 0) throw py::value_error("basis holds no frames");
-  std::vector<py::ssize_t> which;
   if (bones.is_none()) {
-    for (py::ssize_t b = 0; b < n; ++b) which.push_back(b);
+    for (int b = 0; b < n; ++b) rows.bones.push_back(b);
   } else {
     if (!py::isinstance<py::iterable>(bones)) throw py::value_error("bones must be a sequence of bone indices or None");
     for (const py::handle& h : bones) {
@@ -31,20 +37,16 @@ Mat4List selected(const py::handle& basis, const py::handle& bones, py::ssize_t&
       }
       if (b < 0 || b >= n)
         throw py::value_error("bones: " + std::to_string(b) + " is out of range [0, " + std::to_string(n) + ")");
-      which.push_back(b);
+      rows.bones.push_back(static_cast<int>(b));
     }
   }
-  m = static_cast<py::ssize_t>(which.size());
-  Mat4List out(static_cast<size_t>(frames * m));
-  const double* p = a.data();
-  for (py::ssize_t f = 0; f < frames; ++f)
-    for (py::ssize_t j = 0; j < m; ++j) {
-      Mat4& M = out[f * m + j];
-      M = Eigen::Map<const RowMat4>(p + 16 * (f * n + which[j]));
-      if (!M.allFinite())
-        throw py::value_error("basis[" + std::to_string(f) + ", " + std::to_string(which[j]) + "] is not finite");
+  for (int f = 0; f < rows.frames; ++f)
+    for (int b : rows.bones) {
+      if (!Eigen::Map<const Eigen::Matrix<double, 16, 1>>(rows.rows + 16 * (static_cast<size_t>(f) * rows.stride + b))
+               .allFinite())
+        throw py::value_error("basis[" + std::to_string(f) + ", " + std::to_string(b) + "] is not finite");
     }
-  return out;
+  return rows;
 }
 
 }  // namespace
@@ -53,8 +55,9 @@ void bind_channels(py::module_& m) {
   m.def(
       "rotation_channels",
       [](const py::handle& basis, const py::handle& bones, const std::string& mode, const py::handle& previous) {
-        py::ssize_t frames, count;
-        const Mat4List all = selected(basis, bones, frames, count);
+        FloatArray a;
+        const BasisRows rows = selected(basis, bones, a);
+        const py::ssize_t frames = rows.frames, count = rows.count();
         const RotationMode how = parse_rotation_mode(mode);
         const py::ssize_t C = channel_count(how);
         std::vector<double> before;
@@ -65,10 +68,11 @@ void bind_channels(py::module_& m) {
           for (double v : before)
             if (!std::isfinite(v)) throw py::value_error("previous is not finite");
         }
+        py::array_t<double> out({frames, count, C});
+        double* o = out.mutable_data();
         py::gil_scoped_release release;
-        std::vector<double> values = rotation_channels(all, static_cast<int>(frames), how, before);
-        py::gil_scoped_acquire acquire;
-        return from_vec(values, {frames, count, C});
+        rotation_channels(rows, how, before, o);
+        return out;
       },
       py::arg("basis"), py::arg("bones") = py::none(), py::arg("mode") = "QUATERNION", py::arg("previous") = py::none(),
       "(frames, bones, C) rotation channel values of basis[:, bones] in Blender's rotation `mode`, continuous "
@@ -76,18 +80,26 @@ void bind_channels(py::module_& m) {
   m.def(
       "basis_scales",
       [](const py::handle& basis, const py::handle& bones) {
-        py::ssize_t frames, count;
-        const Mat4List all = selected(basis, bones, frames, count);
-        return from_vec(basis_scales(all), {frames, count, 3});
+        FloatArray a;
+        const BasisRows rows = selected(basis, bones, a);
+        py::array_t<double> out({py::ssize_t{rows.frames}, py::ssize_t{rows.count()}, py::ssize_t{3}});
+        double* o = out.mutable_data();
+        py::gil_scoped_release release;
+        basis_scales(rows, o);
+        return out;
       },
       py::arg("basis"), py::arg("bones") = py::none(),
       "(frames, bones, 3) scales of basis[:, bones]: column lengths, negated on a negative determinant.");
   m.def(
       "frame_turns",
       [](const py::handle& basis, const py::handle& bones) {
-        py::ssize_t frames, count;
-        const Mat4List all = selected(basis, bones, frames, count);
-        return from_vec(frame_turns(all, static_cast<int>(frames)), {frames - 1, count});
+        FloatArray a;
+        const BasisRows rows = selected(basis, bones, a);
+        py::array_t<double> out({py::ssize_t{rows.frames - 1}, py::ssize_t{rows.count()}});
+        double* o = out.mutable_data();
+        py::gil_scoped_release release;
+        frame_turns(rows, o);
+        return out;
       },
       py::arg("basis"), py::arg("bones") = py::none(),
       "(frames - 1, bones) angle in radians each bone of basis[:, bones] turns from one frame to the next.");

@@ -9,24 +9,23 @@
 namespace pinvik {
 namespace {
 
-// Shepperd's method: divide by the largest of 4w^2, 4x^2, 4y^2, 4z^2 (trace or a diagonal entry decides).
+// Shepperd's method: the row of q q^T whose diagonal entry is the largest of 4w^2, 4x^2, 4y^2, 4z^2
+// (trace or a diagonal entry decides), scaled to unit length.
 Eigen::Vector4d quaternion_of(const Mat3& R) {
   const double t = R.trace();
   const double cand[4] = {t, R(0, 0), R(1, 1), R(2, 2)};
   const int k = static_cast<int>(std::max_element(cand, cand + 4) - cand);  // the first largest
-  Eigen::Vector4d q;  // w, x, y, z
+  Eigen::Vector4d q;  // w, x, y, z; unnormalised: one sqrt and one division below make it unit
   if (k == 0) {
-    const double s = 2.0 * std::sqrt(1.0 + t);
-    q << 0.25 * s, (R(2, 1) - R(1, 2)) / s, (R(0, 2) - R(2, 0)) / s, (R(1, 0) - R(0, 1)) / s;
+    q << 1.0 + t, R(2, 1) - R(1, 2), R(0, 2) - R(2, 0), R(1, 0) - R(0, 1);
   } else {
     const int i = k - 1, j = (i + 1) % 3, l = (i + 2) % 3;
-    const double s = 2.0 * std::sqrt(1.0 + R(i, i) - R(j, j) - R(l, l));
-    q[0] = (R(l, j) - R(j, l)) / s;
-    q[1 + i] = 0.25 * s;
-    q[1 + j] = (R(j, i) + R(i, j)) / s;
-    q[1 + l] = (R(l, i) + R(i, l)) / s;
+    q[0] = R(l, j) - R(j, l);
+    q[1 + i] = 1.0 + R(i, i) - R(j, j) - R(l, l);
+    q[1 + j] = R(j, i) + R(i, j);
+    q[1 + l] = R(l, i) + R(i, l);
   }
-  q /= q.norm();
+  q *= 1.0 / q.norm();
   if (!q.allFinite()) {  // a sheared or degenerate basis: the rotation nearest it
     const Quat e(orthonormalize(R));
     q << e.w(), e.x(), e.y(), e.z();
@@ -73,34 +72,30 @@ int channel_count(RotationMode mode) {
   return mode == RotationMode::Quaternion || mode == RotationMode::AxisAngle ? 4 : 3;
 }
 
-Mat3 basis_rotation(const Mat4& basis, Vec3* scale) {
-  const Mat3 A = basis.topLeftCorner<3, 3>();
+Mat3 basis_rotation(const Mat3& A, Vec3* scale) {
   const Vec3 s = signed_scale(A);
   if (scale) *scale = s;
   if (!(s.cwiseAbs().minCoeff() > 1e-300)) return orthonormalize(A);  // a zero scale: no rotation to divide out
   return A * s.cwiseInverse().asDiagonal();
 }
 
-std::vector<double> rotation_channels(const Mat4List& basis, int frames, RotationMode mode,
-                                      const std::vector<double>& previous) {
-  if (frames <= 0 || basis.size() % frames != 0)
-    throw std::invalid_argument("basis must hold frames x bones matrices");
-  const int bones = static_cast<int>(basis.size() / frames), C = channel_count(mode);
+// Frame-major, as the bases lie and the values go: each bone's last value kept for its continuity.
+void rotation_channels(const BasisRows& basis, RotationMode mode, const std::vector<double>& previous, double* out) {
+  const int bones = basis.count(), C = channel_count(mode);
   if (!previous.empty() && previous.size() != static_cast<size_t>(bones) * C)
     throw std::invalid_argument("previous must hold bones x " + std::to_string(C) + " values");
-  std::vector<double> out(basis.size() * C);
-  const auto at = [&](int f, int b) { return out.data() + (static_cast<size_t>(f) * bones + b) * C; };
   if (mode == RotationMode::Quaternion || mode == RotationMode::AxisAngle) {
+    const bool quaternion = mode == RotationMode::Quaternion;
     for (int b = 0; b < bones; ++b) {
       Eigen::Vector4d last = Eigen::Vector4d::Zero();
-      bool have = mode == RotationMode::Quaternion && !previous.empty();
-      if (have) last = Eigen::Map<const Eigen::Vector4d>(previous.data() + static_cast<size_t>(b) * C);
-      for (int f = 0; f < frames; ++f) {
-        Eigen::Vector4d q = quaternion_of(basis_rotation(basis[static_cast<size_t>(f) * bones + b]));
+      bool have = quaternion && !previous.empty();
+      if (have) last = Eigen::Map<const Eigen::Vector4d>(previous.data() + 4 * b);
+      double* o = out + 4 * b;
+      for (int f = 0; f < basis.frames; ++f, o += 4 * bones) {
+        Eigen::Vector4d q = quaternion_of(basis_rotation(basis.linear(f, b)));
         if (have && q.dot(last) < 0) q = -q;
         last = q, have = true;
-        double* o = at(f, b);
-        if (mode == RotationMode::Quaternion) {
+        if (quaternion) {
           std::copy(q.data(), q.data() + 4, o);
         } else {
           o[0] = 2.0 * std::acos(std::clamp(q[0], -1.0, 1.0));
@@ -111,48 +106,47 @@ std::vector<double> rotation_channels(const Mat4List& basis, int frames, Rotatio
         }
       }
     }
-    return out;
+    return;
   }
   static const int orders[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2}, {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
   const int* axes = orders[static_cast<int>(mode) - static_cast<int>(RotationMode::XYZ)];
-  for (int b = 0; b < bones; ++b) {  // as numpy.unwrap: each angle plus the corrections summed so far
-    Vec3 before = Vec3::Zero(), shift = Vec3::Zero();
-    bool have = !previous.empty();
-    if (have) before = Eigen::Map<const Vec3>(previous.data() + static_cast<size_t>(b) * C);
-    for (int f = 0; f < frames; ++f) {
-      const Vec3 e = euler_of(basis_rotation(basis[static_cast<size_t>(f) * bones + b]), axes);
+  // As numpy.unwrap: each angle plus the corrections summed so far.
+  std::vector<Vec3> before(bones, Vec3::Zero()), shift(bones, Vec3::Zero());
+  bool have = !previous.empty();
+  for (int b = 0; have && b < bones; ++b) before[b] = Eigen::Map<const Vec3>(previous.data() + 3 * b);
+  for (int f = 0; f < basis.frames; ++f, have = true) {
+    for (int b = 0; b < bones; ++b, out += 3) {
+      const Vec3 e = euler_of(basis_rotation(basis.linear(f, b)), axes);
       if (have)
-        for (int c = 0; c < 3; ++c) shift[c] += unwrap_correction(e[c] - before[c]);
-      before = e, have = true;
-      const Vec3 v = e + shift;
-      std::copy(v.data(), v.data() + 3, at(f, b));
+        for (int c = 0; c < 3; ++c) shift[b][c] += unwrap_correction(e[c] - before[b][c]);
+      before[b] = e;
+      const Vec3 v = e + shift[b];
+      std::copy(v.data(), v.data() + 3, out);
     }
   }
-  return out;
 }
 
-std::vector<double> basis_scales(const Mat4List& basis) {
-  std::vector<double> out(basis.size() * 3);
-  for (size_t i = 0; i < basis.size(); ++i) {
-    Vec3 s;
-    basis_rotation(basis[i], &s);
-    std::copy(s.data(), s.data() + 3, out.data() + 3 * i);
-  }
-  return out;
+void basis_scales(const BasisRows& basis, double* out) {
+  for (int f = 0; f < basis.frames; ++f)
+    for (int b = 0; b < basis.count(); ++b, out += 3) {
+      Vec3 s;
+      basis_rotation(basis.linear(f, b), &s);
+      std::copy(s.data(), s.data() + 3, out);
+    }
 }
 
-std::vector<double> frame_turns(const Mat4List& basis, int frames) {
-  if (frames <= 0 || basis.size() % frames != 0)
-    throw std::invalid_argument("basis must hold frames x bones matrices");
-  const size_t bones = basis.size() / frames;
-  std::vector<Mat3> R(basis.size());
-  for (size_t i = 0; i < basis.size(); ++i) R[i] = basis_rotation(basis[i]);
-  std::vector<double> out(frames > 1 ? (frames - 1) * bones : 0);
-  for (size_t i = 0; i < out.size(); ++i) {
-    const double trace = (R[i].transpose() * R[i + bones]).trace();  // tr(R_f^T R_f+1) = 1 + 2 cos(angle)
-    out[i] = std::acos(std::clamp((trace - 1.0) / 2.0, -1.0, 1.0));
-  }
-  return out;
+void frame_turns(const BasisRows& basis, double* out) {
+  const int bones = basis.count();
+  std::vector<Mat3> last(bones);
+  for (int f = 0; f < basis.frames; ++f)
+    for (int b = 0; b < bones; ++b) {
+      const Mat3 R = basis_rotation(basis.linear(f, b));
+      if (f > 0) {
+        const double trace = (last[b].transpose() * R).trace();  // tr(R_f^T R_f+1) = 1 + 2 cos(angle)
+        *out++ = std::acos(std::clamp((trace - 1.0) / 2.0, -1.0, 1.0));
+      }
+      last[b] = R;
+    }
 }
 
 }  // namespace pinvik
