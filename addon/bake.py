@@ -393,8 +393,7 @@ def _solve(pk, job, frames, options):
                     if tracked is not None:
                         solver.track_turns(job.moving, anchors)
                 seq = solver.solve(positions[a:b, on], None if rotations is None else rotations[a:b, on],
-                                   None if job.poses is None else job.poses[a:b])
-                basis[a:b] = seq.basis
+                                   None if job.poses is None else job.poses[a:b], out=basis[a:b])
                 if tracked is not None:
                     tracked.append(seq.turns)
                 for name, out in stats.items():

@@ -204,20 +204,22 @@ void bind_solver(py::module_& m) {
       .def_readonly("iterations", &Result::iterations)
       .def_readonly("converged", &Result::converged);
 
-  py::class_<SequenceResult>(m, "SequenceResult", "A solved frame sequence, frame-major.")
+  py::class_<SequenceResult>(m, "SequenceResult", "A solved frame sequence, frame-major.", py::dynamic_attr())
       .def_property_readonly(
           "basis",
-          [](py::object self) {
+          [](py::object self) -> py::object {
+            const SequenceResult& s = self.cast<const SequenceResult&>();
+            if (s.basis.empty() && s.frames > 0 && s.bones > 0) return self.attr("__dict__")["_out"];  // solved into `out`
             // A read-only view of the solver's own matrices (Eigen's column-major 4x4s, by strides):
             // no copy of every bone on every frame; it keeps the result alive.
-            const SequenceResult& s = self.cast<const SequenceResult&>();
             const py::ssize_t d = sizeof(double);
             py::array out(py::dtype::of<double>(), {py::ssize_t{s.frames}, py::ssize_t{s.bones}, py::ssize_t{4}, py::ssize_t{4}},
                           {s.bones * 16 * d, 16 * d, d, 4 * d}, s.basis.empty() ? nullptr : s.basis.front().data(), self);
             out.attr("setflags")(py::arg("write") = false);
             return out;
           },
-          "(frames, bones, 4, 4) matrix_basis per frame and bone (a read-only view; copy it to change it)")
+          "(frames, bones, 4, 4) matrix_basis per frame and bone: a read-only view (copy it to change it), or "
+          "SequenceSolver.solve's `out` when the bases were written there")
       .def_property_readonly("residuals", [](const SequenceResult& s) { return from_vec(s.residuals, {s.frames, s.targets}); })
       .def_property_readonly(
           "rotation_residuals",
@@ -290,14 +292,35 @@ void bind_solver(py::module_& m) {
            py::arg("skeleton"), py::arg("basis0"), py::arg("targets"), py::arg("options") = py::none())
       .def(
           "solve",
-          [](SequenceSolver& self, const py::handle& positions, const py::handle& rotations, const py::handle& poses) {
+          [](SequenceSolver& self, const py::handle& positions, const py::handle& rotations, const py::handle& poses,
+             const py::handle& out) -> py::object {
             const FrameGoals goals = to_frame_goals(self.skeleton(), self.target_count(), positions, rotations, poses);
-            // The GIL stays held: it keeps two Python threads from solving on one state at once.
-            return self.solve(goals.positions, goals.rotations, goals.poses);
+            double* rows = nullptr;
+            if (!out.is_none()) {  // written in place: the caller's (frames, bones, 4, 4) float64 array
+              const py::ssize_t frames = static_cast<py::ssize_t>(goals.positions.size()) / std::max(self.target_count(), 1);
+              const py::ssize_t n = self.skeleton().bone_count();
+              const std::string want = "a writeable C-contiguous float64 array of shape (" + std::to_string(frames) +
+                                       ", " + std::to_string(n) + ", 4, 4)";
+              if (!py::isinstance<py::array>(out)) throw py::value_error("out must be " + want);
+              py::array a = py::reinterpret_borrow<py::array>(out);
+              const bool fits = a.dtype().is(py::dtype::of<double>()) && (a.flags() & py::array::c_style) &&
+                                a.writeable() && a.ndim() == 4 && a.shape(0) == frames && a.shape(1) == n &&
+                                a.shape(2) == 4 && a.shape(3) == 4;
+              if (!fits)
+                throw py::value_error("out must be " + want + ", got " + std::string(py::str(a.dtype())) + " of shape " +
+                                      shape_of(a) + (a.writeable() ? "" : ", read-only"));
+              rows = static_cast<double*>(a.mutable_data());
+            }
+            // The GIL stays held: it keeps two Python threads from solving on one state (or writing one out) at once.
+            py::object result = py::cast(self.solve(goals.positions, goals.rotations, goals.poses, rows));
+            if (rows) result.attr("__dict__")["_out"] = out;
+            return result;
           },
           py::arg("positions"), py::arg("rotations") = py::none(), py::arg("poses") = py::none(),
+          py::arg("out") = py::none(),
           "The next F frames, going on from the last frame solved: the pieces together give one "
-          "solve_sequence's bits.")
+          "solve_sequence's bits. With `out` (a writeable C-contiguous float64 (F, n, 4, 4) array) the bases "
+          "are written there, and the result's basis is `out`.")
       .def("track_turns", &SequenceSolver::track_turns, py::arg("bones"), py::arg("anchors"),
            "From the next frame on, each result's turns (F, len(bones)): how far each bone turns from the frame "
            "solved before in its anchor's space (anchors[i], -1: the armature), as Skeleton.frame_turns measures "

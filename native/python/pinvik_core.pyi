@@ -170,7 +170,9 @@ class SequenceSolver:
     def __init__(self, skeleton: Skeleton, basis0: npt.ArrayLike, targets: Sequence[Target],
                  options: Optional[Options] = None) -> None: ...
     def solve(self, positions: npt.ArrayLike, rotations: Optional[npt.ArrayLike] = None,
-              poses: Optional[npt.ArrayLike] = None) -> SequenceResult: ...
+              poses: Optional[npt.ArrayLike] = None, out: Optional[npt.NDArray[np.float64]] = None) -> SequenceResult:
+        """The next F frames; with `out` (writeable, C-contiguous float64 (F, n, 4, 4)) the bases are
+        written there and the result's basis is `out`."""
     def track_turns(self, bones: Sequence[int], anchors: Sequence[int]) -> None:
         """From the next frame on, each result's turns: Skeleton.frame_turns' angles, measured on the poses
         the solve has just computed, from the frame solved before (0 on the solver's first frame)."""

@@ -479,7 +479,7 @@ const Skeleton& SequenceSolver::skeleton() const { return state_->skel; }
 int SequenceSolver::target_count() const { return static_cast<int>(state_->targets.size()); }
 
 SequenceResult SequenceSolver::solve(const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
-                                     const Mat4List& poses) {
+                                     const Mat4List& poses, double* basis_rows) {
   State& st = *state_;
   detail::require(!st.broken, "this SequenceSolver stopped on bad input at frame " + std::to_string(st.done) +
                                   " (frames_done); start a new one from the last good frame");
@@ -513,7 +513,7 @@ SequenceResult SequenceSolver::solve(const std::vector<Vec3>& positions, const s
   }
   SequenceResult s;
   s.frames = frames, s.bones = n, s.targets = k;
-  s.basis.resize(static_cast<size_t>(frames) * n);
+  if (!basis_rows) s.basis.resize(static_cast<size_t>(frames) * n);
   s.residuals.resize(static_cast<size_t>(frames) * k);
   s.rotation_residuals.resize(s.residuals.size());
   s.target_converged.resize(s.residuals.size());
@@ -539,7 +539,12 @@ SequenceResult SequenceSolver::solve(const std::vector<Vec3>& positions, const s
     for (int t = 0; t < k; ++t)  // without rotations, each target's own (as one call keeps it)
       G.set_goal(t, positions[f * k + t], rotations.empty() ? &targets[t].rotation : &rotations[f * k + t]);
     G.solve(start, opt, r);
-    std::copy(r.basis.begin(), r.basis.end(), s.basis.begin() + static_cast<long>(f) * n);
+    if (basis_rows)
+      for (int b = 0; b < n; ++b)
+        Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(basis_rows + 16 * (static_cast<size_t>(f) * n + b)) =
+            r.basis[b];
+    else
+      std::copy(r.basis.begin(), r.basis.end(), s.basis.begin() + static_cast<long>(f) * n);
     std::copy(r.residuals.begin(), r.residuals.end(), s.residuals.begin() + static_cast<long>(f) * k);
     std::copy(r.rotation_residuals.begin(), r.rotation_residuals.end(),
               s.rotation_residuals.begin() + static_cast<long>(f) * k);

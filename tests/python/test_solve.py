@@ -162,6 +162,35 @@ def test_sequence_solver_pieces_give_one_calls_bits():
         pk.SequenceSolver(skel, identity(5), [pk.Target(9, start)])
 
 
+def test_sequence_solver_writes_bases_into_out():
+    """A piece solved into `out` writes there exactly the bases it would return, and refuses an `out`
+    that cannot hold them, naming it, before anything is solved."""
+    parents, rest, lengths = chain_rig(5, seed=12)
+    skel = pk.Skeleton(parents, rest, lengths)
+    start = tail(numpy_fk(parents, rest, identity(5)), lengths, 4)
+    positions = np.array([[start + 0.4 * np.array([np.sin(f / 4), np.cos(f / 5) - 1, 0.02 * f])] for f in range(20)])
+    targets = [pk.Target(4, start)]
+    one = pk.solve_sequence(skel, identity(5), targets, positions)
+    solver = pk.SequenceSolver(skel, identity(5), targets)
+    out = np.full((20, 5, 4, 4), np.nan)
+    first = solver.solve(positions[:8], out=out[:8])
+    assert first.basis is not None and np.shares_memory(first.basis, out)
+    for bad, why in ((np.zeros((12, 5, 4, 4), np.float32), "float32"), (np.zeros((11, 5, 4, 4)), r"\(11, 5, 4, 4\)"),
+                     (np.zeros((12, 5, 4, 4, 2))[..., 0], r"\(12, 5, 4, 4\)"), ([0.0] * 12, "out must be")):
+        with pytest.raises(ValueError, match=r"out must be a writeable C-contiguous float64 array of shape "
+                                             r"\(12, 5, 4, 4\)") as err:
+            solver.solve(positions[8:], out=bad)
+        assert err.match(why)
+    read_only = np.zeros((12, 5, 4, 4))
+    read_only.setflags(write=False)
+    with pytest.raises(ValueError, match="read-only"):
+        solver.solve(positions[8:], out=read_only)
+    assert solver.frames_done == 8
+    rest_of = solver.solve(positions[8:], out=out[8:])
+    assert np.array_equal(out, one.basis)
+    assert np.array_equal(np.concatenate([first.residuals, rest_of.residuals]), one.residuals)
+
+
 def test_sequence_rotations_apply_to_rotation_targets(rng):
     parents, rest, lengths = chain_rig(5, seed=9)
     skel = pk.Skeleton(parents, rest, lengths)

@@ -64,7 +64,7 @@ struct Result {
 
 struct SequenceResult {
   int frames = 0, bones = 0, targets = 0;
-  Mat4List basis;                          // frames * bones, frame-major
+  Mat4List basis;                          // frames * bones, frame-major (empty when written elsewhere)
   std::vector<double> residuals;           // frames * targets
   std::vector<double> rotation_residuals;  // frames * targets
   std::vector<char> target_converged;      // frames * targets
@@ -113,9 +113,12 @@ class SequenceSolver {
   SequenceSolver& operator=(const SequenceSolver&) = delete;
   // The next frames: arguments as solve_sequence's, frame indices in messages counted from this piece.
   // Bad input found before the first frame changes nothing; a frame that throws stops the solver (every
-  // later call refuses), and frames_done() then counts the frames before it.
+  // later call refuses), and frames_done() then counts the frames before it. With `basis_rows`, each
+  // frame's bases go there instead of into the result's `basis` (left empty): frames x bones row-major
+  // 4x4 matrices, as a C-ordered (frames, bones, 4, 4) array holds them (no copy of a large rig's every
+  // bone on every frame on its way to the caller).
   SequenceResult solve(const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
-                       const Mat4List& poses = {});
+                       const Mat4List& poses = {}, double* basis_rows = nullptr);
   int frames_done() const;
   // From the next frame on, measure how far `bones` turn from frame to frame in their anchors' space
   // (TurnMeter; anchors[i] -1 for the armature) on the poses the solve has just computed: a bake's pop
