@@ -26,7 +26,8 @@ Two floors are printed for PinvIK: the frame_set floor (a bare frame_set sweep o
 evaluate, the goals) and the strict floor (the goals' own F-curves evaluated, which is how the bake reads
 such goals). "peak MB" is how far the process's peak RSS rose above its RSS at the start of the bake
 (VmHWM is reset before each bake through /proc/self/clear_refs; falls back to ru_maxrss growth).
-A bake faster than 5 s is run 3 times (fresh scene each time) and the fastest run counts, for both tools.
+A bake faster than 5 s is run 3 times (fresh scene each time) and the fastest run counts, for both tools; so does
+the fastest of each of PinvIK's floors, timed on every run (a single sweep swings by a third between minutes).
 """
 import ctypes
 import gc
@@ -424,9 +425,11 @@ def floor_seconds(rigs, n_frames, frame_set_floor):
 
 def bake_pinvik(effectors, n_frames, n_armatures, skin=False, rig="human", measure=True):
     rigs = build(effectors, n_frames, n_armatures, skin, rig)
-    sweep = sweep_seconds(rigs, n_frames) if measure else None
-    frame_set_floor = frame_set_floor_seconds(rigs, n_frames) if measure else None
-    floor = floor_seconds(rigs, n_frames, frame_set_floor) if measure else None
+    # The floors are timed on every run (timed() keeps the fastest of each, as of the bake): one sweep
+    # alone swings by a third from minute to minute on this machine.
+    sweep = sweep_seconds(rigs, n_frames)
+    frame_set_floor = frame_set_floor_seconds(rigs, n_frames)
+    floor = floor_seconds(rigs, n_frames, frame_set_floor)
     reports, calls = [], []
     with Peak() as peak:
         t0 = time.perf_counter()  # several armatures: one api.bake call, one frame_set sweep for all
@@ -469,6 +472,9 @@ def timed(fn, *args):
             runs.append(again["seconds"])
             if "calls" in again and again["seconds"] < min(runs[:-1]):
                 first["calls"], first["timings"] = again["calls"], again["timings"]
+            for key in ("sweep", "floor", "frame_set_floor"):  # PinvIK's rows: the fastest of each floor
+                if key in again:
+                    first[key] = min(first[key], again[key])
     first["runs"], first["seconds"] = len(runs), min(runs)
     return first
 
