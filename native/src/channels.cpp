@@ -79,7 +79,7 @@ Mat3 basis_rotation(const Mat3& A, Vec3* scale) {
   return A * s.cwiseInverse().asDiagonal();
 }
 
-// Frame-major, as the bases lie and the values go: each bone's last value kept for its continuity.
+// Each bone's values continuous from its last ones: a quaternion's sign, an Euler angle's unwrapping.
 void rotation_channels(const BasisRows& basis, RotationMode mode, const std::vector<double>& previous, double* out) {
   const int bones = basis.count(), C = channel_count(mode);
   if (!previous.empty() && previous.size() != static_cast<size_t>(bones) * C)
