@@ -396,14 +396,13 @@ def _solve(pk, job, frames, options):
                                    None if job.poses is None else job.poses[a:b], out=basis[a:b])
                 if tracked is not None:
                     tracked.append(seq.turns)
-                for name, out in stats.items():
+                for name, column in stats.items():
                     value = getattr(seq, name)
-                    if out.ndim == 2:
-                        out[a:b] = 0.0 if out.dtype != bool else True  # the targets that do not act
-                        out[a:b, on] = value
+                    if column.ndim == 2:
+                        column[a:b] = 0.0 if column.dtype != bool else True  # the targets that do not act
+                        column[a:b, on] = value
                     else:
-                        out[a:b] = value
-                del seq  # the native copy of every bone's pose goes before the next chunk
+                        column[a:b] = value
             start = basis[b - 1]
             yield b / n_frames
     except ValueError as exc:

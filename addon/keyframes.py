@@ -34,7 +34,6 @@ FRAME_EPS = 0.01
 _NEW_KEY_DEFAULTS = (("back", 1.70158), ("amplitude", 0.8), ("period", 4.1))
 
 
-
 def ensure_action(obj, name=None):
     """The object's action, or a new one (named `name`, default "<obj>Action") assigned to it.
 
@@ -177,6 +176,7 @@ class _NewKeys:
     keyframe_points stores them (float32), and the columns new keys get."""
 
     def __init__(self, frames, values, interp):
+        self.first, self.last = frames[0], frames[-1]  # float64: the range replaced, as given
         self.co = np.empty((values.shape[1], len(frames), 2), np.float32)
         self.co[:, :, 0] = frames
         self.co[:, :, 1] = values.T
@@ -210,12 +210,11 @@ def _replace_range(fc, keys, c):
     co, interp = keys.co[c], keys.interp
     kp = fc.keyframe_points
     n_old = len(kp)
-    first, last = float(co[0, 0]), float(co[-1, 0])
     if n_old:
         old = np.empty(2 * n_old, np.float32)
         kp.foreach_get("co", old)
         x = old[0::2]
-        gone = np.flatnonzero((x >= first - FRAME_EPS) & (x <= last + FRAME_EPS))
+        gone = np.flatnonzero((x >= keys.first - FRAME_EPS) & (x <= keys.last + FRAME_EPS))
         if len(gone) == n_old:
             kp.clear()
         else:

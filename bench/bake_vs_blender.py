@@ -27,7 +27,8 @@ evaluate, the goals) and the strict floor (the goals' own F-curves evaluated, wh
 such goals). "peak MB" is how far the process's peak RSS rose above its RSS at the start of the bake
 (VmHWM is reset before each bake through /proc/self/clear_refs; falls back to ru_maxrss growth).
 A bake faster than 5 s is run 3 times (fresh scene each time) and the fastest run counts, for both tools; so does
-the fastest of each of PinvIK's floors, timed on every run (a single sweep swings by a third between minutes).
+the fastest of each of PinvIK's floors, timed on every run just before its bake (a single sweep swings by a
+third between minutes); the fastest floor and the fastest bake may come from different runs.
 """
 import ctypes
 import gc

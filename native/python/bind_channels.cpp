@@ -70,8 +70,7 @@ void bind_channels(py::module_& m) {
         }
         py::array_t<double> out({frames, count, C});
         double* o = out.mutable_data();
-        py::gil_scoped_release release;
-        rotation_channels(rows, how, before, o);
+        rotation_channels(rows, how, before, o);  // the GIL held: basis is read in place, no thread may change it
         return out;
       },
       py::arg("basis"), py::arg("bones") = py::none(), py::arg("mode") = "QUATERNION", py::arg("previous") = py::none(),
@@ -84,8 +83,7 @@ void bind_channels(py::module_& m) {
         const BasisRows rows = selected(basis, bones, a);
         py::array_t<double> out({py::ssize_t{rows.frames}, py::ssize_t{rows.count()}, py::ssize_t{3}});
         double* o = out.mutable_data();
-        py::gil_scoped_release release;
-        basis_scales(rows, o);
+        basis_scales(rows, o);  // the GIL held, as above
         return out;
       },
       py::arg("basis"), py::arg("bones") = py::none(),
@@ -97,8 +95,7 @@ void bind_channels(py::module_& m) {
         const BasisRows rows = selected(basis, bones, a);
         py::array_t<double> out({py::ssize_t{rows.frames - 1}, py::ssize_t{rows.count()}});
         double* o = out.mutable_data();
-        py::gil_scoped_release release;
-        frame_turns(rows, o);
+        frame_turns(rows, o);  // the GIL held, as above
         return out;
       },
       py::arg("basis"), py::arg("bones") = py::none(),

@@ -209,7 +209,9 @@ void bind_solver(py::module_& m) {
           "basis",
           [](py::object self) -> py::object {
             const SequenceResult& s = self.cast<const SequenceResult&>();
-            if (s.basis.empty() && s.frames > 0 && s.bones > 0) return self.attr("__dict__")["_out"];  // solved into `out`
+            // Solved into SequenceSolver.solve's `out`: kept in the result's __dict__ (why it has one).
+            const py::dict own = self.attr("__dict__");
+            if (own.contains("_out")) return own["_out"];
             // A read-only view of the solver's own matrices (Eigen's column-major 4x4s, by strides):
             // no copy of every bone on every frame; it keeps the result alive.
             const py::ssize_t d = sizeof(double);
@@ -299,16 +301,20 @@ void bind_solver(py::module_& m) {
             if (!out.is_none()) {  // written in place: the caller's (frames, bones, 4, 4) float64 array
               const py::ssize_t frames = static_cast<py::ssize_t>(goals.positions.size()) / std::max(self.target_count(), 1);
               const py::ssize_t n = self.skeleton().bone_count();
-              const std::string want = "a writeable C-contiguous float64 array of shape (" + std::to_string(frames) +
-                                       ", " + std::to_string(n) + ", 4, 4)";
+              const std::string want = "a writeable, aligned, C-contiguous float64 array of shape (" +
+                                       std::to_string(frames) + ", " + std::to_string(n) + ", 4, 4)";
               if (!py::isinstance<py::array>(out)) throw py::value_error("out must be " + want);
               py::array a = py::reinterpret_borrow<py::array>(out);
-              const bool fits = a.dtype().is(py::dtype::of<double>()) && (a.flags() & py::array::c_style) &&
+              // float64 by equivalence (an unpickled array has its own dtype object), native byte order.
+              const bool aligned = a.flags() & py::detail::npy_api::NPY_ARRAY_ALIGNED_;
+              const bool fits = py::isinstance<py::array_t<double, py::array::c_style>>(out) && aligned &&
                                 a.writeable() && a.ndim() == 4 && a.shape(0) == frames && a.shape(1) == n &&
                                 a.shape(2) == 4 && a.shape(3) == 4;
               if (!fits)
                 throw py::value_error("out must be " + want + ", got " + std::string(py::str(a.dtype())) + " of shape " +
-                                      shape_of(a) + (a.writeable() ? "" : ", read-only"));
+                                      shape_of(a) + (a.writeable() ? "" : ", read-only") +
+                                      (aligned ? "" : ", unaligned") +
+                                      ((a.flags() & py::array::c_style) ? "" : ", not C-contiguous"));
               rows = static_cast<double*>(a.mutable_data());
             }
             // The GIL stays held: it keeps two Python threads from solving on one state (or writing one out) at once.

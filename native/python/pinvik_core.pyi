@@ -133,7 +133,7 @@ class Result:
 
 class SequenceResult:
     @property
-    def basis(self) -> FloatArray: ...  # (F,n,4,4), a read-only view that keeps the result alive
+    def basis(self) -> FloatArray: ...  # (F,n,4,4), a read-only view that keeps the result alive, or the `out` it was solved into
     @property
     def residuals(self) -> FloatArray: ...  # (F,k)
     @property

@@ -26,7 +26,9 @@ Eigen::Vector4d quaternion_of(const Mat3& R) {
     q[1 + l] = R(l, i) + R(i, l);
   }
   q *= 1.0 / q.norm();
-  if (!q.allFinite()) {  // a sheared or degenerate basis: the rotation nearest it
+  // The row's largest entry is at least 1 for any finite R, so only a non-finite R (which callers
+  // refuse) gets here; kept so that nothing non-finite can come out.
+  if (!q.allFinite()) {
     const Quat e(orthonormalize(R));
     q << e.w(), e.x(), e.y(), e.z();
   }

@@ -1,8 +1,9 @@
 // solve_sequence solves each frame as solve() would from the previous frame's result (the same
 // targets converge, the poses agree to well within the tolerance's order), a bone held still keeps its
-// bits, and pieces of a sequence give one call's bits; identical solves are bit-identical, restarts
-// included.
+// bits, and pieces of a sequence give one call's bits (bases returned or written into the caller's
+// rows); identical solves are bit-identical, restarts included.
 #include <algorithm>
+#include <cmath>
 #include <type_traits>
 
 #include "rigs.hpp"
@@ -143,15 +144,26 @@ void expect_pieces_equal_one_call(const Scene& sc, const Options& opt, const std
   const SequenceResult one = pinvik::solve_sequence(sc.skel, sc.basis0, sc.targets, sc.positions, sc.rotations, opt, poses);
   pinvik::SequenceSolver pieces(sc.skel, sc.basis0, sc.targets, opt);
   int f = 0;
+  bool into_rows = false;  // every other piece writes its bases row-major into the caller's memory
   for (int size : sizes) {
     const auto slice = [&](const auto& all, int per) {
       using V = std::decay_t<decltype(all)>;
       return all.empty() ? V{} : V(all.begin() + f * per, all.begin() + (f + size) * per);
     };
-    const SequenceResult part = pieces.solve(slice(sc.positions, k), slice(sc.rotations, k), slice(poses, n));
+    std::vector<double> rows(static_cast<size_t>(size) * n * 16, std::nan(""));
+    const SequenceResult part = pieces.solve(slice(sc.positions, k), slice(sc.rotations, k), slice(poses, n),
+                                             into_rows ? rows.data() : nullptr);
     ASSERT_EQ(part.frames, size);
-    for (int i = 0; i < size * n; ++i)
+    if (into_rows) {
+      EXPECT_TRUE(part.basis.empty());
+      for (int i = 0; i < size * n; ++i) {
+        const Mat4 written = Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(rows.data() + 16 * i);
+        EXPECT_TRUE(same_bits(written, one.basis[f * n + i])) << "rows: frame " << f + i / n << " bone " << i % n;
+      }
+    }
+    for (int i = 0; !into_rows && i < size * n; ++i)
       EXPECT_TRUE(same_bits(part.basis[i], one.basis[f * n + i])) << "frame " << f + i / n << " bone " << i % n;
+    into_rows = !into_rows;
     for (int i = 0; i < size * k; ++i) {
       EXPECT_EQ(part.residuals[i], one.residuals[f * k + i]);
       EXPECT_EQ(part.rotation_residuals[i], one.rotation_residuals[f * k + i]);

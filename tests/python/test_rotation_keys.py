@@ -82,6 +82,17 @@ def test_many_bones_in_one_call_are_each_bone_alone_and_scales_and_turns_follow_
     for b in range(3):
         np.testing.assert_array_equal(together[:, b], channel_values(basis[:, b], 'QUATERNION', previous[b]))
     np.testing.assert_array_equal(pk.rotation_channels(basis, [2, 0], 'ZXY')[:, 0], channel_values(basis[:, 2], 'ZXY'))
+    # Euler angles unwrapped bone by bone: three bones spun past pi about different axes, each from its own
+    # previous values, give in one call what each gives alone.
+    spun = np.tile(np.eye(4), (F, 3, 1, 1))
+    for b, axis in enumerate(np.eye(3)):
+        spun[:, b, :3, :3] = [rot(axis, a) @ R[0, b] for a in np.linspace(0.0, (3 + b) * np.pi, F)]
+    start = np.array([[0.1, 0.2, 0.3], [7.0, -7.0, 0.0], [0.0, 0.0, -13.0]])
+    for order in ('XYZ', 'ZXY'):
+        one_call = pk.rotation_channels(spun, [0, 1, 2], order, start)
+        for b in range(3):
+            np.testing.assert_array_equal(one_call[:, b], pk.rotation_channels(spun, [b], order, start[b:b + 1])[:, 0])
+        assert np.abs(np.diff(one_call, axis=0)).max() <= np.pi  # unwrapped: no step of 2 pi
     np.testing.assert_allclose(pk.basis_scales(basis, [0, 2]), np.broadcast_to(scale[[0, 2]], (F, 2, 3)), atol=1e-12)
     turns = pk.frame_turns(basis, [1])[:, 0]
     # the angle of R_f^T R_f+1 from its quaternion's w, as the bones are unscaled here

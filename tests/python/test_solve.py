@@ -1,4 +1,6 @@
 """solve and solve_sequence through the bindings: shapes, round trips, errors, guarantees."""
+import pickle
+
 import numpy as np
 import pinvik_core as pk
 import pytest
@@ -176,8 +178,8 @@ def test_sequence_solver_writes_bases_into_out():
     first = solver.solve(positions[:8], out=out[:8])
     assert first.basis is not None and np.shares_memory(first.basis, out)
     for bad, why in ((np.zeros((12, 5, 4, 4), np.float32), "float32"), (np.zeros((11, 5, 4, 4)), r"\(11, 5, 4, 4\)"),
-                     (np.zeros((12, 5, 4, 4, 2))[..., 0], r"\(12, 5, 4, 4\)"), ([0.0] * 12, "out must be")):
-        with pytest.raises(ValueError, match=r"out must be a writeable C-contiguous float64 array of shape "
+                     (np.zeros((12, 5, 4, 4, 2))[..., 0], "not C-contiguous"), ([0.0] * 12, "out must be")):
+        with pytest.raises(ValueError, match=r"out must be a writeable, aligned, C-contiguous float64 array of shape "
                                              r"\(12, 5, 4, 4\)") as err:
             solver.solve(positions[8:], out=bad)
         assert err.match(why)
@@ -189,6 +191,43 @@ def test_sequence_solver_writes_bases_into_out():
     rest_of = solver.solve(positions[8:], out=out[8:])
     assert np.array_equal(out, one.basis)
     assert np.array_equal(np.concatenate([first.residuals, rest_of.residuals]), one.residuals)
+    unaligned = np.frombuffer(bytearray(12 * 5 * 16 * 8 + 1), np.float64, offset=1).reshape(12, 5, 4, 4)
+    with pytest.raises(ValueError, match="unaligned"):
+        pk.SequenceSolver(skel, identity(5), targets).solve(positions[8:], out=unaligned)
+    unpickled = pickle.loads(pickle.dumps(np.zeros((20, 5, 4, 4))))  # float64 by an equal, not the same, dtype
+    assert pk.SequenceSolver(skel, identity(5), targets).solve(positions, out=unpickled).basis is unpickled
+    assert np.array_equal(unpickled, one.basis)
+
+
+def test_sequence_solver_out_with_poses_turns_and_groups():
+    """Two limbs (two groups), per-frame poses and tracked turns: a piece solved into `out` gives the
+    bases, turns and residuals of one call."""
+    parents = [-1, 0, 1, 0, 3]
+    rest = identity(5)
+    for b, offset in ((1, [0.2, 0, 0]), (2, [0, 1, 0]), (3, [-0.2, 0, 0]), (4, [0, 1, 0])):
+        rest[b, :3, 3] = offset
+    lengths = [1.0] * 5
+    skel = pk.Skeleton(parents, rest, lengths)
+    pose = numpy_fk(parents, rest, identity(5))
+    goals = [tail(pose, lengths, 2), tail(pose, lengths, 4)]
+    frames = 16
+    positions = np.array([[goals[0] + [0.3 * np.sin(f / 3), -0.2, 0], goals[1] + [0, -0.3, 0.2 * np.cos(f / 4)]]
+                          for f in range(frames)])
+    poses = np.tile(identity(5), (frames, 1, 1, 1))
+    for f in range(frames):
+        poses[f, 0, :3, 3] = [0.01 * f, 0, 0]
+    targets = [pk.Target(2, goals[0], chain=2), pk.Target(4, goals[1], chain=2)]
+    one = pk.SequenceSolver(skel, identity(5), targets)
+    one.track_turns([1, 2, 3, 4], [-1, 1, -1, 3])
+    whole = one.solve(positions, poses=poses)
+    pieces = pk.SequenceSolver(skel, identity(5), targets)
+    pieces.track_turns([1, 2, 3, 4], [-1, 1, -1, 3])
+    out = np.empty((frames, 5, 4, 4))
+    parts = [pieces.solve(positions[a:b], poses=poses[a:b], out=out[a:b]) for a, b in ((0, 5), (5, frames))]
+    assert np.array_equal(out, whole.basis)
+    assert np.array_equal(np.concatenate([p.turns for p in parts]), whole.turns)
+    assert np.array_equal(np.concatenate([p.residuals for p in parts]), whole.residuals)
+    assert whole.converged.all() and whole.turns.max() > 0.01
 
 
 def test_sequence_rotations_apply_to_rotation_targets(rng):

@@ -21,7 +21,9 @@ Mat3 basis_rotation(const Mat3& A, Vec3* scale = nullptr);
 
 // Bases read where they lie, not copied: bone j of frame f is the row-major 4x4 matrix at
 // rows + 16 * (f * stride + bones[j]), as in a C-ordered (frames, stride, 4, 4) array with `bones`
-// picked from it. What a bake hands over is megabytes; a copy of it costs more than the work.
+// picked from it. What a bake hands over is megabytes; a copy of it costs more than the work. The
+// caller vouches for it: frames >= 1, every bone index in [0, stride), every matrix finite (the
+// bindings check each before the first read).
 struct BasisRows {
   const double* rows = nullptr;
   int frames = 0;
