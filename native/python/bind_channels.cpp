@@ -42,7 +42,7 @@ BasisRows selected(const py::handle& basis, const py::handle& bones, FloatArray&
   }
   for (int f = 0; f < rows.frames; ++f)
     for (int b : rows.bones) {
-      if (!Eigen::Map<const Eigen::Matrix<double, 16, 1>>(rows.rows + 16 * (static_cast<size_t>(f) * rows.stride + b))
+      if (!Eigen::Map<const RowMat4>(rows.rows + 16 * (static_cast<size_t>(f) * rows.stride + b))
                .allFinite())
         throw py::value_error("basis[" + std::to_string(f) + ", " + std::to_string(b) + "] is not finite");
     }

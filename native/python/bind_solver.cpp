@@ -297,26 +297,9 @@ void bind_solver(py::module_& m) {
           [](SequenceSolver& self, const py::handle& positions, const py::handle& rotations, const py::handle& poses,
              const py::handle& out) -> py::object {
             const FrameGoals goals = to_frame_goals(self.skeleton(), self.target_count(), positions, rotations, poses);
-            double* rows = nullptr;
-            if (!out.is_none()) {  // written in place: the caller's (frames, bones, 4, 4) float64 array
-              const py::ssize_t frames = static_cast<py::ssize_t>(goals.positions.size()) / std::max(self.target_count(), 1);
-              const py::ssize_t n = self.skeleton().bone_count();
-              const std::string want = "a writeable, aligned, C-contiguous float64 array of shape (" +
-                                       std::to_string(frames) + ", " + std::to_string(n) + ", 4, 4)";
-              if (!py::isinstance<py::array>(out)) throw py::value_error("out must be " + want);
-              py::array a = py::reinterpret_borrow<py::array>(out);
-              // float64 by equivalence (an unpickled array has its own dtype object), native byte order.
-              const bool aligned = a.flags() & py::detail::npy_api::NPY_ARRAY_ALIGNED_;
-              const bool fits = py::isinstance<py::array_t<double, py::array::c_style>>(out) && aligned &&
-                                a.writeable() && a.ndim() == 4 && a.shape(0) == frames && a.shape(1) == n &&
-                                a.shape(2) == 4 && a.shape(3) == 4;
-              if (!fits)
-                throw py::value_error("out must be " + want + ", got " + std::string(py::str(a.dtype())) + " of shape " +
-                                      shape_of(a) + (a.writeable() ? "" : ", read-only") +
-                                      (aligned ? "" : ", unaligned") +
-                                      ((a.flags() & py::array::c_style) ? "" : ", not C-contiguous"));
-              rows = static_cast<double*>(a.mutable_data());
-            }
+            const py::ssize_t frames = static_cast<py::ssize_t>(goals.positions.size()) / self.target_count();
+            double* rows = out.is_none() ? nullptr
+                                         : writable_float_array(out, "out", {frames, self.skeleton().bone_count(), 4, 4});
             // The GIL stays held: it keeps two Python threads from solving on one state (or writing one out) at once.
             py::object result = py::cast(self.solve(goals.positions, goals.rotations, goals.poses, rows));
             if (rows) result.attr("__dict__")["_out"] = out;

@@ -3,15 +3,15 @@
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 
+#include <algorithm>
 #include <string>
+#include <vector>
 
 #include "pinvik/types.hpp"
 
 namespace pinvik::py_convert {
 
 namespace py = pybind11;
-using RowMat4 = Eigen::Matrix<double, 4, 4, Eigen::RowMajor>;
-using RowMat3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
 using FloatArray = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
 inline FloatArray as_float_array(const py::handle& obj, const std::string& name) {
@@ -27,6 +27,27 @@ inline std::string shape_of(const py::array& a) {
   std::string s = "(";
   for (py::ssize_t i = 0; i < a.ndim(); ++i) s += (i ? ", " : "") + std::to_string(a.shape(i));
   return s + (a.ndim() == 1 ? ",)" : ")");
+}
+
+// `obj` as memory to write a float64 array of `shape` into, in place: an ndarray of that shape,
+// float64 (by equivalence: an unpickled array has its own dtype object) in native byte order,
+// C-contiguous, aligned and writeable; refused otherwise, saying which it is not.
+inline double* writable_float_array(const py::handle& obj, const std::string& name,
+                                    const std::vector<py::ssize_t>& shape) {
+  std::string want = "a writeable, aligned, C-contiguous float64 array of shape (";
+  for (size_t i = 0; i < shape.size(); ++i) want += (i ? ", " : "") + std::to_string(shape[i]);
+  want += ")";
+  if (!py::isinstance<py::array>(obj)) throw py::value_error(name + " must be " + want);
+  py::array a = py::reinterpret_borrow<py::array>(obj);
+  const bool aligned = a.flags() & py::detail::npy_api::NPY_ARRAY_ALIGNED_;
+  const bool c_order = a.flags() & py::array::c_style;
+  const bool same_shape = a.ndim() == static_cast<py::ssize_t>(shape.size()) &&
+                          std::equal(shape.begin(), shape.end(), a.shape());
+  if (!(py::isinstance<py::array_t<double>>(obj) && aligned && c_order && a.writeable() && same_shape))
+    throw py::value_error(name + " must be " + want + ", got " + std::string(py::str(a.dtype())) + " of shape " +
+                          shape_of(a) + (a.writeable() ? "" : ", read-only") + (aligned ? "" : ", unaligned") +
+                          (c_order ? "" : ", not C-contiguous"));
+  return static_cast<double*>(a.mutable_data());
 }
 
 // Requires a.shape == shape, where -1 matches any size; returns the sizes.

@@ -541,8 +541,7 @@ SequenceResult SequenceSolver::solve(const std::vector<Vec3>& positions, const s
     G.solve(start, opt, r);
     if (basis_rows)
       for (int b = 0; b < n; ++b)
-        Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(basis_rows + 16 * (static_cast<size_t>(f) * n + b)) =
-            r.basis[b];
+        Eigen::Map<RowMat4>(basis_rows + 16 * (static_cast<size_t>(f) * n + b)) = r.basis[b];
     else
       std::copy(r.basis.begin(), r.basis.end(), s.basis.begin() + static_cast<long>(f) * n);
     std::copy(r.residuals.begin(), r.residuals.end(), s.residuals.begin() + static_cast<long>(f) * k);

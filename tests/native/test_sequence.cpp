@@ -157,7 +157,7 @@ void expect_pieces_equal_one_call(const Scene& sc, const Options& opt, const std
     if (into_rows) {
       EXPECT_TRUE(part.basis.empty());
       for (int i = 0; i < size * n; ++i) {
-        const Mat4 written = Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(rows.data() + 16 * i);
+        const Mat4 written = Eigen::Map<const pinvik::RowMat4>(rows.data() + 16 * i);
         EXPECT_TRUE(same_bits(written, one.basis[f * n + i])) << "rows: frame " << f + i / n << " bone " << i % n;
       }
     }

@@ -79,6 +79,9 @@ def test_many_bones_in_one_call_are_each_bone_alone_and_scales_and_turns_follow_
     basis[:, :, :3, :3] = R * scale[None, :, None, :]
     previous = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 0, 1.0]])
     together = pk.rotation_channels(basis, [0, 1, 2], 'QUATERNION', previous)
+    # read in place only when numpy's layout allows: a Fortran-ordered copy gives the same values
+    np.testing.assert_array_equal(pk.rotation_channels(np.asfortranarray(basis), [0, 1, 2], 'QUATERNION', previous),
+                                  together)
     for b in range(3):
         np.testing.assert_array_equal(together[:, b], channel_values(basis[:, b], 'QUATERNION', previous[b]))
     np.testing.assert_array_equal(pk.rotation_channels(basis, [2, 0], 'ZXY')[:, 0], channel_values(basis[:, 2], 'ZXY'))

@@ -178,7 +178,8 @@ def test_sequence_solver_writes_bases_into_out():
     first = solver.solve(positions[:8], out=out[:8])
     assert first.basis is not None and np.shares_memory(first.basis, out)
     for bad, why in ((np.zeros((12, 5, 4, 4), np.float32), "float32"), (np.zeros((11, 5, 4, 4)), r"\(11, 5, 4, 4\)"),
-                     (np.zeros((12, 5, 4, 4, 2))[..., 0], "not C-contiguous"), ([0.0] * 12, "out must be")):
+                     (np.zeros((12, 5, 4, 4, 2))[..., 0], "not C-contiguous"), ([0.0] * 12, "out must be"),
+                     (np.zeros((12, 5, 4, 4), ">f8"), ">f8")):
         with pytest.raises(ValueError, match=r"out must be a writeable, aligned, C-contiguous float64 array of shape "
                                              r"\(12, 5, 4, 4\)") as err:
             solver.solve(positions[8:], out=bad)

@@ -31,9 +31,7 @@ struct BasisRows {
   std::vector<int> bones;
   int count() const { return static_cast<int>(bones.size()); }
   Mat3 linear(int f, int j) const {  // the 3x3 part
-    return Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(
-               rows + 16 * (static_cast<size_t>(f) * stride + bones[j]))
-        .topLeftCorner<3, 3>();
+    return Eigen::Map<const RowMat4>(rows + 16 * (static_cast<size_t>(f) * stride + bones[j])).topLeftCorner<3, 3>();
   }
 };
 

@@ -13,5 +13,8 @@ using Quat = Eigen::Quaterniond;
 using VecX = Eigen::VectorXd;
 using MatX = Eigen::MatrixXd;
 using Mat4List = std::vector<Mat4, Eigen::aligned_allocator<Mat4>>;
+// numpy's (C-ordered) layout of a matrix, for reading or writing arrays in place.
+using RowMat3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+using RowMat4 = Eigen::Matrix<double, 4, 4, Eigen::RowMajor>;
 
 }  // namespace pinvik
