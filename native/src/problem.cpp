@@ -213,12 +213,12 @@ void Problem::reset(const Mat4List& basis) {
   for (int b : needed_) {  // no other bone is read
     // The poses above every DOF stay valid while those bones keep their basis (in a sequence without
     // poses, on every frame).
-    if (above_fresh_ && !follows_dofs_[b] && basis[b] != basis_in_[b]) above_fresh_ = false;
+    if (above_fresh_ && !follows_dofs_[b] && !same_bits(basis[b], basis_in_[b])) above_fresh_ = false;
     // A basis this Problem made (without a stretch, which the split would take into the scale) keeps
     // the angles and parts it was made of.
-    kept_[b] = follows_frames_ && first_dof_[b] >= 0 && stretch_[b] == 1.0 && in_chart(angles_[b]) &&
-               basis[b] == work_basis_[b];
-    if (unchanged) unchanged = first_dof_[b] >= 0 ? static_cast<bool>(kept_[b]) : basis[b] == work_basis_[b];
+    const bool same = same_bits(basis[b], work_basis_[b]);
+    kept_[b] = follows_frames_ && first_dof_[b] >= 0 && stretch_[b] == 1.0 && in_chart(angles_[b]) && same;
+    if (unchanged) unchanged = first_dof_[b] >= 0 ? static_cast<bool>(kept_[b]) : same;
     basis_in_[b] = work_basis_[b] = basis[b];
   }
   theta0_.resize(dof_count());
