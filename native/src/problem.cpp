@@ -442,9 +442,10 @@ bool Problem::target_within_tolerance(int t) const {
   return !(tg.use_rotation && tg.rotation_weight > 0 && !(rotation_error(t).norm() <= opt_.rotation_tolerance));
 }
 
-bool Problem::beyond_own_reach(int t) const {
+Problem::ReachBound Problem::reach_bound(int t) const {
   const Target& tg = targets_[t];
-  if (chains_[t].empty()) return false;
+  ReachBound r;
+  if (chains_[t].empty()) return r;
   const auto rigid = [&](int b) {  // its DOFs only turn it
     for (int j = first_dof_[b]; j >= 0 && j < dof_count() && dofs_[j].bone == b; ++j)
       if (static_cast<int>(dofs_[j].kind) >= 3) return false;  // stretch or translation
@@ -453,28 +454,85 @@ bool Problem::beyond_own_reach(int t) const {
   // From the effector point up the heads of its ancestors, as long as anything in this problem can
   // still move them (the chain's own bones, or another target's chain above it): the segments keep
   // their lengths, so the point stays within their sum of the first head nothing moves.
-  double reach = 0.0, longest = 0.0;
-  Vec3 at = effector_[t];
+  r.at = effector_[t];
   int b = tg.bone;
   if (!tg.use_tail) {  // the head itself is the point
-    at = pose_[b].block<3, 1>(0, 3);
+    r.at = pose_[b].block<3, 1>(0, 3);
     b = skel_.parent(b);
   }
   for (; b >= 0; b = skel_.parent(b)) {
-    if (!rigid(b)) return false;
+    if (!rigid(b)) return r;
     bool moves = first_dof_[b] >= 0;
     for (int a = skel_.parent(b); a >= 0 && !moves; a = skel_.parent(a)) moves = first_dof_[a] >= 0;
     if (!moves) break;  // neither b nor anything above it turns: b's head stays
     const Vec3 head = pose_[b].block<3, 1>(0, 3);
-    const double segment = (at - head).norm();
-    reach += segment;
-    longest = std::max(longest, segment);
-    at = head;
+    const double segment = (r.at - head).norm();
+    r.reach += segment;
+    r.longest = std::max(r.longest, segment);
+    r.at = head;
   }
+  r.valid = true;
+  return r;
+}
+
+bool Problem::beyond_own_reach(int t) const {
+  if (!inset_.empty() && inset_[t]) return true;
+  const ReachBound r = reach_bound(t);
+  if (!r.valid) return false;
   // `at`: that head (or the root's, fixed). The point stays within the segments' sum of it, and no
   // nearer than the longest segment less all the others (a forearm longer than its upper arm).
-  const double distance = (tg.position - at).norm();
-  return distance > reach + opt_.tolerance || distance < 2.0 * longest - reach - opt_.tolerance;
+  const double distance = (targets_[t].position - r.at).norm();
+  return distance > r.reach + opt_.tolerance || distance < 2.0 * r.longest - r.reach - opt_.tolerance;
+}
+
+void Problem::inset_goals(double inset) {
+  restore_goals();
+  for (int t = 0; t < static_cast<int>(targets_.size()); ++t) {
+    if (!(targets_[t].weight > 0) || !beyond_own_reach(t)) continue;
+    const ReachBound r = reach_bound(t);
+    const Vec3 to_goal = targets_[t].position - r.at;
+    const double distance = to_goal.norm();
+    if (!(distance > 1e-12)) continue;  // at the head itself: no way to it singled out
+    const double radius = distance > r.reach ? r.reach - inset : 2.0 * r.longest - r.reach + inset;
+    if (!(radius > 0)) continue;  // a chain shorter than the inset
+    if (inset_.empty()) inset_.assign(targets_.size(), 0);
+    real_goals_.emplace_back(t, targets_[t].position);
+    set_goal(t, r.at + to_goal * (radius / distance), nullptr);
+    inset_[t] = 1;
+    bound_hinge_sides(t);
+  }
+}
+
+void Problem::bound_hinge_sides(int t) {
+  constexpr double kMargin = 1e-3;  // rad short of straight
+  for (int b : chains_[t]) {
+    const int p = skel_.parent(b);
+    if (p < 0 || first_dof_[b] < 0) continue;
+    int turn = -1, turns = 0;
+    for (int j = first_dof_[b]; j < dof_count() && dofs_[j].bone == b; ++j)
+      if (static_cast<int>(dofs_[j].kind) < 3) ++turns, turn = j;
+    const int k = turn >= 0 ? static_cast<int>(dofs_[turn].kind) : 1;
+    if (turns != 1 || k == 1 || angles_[b][2 - k] != 0.0) continue;  // a twist turns no bend
+    // The parent's Y in the frame the basis turns in: R_x(x) e_y = (0, cos x, sin x) and
+    // R_z(z) e_y = (-sin z, cos z, 0) lie along it at the straight angle.
+    const Vec3 v = frame_linear(b).inverse() * Vec3(pose_[p].block<3, 1>(0, 1));
+    if (!(std::abs(k == 0 ? v.x() : v.z()) <= 0.1 * v.norm())) continue;  // the hinge never comes straight
+    const double straight = k == 0 ? std::atan2(v.z(), v.y()) : std::atan2(-v.x(), v.y());
+    const double now = angles_[b][k], side = std::remainder(now - straight, 2.0 * M_PI);
+    if (!(std::abs(side) > kMargin)) continue;  // straight already: rounding decides its side
+    Dof& d = dofs_[turn];
+    real_bounds_.emplace_back(turn, d.lower, d.upper);
+    if (side > 0) d.lower = std::max(d.lower, now - side + kMargin);
+    else d.upper = std::min(d.upper, now - side - kMargin);
+  }
+}
+
+void Problem::restore_goals() {
+  for (const auto& [t, goal] : real_goals_) set_goal(t, goal, nullptr), inset_[t] = 0;
+  real_goals_.clear();
+  for (auto it = real_bounds_.rbegin(); it != real_bounds_.rend(); ++it)
+    dofs_[std::get<0>(*it)].lower = std::get<1>(*it), dofs_[std::get<0>(*it)].upper = std::get<2>(*it);
+  real_bounds_.clear();
 }
 
 bool Problem::within_tolerance() const {

@@ -278,9 +278,16 @@ int by_priority(Problem& P, const Options& opt, VecX& theta, int budget, ExtraWo
   return others_first(P, opt, kept, aside, budget, extra, theta);
 }
 
+// Goals out of reach are solved for inset by kInset tolerances (Problem::inset_goals): a two-bone limb
+// then keeps a bend of about 4 sqrt(tolerance / its length) rad, and every chain misses by at most three
+// tolerances more than the least it could.
+constexpr double kInset = 2.0;
+
 // Solves P into r, all but r.basis: P.basis_for(the returned theta) holds it (P evaluated there).
 // Within `budget` iterations, the restarts and the rest paid from `extra`.
 VecX solve_unit(Problem& P, const Options& opt, Result& r, int budget, ExtraWork& extra) {
+  P.evaluate(P.initial_theta());
+  P.inset_goals(kInset * opt.tolerance);
   VecX theta;
   int iterations = P.dof_count() > 0 ? by_priority(P, opt, theta, budget, extra) : -1;
   if (iterations < 0) {
@@ -294,6 +301,7 @@ VecX solve_unit(Problem& P, const Options& opt, Result& r, int budget, ExtraWork
   const Mat4List& basis = P.basis_for(theta);
   for (int b = 0; b < static_cast<int>(basis.size()); ++b) finite = finite && (P.first_dof(b) < 0 || basis[b].allFinite());
   if (!finite) theta = P.initial_theta();
+  P.restore_goals();
   P.evaluate(theta);
   P.residuals(r.residuals, r.rotation_residuals);
   r.target_converged.resize(r.residuals.size());

@@ -78,6 +78,38 @@ def test_the_pole_switch_animated_during_the_shot_switches_the_target_with_it():
     assert not report.flips  # the switch turns the chains on its frames: a cut, not a pop
 
 
+def test_limbs_stretched_out_of_reach_come_back_bent_the_way_blenders_ik_bends_them():
+    """Every IK control a quarter of the way to its limb's root on frames 1 and 80, pulled out to 1.5
+    times the limb's reach on frame 40: knees and elbows bend again as they did (and as Blender's IK
+    bends them), not backwards."""
+    from mathutils import Matrix
+    rig = rigs.rigify_rig()
+    rigs.animate_rigify_limbs(rig, np.random.default_rng(13), frames=(1,))  # IK on, no pole
+    bpy.context.scene.frame_set(1)
+    for control, (root, tip, _, _) in rigs.RIGIFY_LIMBS.items():
+        pb = rig.pose.bones[control]
+        base, head = rigs.f64(rig.pose.bones[root].head), rigs.f64(pb.head)
+        reach = rig.pose.bones[root].length + rig.pose.bones[tip].length
+        turn = pb.matrix.to_quaternion().to_matrix().to_4x4()
+        for frame, where in ((1, head + 0.25 * (base - head)), (80, head + 0.25 * (base - head)),
+                             (40, base + 1.5 * reach * (head - base) / np.linalg.norm(head - base))):
+            pb.matrix = Matrix.Translation(where) @ turn
+            bpy.context.view_layer.update()
+            pb.keyframe_insert("location", frame=frame)
+    bpy.context.scene.frame_start, bpy.context.scene.frame_end = 1, 80
+    ends = [*range(1, 6), *range(76, 81)]
+    live = rigs.heads_tails(rig, CHAINS, ends)
+    report = pinvik.api.bake(rig, 1, 80, source="constraints", after="mute")
+    on, at = report.active, {f: i for i, f in enumerate(report.frames)}
+    assert not report.target_converged[at[40]][on[at[40]]].any()  # all four out of reach there
+    assert all(report.target_converged[at[f]][on[at[f]]].all() for f in ends)
+    gap = np.linalg.norm(rigs.heads_tails(rig, CHAINS, ends) - live, axis=-1).max(axis=(0, 2))
+    print("largest gap to Blender's live IK per bone (m), before and after the stretch:",
+          dict(zip(CHAINS, gap.round(7))))
+    assert gap.max() <= 2e-4  # a knee or elbow come back bent another way is 0.3-0.9 m off
+    assert not report.flips
+
+
 def test_with_ik_stretch_every_effector_reaches_its_goal_where_blenders_does():
     rig = rigs.rigify_rig()
     rigs.animate_rigify_limbs(rig, np.random.default_rng(7), ik_stretch=0.1)  # Rigify's own setting

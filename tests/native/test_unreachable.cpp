@@ -1,5 +1,5 @@
-// Unreachable and singular goals: far beyond reach, exactly at reach, at the chain root, and solves
-// that start in a straight (singular) configuration.
+// Unreachable and singular goals: far beyond reach, exactly at reach, at the chain root, solves that
+// start in a straight (singular) configuration, and chains pulled out of reach that keep their bends.
 #include "rigs.hpp"
 
 using namespace rigs;
@@ -156,6 +156,70 @@ TEST_P(Unreachable, TreeAllTargetsFar) {
   double end = 0;
   for (double v : r.residuals) end += v * v;
   EXPECT_LT(end, start);
+}
+
+// A bent chain pulled out of reach along the way it points reaches the point two tolerances inside its
+// best reach (the goal is solved inset, Problem::inset_goals) in few steps, still bent. Reaching for the
+// best reach itself drove it straight in slow steps, where rounding and overshoot decide the way a
+// joint bends when the goal comes back (see the hinge below).
+TEST_P(Unreachable, APulledChainStopsTwoTolerancesShortOfItsBestReachStillBent) {
+  Rng g(1203);
+  for (int i = 0; i < 20; ++i) {
+    const Skeleton s = bent_chain(g);
+    const Mat4List basis = identity_basis(4), pose0 = reference_fk(s, basis);
+    const Vec3 root = head_of(pose0[0]), tip = tail_of(pose0[3], s.length(3));
+    const Vec3 goal = root + (tip - root).normalized() * kReach * uniform(g, 1.05, 2.0);
+    Options opt = options_for(GetParam());
+    opt.max_iterations = 500;
+    const Result r = pinvik::solve(s, basis, {tip_target(goal)}, opt);
+    const std::string at = "case " + std::to_string(i) + " " + pinvik::method_name(GetParam());
+    EXPECT_FALSE(r.converged) << at;
+    EXPECT_LT(r.iterations, 100) << at << ": the inset goal is reached";
+    EXPECT_NEAR(r.residuals[0], (goal - root).norm() - kReach + 2 * opt.tolerance, opt.tolerance) << at;
+    const Mat4List pose = reference_fk(s, r.basis);
+    double most = 0.0;
+    for (int b = 1; b < 4; ++b)
+      most = std::max(most, Vec3(pose[b - 1].block<3, 1>(0, 1)).normalized().cross(Vec3(pose[b].block<3, 1>(0, 1)).normalized()).norm());
+    EXPECT_GT(most, 1e-3) << at << ": the chain went straight";
+  }
+}
+
+// A knee that only bends about its X axis (Rigify's legs lock Y and Z), stretched out of reach while its
+// goal sways sideways and brought back, keeps to the side of straight it bent to on every frame,
+// whichever side that was. Reaching for the straight leg, the steps overshot through straight (from 0.8
+// degrees to the other side) and the knee came back bent backwards; with the goal inset but the knee
+// free, the hip's sideways error still swung it across on 6 of these 20 legs (dls).
+TEST_P(Unreachable, AHingeStretchedOutOfReachComesBackBentTheWayItWas) {
+  Rng g(1207);
+  for (int i = 0; i < 20; ++i) {
+    Skeleton s = straight_chain({0.5, 0.45});
+    pinvik::JointSettings hinge;
+    hinge.lock = {false, true, true};
+    s.set_ik(1, hinge);
+    Mat4List basis = identity_basis(2);
+    const double knee = (i % 2 ? 1 : -1) * uniform(g, 0.2, 1.0);
+    basis[1] = affine(axis_angle(Vec3::UnitX(), knee), Vec3::Zero());
+    const Vec3 dir = random_unit(g), side = dir.unitOrthogonal();
+    std::vector<Vec3> positions;
+    const int frames = 40;
+    for (int f = 0; f < frames; ++f) {  // 0.75 of the reach out to 1.4 and back, swaying sideways
+      const double d = 0.95 * (0.75 + 0.65 * std::sin(M_PI * f / (frames - 1)));
+      positions.push_back(d * (dir + 0.1 * std::sin(0.3 * f) * side).normalized());
+    }
+    Target t;
+    t.bone = 1;
+    t.chain = 2;
+    const pinvik::SequenceResult r =
+        pinvik::solve_sequence(s, basis, {t}, positions, {}, options_for(GetParam()));
+    const std::string at = "case " + std::to_string(i) + " " + pinvik::method_name(GetParam());
+    EXPECT_TRUE(r.converged.front() && r.converged.back()) << at;
+    EXPECT_FALSE(r.converged[frames / 2]) << at << ": the middle frames are out of reach";
+    const auto bend = [&](int f) {  // the knee's angle about its X axis
+      const Mat4& m = r.basis[static_cast<size_t>(f) * 2 + 1];
+      return std::atan2(m(2, 1), m(1, 1));
+    };
+    for (int f = 0; f < frames; ++f) EXPECT_GT(bend(f) * knee, 0) << at << " frame " << f << ": bent the other way";
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Methods, Unreachable, ::testing::Values(Method::Pinv, Method::Dls, Method::Lm),

@@ -1,6 +1,8 @@
 // One IK problem laid out for the iterative methods: which DOFs move, their values theta, bounds and
 // weights, the residual e(theta) and its Jacobian. The methods (pinv, dls, lm, analytic) all work on it.
 #pragma once
+#include <tuple>
+#include <utility>
 #include <vector>
 
 #include "pinvik/skeleton.hpp"
@@ -32,6 +34,7 @@ class Problem {
   const std::vector<Target>& targets() const { return targets_; }
   double length_scale() const { return scale_; }
   const Skeleton& skeleton() const { return skel_; }
+  const Options& options() const { return opt_; }
   const Vec3& angles(int bone) const { return angles_[bone]; }  // swing-twist angles at the last evaluate
   const Mat3& rotation(int bone) const { return rotation_[bone]; }  // what they turn by, S(x, z) T(y)
   int first_dof(int bone) const { return first_dof_[bone]; }     // -1 when the bone has no DOF
@@ -72,6 +75,18 @@ class Problem {
   // the others (they keep their lengths as bones turn; false when a bone may stretch or translate).
   // No restart can reach it.
   bool beyond_own_reach(int t) const;
+  // Moves every goal out of its own reach at the last evaluate to `inset` inside the nearest point its
+  // effector can take (towards the goal at the segments' sum from that head, or at their inner bound),
+  // until restore_goals(); beyond_own_reach stays true for them meanwhile. Reaching for that point
+  // itself would drive the chain straight, a singular pose where rounding (or an overshoot) decides
+  // which way it bends when the goal comes back; a point just inside it is reached exactly, the chain
+  // still bent the way it was (so a knee stretched out of reach bends forward again, as Blender's IK,
+  // starting from the rest pose's bend, bends it). The hinges of their chains (a bone turning about
+  // its X or Z axis alone, as Rigify's knees and elbows) are bounded meanwhile on the side of straight
+  // they bend to, a milliradian short of it: the inset goal lies on both sides, and the other joints'
+  // sideways error would otherwise swing a near-straight knee across.
+  void inset_goals(double inset);
+  void restore_goals();
   // Targets in groups that cannot affect each other (see solver.hpp), each in target order.
   std::vector<std::vector<int>> independent_groups() const;
   // The order to solve them in, as Blender solves its IK trees: targets whose chains share a movable
@@ -111,11 +126,23 @@ class Problem {
   Mat4List basis_in_;
   Options opt_;
   std::vector<Target> targets_;
+  std::vector<std::pair<int, Vec3>> real_goals_;  // the goals inset_goals moved, as they were
+  std::vector<char> inset_;                       // per target: moved by inset_goals
+  std::vector<std::tuple<int, double, double>> real_bounds_;  // the DOF bounds it moved (dof, lower, upper)
+  void bound_hinge_sides(int t);
   int n_;
   int rows_ = 0;
   double scale_ = 1.0;
   std::vector<Dof> dofs_;
   std::vector<std::vector<int>> chains_;
+  // beyond_own_reach's bound for target t: the first head above the effector nothing here moves, the
+  // segments' sum up to it and the longest of them (invalid when a bone may stretch or translate).
+  struct ReachBound {
+    Vec3 at = Vec3::Zero();
+    double reach = 0.0, longest = 0.0;
+    bool valid = false;
+  };
+  ReachBound reach_bound(int t) const;
   std::vector<char> member_;
   std::vector<char> moves_;   // per target and bone: the bone's DOFs move the effector point
   bool has_coupling_ = false;
