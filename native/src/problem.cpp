@@ -505,25 +505,34 @@ void Problem::inset_goals(double inset) {
 
 void Problem::bound_hinge_sides(int t) {
   constexpr double kMargin = 1e-3;  // rad short of straight
+  const int k_targets = static_cast<int>(targets_.size());
   for (int b : chains_[t]) {
     const int p = skel_.parent(b);
-    if (p < 0 || first_dof_[b] < 0) continue;
+    // A joint between two bones of the chain, which no other target (reached as it is) pulls on.
+    if (p < 0 || first_dof_[b] < 0 || !member_[t * n_ + p]) continue;
+    bool shared = false;
+    for (int u = 0; u < k_targets && !shared; ++u)
+      shared = u != t && targets_[u].weight > 0 && member_[u * n_ + b] && !beyond_own_reach(u);
+    if (shared) continue;
     int turn = -1, turns = 0;
     for (int j = first_dof_[b]; j < dof_count() && dofs_[j].bone == b; ++j)
       if (static_cast<int>(dofs_[j].kind) < 3) ++turns, turn = j;
     const int k = turn >= 0 ? static_cast<int>(dofs_[turn].kind) : 1;
-    if (turns != 1 || k == 1 || angles_[b][2 - k] != 0.0) continue;  // a twist turns no bend
+    if (turns != 1 || k == 1 || !(std::abs(angles_[b][2 - k]) <= 1e-6)) continue;  // a twist turns no bend
     // The parent's Y in the frame the basis turns in: R_x(x) e_y = (0, cos x, sin x) and
     // R_z(z) e_y = (-sin z, cos z, 0) lie along it at the straight angle.
     const Vec3 v = frame_linear(b).inverse() * Vec3(pose_[p].block<3, 1>(0, 1));
     if (!(std::abs(k == 0 ? v.x() : v.z()) <= 0.1 * v.norm())) continue;  // the hinge never comes straight
     const double straight = k == 0 ? std::atan2(v.z(), v.y()) : std::atan2(-v.x(), v.y());
     const double now = angles_[b][k], side = std::remainder(now - straight, 2.0 * M_PI);
-    if (!(std::abs(side) > kMargin)) continue;  // straight already: rounding decides its side
+    // Straight already: rounding decides its side. One left on such a bound (kMargin short) by the
+    // frame before keeps it.
+    if (!(std::abs(side) > 0.5 * kMargin)) continue;
+    const double margin = std::min(kMargin, std::abs(side));
     Dof& d = dofs_[turn];
     real_bounds_.emplace_back(turn, d.lower, d.upper);
-    if (side > 0) d.lower = std::max(d.lower, now - side + kMargin);
-    else d.upper = std::min(d.upper, now - side - kMargin);
+    if (side > 0) d.lower = std::max(d.lower, now - side + margin);
+    else d.upper = std::min(d.upper, now - side - margin);
   }
 }
 

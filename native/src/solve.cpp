@@ -286,14 +286,18 @@ constexpr double kInset = 2.0;
 // Solves P into r, all but r.basis: P.basis_for(the returned theta) holds it (P evaluated there).
 // Within `budget` iterations, the restarts and the rest paid from `extra`.
 VecX solve_unit(Problem& P, const Options& opt, Result& r, int budget, ExtraWork& extra) {
-  P.evaluate(P.initial_theta());
-  P.inset_goals(kInset * opt.tolerance);
   VecX theta;
   int iterations = P.dof_count() > 0 ? by_priority(P, opt, theta, budget, extra) : -1;
   if (iterations < 0) {
+    // The goals inset for the search only: the problems prioritise and by_priority make of the targets
+    // take their real goals (and inset them themselves).
+    P.evaluate(P.initial_theta());
+    P.inset_goals(kInset * opt.tolerance);
     iterations = search(P, opt, theta, budget, extra);
-    if (!P.within_tolerance() && P.dof_count() > 0)
-      iterations += prioritise(P, opt, theta, budget - iterations, extra);
+    const bool met = P.within_tolerance();  // every goal, those out of reach inset
+    P.restore_goals();
+    P.evaluate(theta);
+    if (!met && P.dof_count() > 0) iterations += prioritise(P, opt, theta, budget - iterations, extra);
   }
   // Last line of defence for "never NaN": should a step ever go non-finite, return the start. (The
   // bones without DOFs are the validated input.)
@@ -301,7 +305,6 @@ VecX solve_unit(Problem& P, const Options& opt, Result& r, int budget, ExtraWork
   const Mat4List& basis = P.basis_for(theta);
   for (int b = 0; b < static_cast<int>(basis.size()); ++b) finite = finite && (P.first_dof(b) < 0 || basis[b].allFinite());
   if (!finite) theta = P.initial_theta();
-  P.restore_goals();
   P.evaluate(theta);
   P.residuals(r.residuals, r.rotation_residuals);
   r.target_converged.resize(r.residuals.size());

@@ -72,10 +72,11 @@ void run_two_bone(Problem& P, VecX& theta) {
     if (!(l1 > 1e-12 && l2 > 1e-12 && dist > 1e-12)) continue;
 
     // Bend: the angle between upper and lower bone that puts the effector at the goal's distance. The
-    // limb stops half a tolerance short of straight (or folded), so its bend plane survives: when the
-    // goal comes back it bends on in that plane, not in whatever plane rounding left (about the X axis,
-    // backwards for half the knees). A goal out of reach comes here inset (Problem::inset_goals).
-    const double slack = 0.5 * P.options().tolerance, middle = 0.5 * (l1 + l2 + std::abs(l1 - l2));
+    // limb stops a billionth of its length short of straight (or folded), bent by about 1e-4 rad, so
+    // its bend plane survives, float32 storage included: when the goal comes back it bends on in that
+    // plane, not in whatever plane rounding left (about the X axis, backwards for half the knees). A
+    // goal out of reach comes here inset (Problem::inset_goals); this is for one at the edge of reach.
+    const double slack = 1e-9 * (l1 + l2), middle = 0.5 * (l1 + l2 + std::abs(l1 - l2));
     const double far = std::max(l1 + l2 - slack, middle), near = std::min(std::abs(l1 - l2) + slack, middle);
     const double reach = std::clamp(dist, near, far);
     const double cos_inner = std::clamp((l1 * l1 + l2 * l2 - reach * reach) / (2 * l1 * l2), -1.0, 1.0);
