@@ -12,8 +12,8 @@ int run_null_space_targets(Problem& P, VecX& theta, const Options& opt, const st
                            int max_iterations);
 // Bound-constrained Levenberg-Marquardt on the same residual.
 int run_levenberg_marquardt(Problem& P, VecX& theta, const Options& opt, int max_iterations);
-// Closed-form two-bone IK for every target (each must span exactly two moving bones). The limb stays a
-// billionth of its length short of straight (or folded), bent in the plane it bent in.
+// Closed-form two-bone IK for every target (each must span exactly two moving bones). A straight limb
+// bends about the axis it bends about at rest.
 void check_two_bone(const Problem& P);
 void run_two_bone(Problem& P, VecX& theta);
 // Whether pinv and dls start from the closed form: one position target on a free two-bone chain (no

@@ -292,7 +292,9 @@ VecX solve_unit(Problem& P, const Options& opt, Result& r, int budget, ExtraWork
     // The goals inset for the search only: the problems prioritise and by_priority make of the targets
     // take their real goals (and inset them themselves).
     P.evaluate(P.initial_theta());
-    P.inset_goals(kInset * opt.tolerance);
+    Options as_steps = opt;  // a free two-bone limb goes straight and bends again as at rest instead
+    if (opt.method == Method::Analytic) as_steps.method = Method::Dls;
+    if (!detail::closed_form_applies(P, as_steps)) P.inset_goals(kInset * opt.tolerance);
     iterations = search(P, opt, theta, budget, extra);
     const bool met = P.within_tolerance();  // every goal, those out of reach inset
     P.restore_goals();

@@ -22,6 +22,21 @@ Quat turned(const Mat3& F, const Mat3& R, const Quat& Q) {
   return Quat(orthonormalize(M)).normalized();
 }
 
+// The axis a straight (or folded) limb bends about, upper bone along `a`: the one it bends about at
+// rest, carried with the upper bone; a limb straight at rest too bends about the lower bone's X axis.
+// Blender's IK starts every frame from the rest pose's bend, so a limb stretched out of reach and
+// brought back bends as it does there, not the way rounding leaves it (backwards for half the knees).
+Vec3 rest_bend_axis(const Problem& P, int upper, int lower, const Vec3& a) {
+  const Skeleton& skel = P.skeleton();
+  const Mat3 R = skel.rest(upper).topLeftCorner<3, 3>();
+  const Vec3 rest = R.col(1).normalized().cross(Vec3(skel.rest(lower).block<3, 1>(0, 1)).normalized());
+  Vec3 n = rest.norm() > 1e-6 ? Vec3(orthonormalize(P.pose()[upper].topLeftCorner<3, 3>()) *
+                                     (orthonormalize(R).transpose() * rest))
+                              : Vec3(P.pose()[lower].block<3, 1>(0, 0));
+  n -= a * (a.dot(n) / a.squaredNorm());
+  return n.norm() > 1e-12 ? n : a.unitOrthogonal();
+}
+
 void write_angles(const Problem& P, int bone, const Quat& q, VecX& theta) {
   const Vec3 a = swing_twist_angles(q);
   const int first = P.first_dof(bone);
@@ -71,23 +86,15 @@ void run_two_bone(Problem& P, VecX& theta) {
     const double l1 = a.norm(), l2 = c.norm(), dist = v.norm();
     if (!(l1 > 1e-12 && l2 > 1e-12 && dist > 1e-12)) continue;
 
-    // Bend: the angle between upper and lower bone that puts the effector at the goal's distance. The
-    // limb stops a billionth of its length short of straight (or folded), bent by about 1e-4 rad, so
-    // its bend plane survives, float32 storage included: when the goal comes back it bends on in that
-    // plane, not in whatever plane rounding left (about the X axis, backwards for half the knees). A
-    // goal out of reach comes here inset (Problem::inset_goals); this is for one at the edge of reach.
-    const double slack = 1e-9 * (l1 + l2), middle = 0.5 * (l1 + l2 + std::abs(l1 - l2));
-    const double far = std::max(l1 + l2 - slack, middle), near = std::min(std::abs(l1 - l2) + slack, middle);
-    const double reach = std::clamp(dist, near, far);
+    // Bend: the angle between upper and lower bone that puts the effector at the goal's distance.
+    const double reach = std::clamp(dist, std::abs(l1 - l2), l1 + l2);
     const double cos_inner = std::clamp((l1 * l1 + l2 * l2 - reach * reach) / (2 * l1 * l2), -1.0, 1.0);
     const double bend_wanted = M_PI - std::acos(cos_inner);
     const double bend_now = std::atan2(a.cross(c).norm(), a.dot(c));
     Vec3 n = a.cross(c);
-    if (n.norm() < 1e-9 * l1 * l2) {  // straight or folded: bend about the lower bone's X axis
-      n = P.pose()[b2].block<3, 1>(0, 0);
-      n -= a * (a.dot(n) / (l1 * l1));
-      if (n.norm() < 1e-12) n = a.unitOrthogonal();
-    }
+    // Straight or folded (to rounding: the closed form leaves a limb out of reach straight to about
+    // 1e-8, which no plane survives): as at rest.
+    if (n.norm() < 1e-6 * l1 * l2) n = rest_bend_axis(P, b1, b2, a);
     const Quat bend(Eigen::AngleAxisd(bend_wanted - bend_now, n.normalized()));
 
     // Swing the bent limb onto the goal, then turn it about root->goal towards the pole.

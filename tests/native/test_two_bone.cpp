@@ -1,6 +1,6 @@
-// The closed-form two-bone method ('analytic'): reachable goals in one iteration, the limb aimed at a
-// goal out of reach keeping its bend plane (also through a sequence), agreement with dls, the pole's
-// bend plane, and refusal of longer chains.
+// The closed-form two-bone method ('analytic'): reachable goals in one iteration, straight aimed limb
+// out of reach, bending again as at rest when the goal comes back, agreement with dls, the pole's bend
+// plane, and refusal of longer chains.
 #include "rigs.hpp"
 
 using namespace rigs;
@@ -113,36 +113,32 @@ Vec3 bend_axis(const Limb& L, const Mat4List& basis) {
   return n.norm() > 0 ? Vec3(R.transpose() * n.normalized()) : Vec3::Zero();
 }
 
-// Beyond reach: the limb aimed at the goal, bent in the plane it bent in (so the plane survives for
-// when the goal comes back), its tip two tolerances short of the nearest it could be (the goal is
-// solved inset: Problem::inset_goals). The closed form reaches that exactly; dls and pinv start from it.
-TEST(TwoBone, OutOfReachAimsTheLimbAtTheGoalKeepingItsBendPlane) {
+// Beyond reach: the two bones collinear, pointing at the goal.
+TEST(TwoBone, OutOfReachGivesStraightLimbAimedAtGoal) {
   Rng g(703);
   for (int i = 0; i < 30; ++i) {
     const Limb L = random_limb(g, i % 2 == 1);
     const double reach = reach_of(L);
     const Joints j0 = joints(L, L.basis);
     const Vec3 goal = j0.root + random_unit(g) * reach * uniform(g, 1.2, 3.0);
-    for (Method m : {Method::Analytic, Method::Dls, Method::Pinv}) {
-      const Options opt = options_for(m);
-      const Result r = pinvik::solve(L.skel, L.basis, {limb_target(L, goal)}, opt);
-      const std::string at = "case " + std::to_string(i) + " " + pinvik::method_name(m);
-      EXPECT_FALSE(r.converged) << at;
-      EXPECT_EQ(r.iterations, 1) << at;
-      ASSERT_TRUE(all_finite(r));
-      const Joints j = joints(L, r.basis);
-      const Vec3 u = (goal - j.root).normalized();
-      EXPECT_LE((j.tip - j.root).normalized().cross(u).norm(), 1e-9) << at << ": limb not aimed at the goal";
-      EXPECT_NEAR((j.tip - j.root).norm(), reach - 2 * opt.tolerance, 1e-9) << at;
-      EXPECT_NEAR(r.residuals[0], (goal - j.root).norm() - reach + 2 * opt.tolerance, 1e-9) << at;
-      EXPECT_GT(bend_axis(L, r.basis).dot(bend_axis(L, L.basis)), 1.0 - 1e-9) << at << ": bend plane lost";
-    }
+    const Result r = pinvik::solve(L.skel, L.basis, {limb_target(L, goal)}, analytic());
+    EXPECT_FALSE(r.converged);
+    ASSERT_TRUE(all_finite(r));
+    const Joints j = joints(L, r.basis);
+    const Vec3 u = (goal - j.root).normalized();
+    const Vec3 a = (j.elbow - j.root).normalized(), b = (j.tip - j.elbow).normalized();
+    EXPECT_LE(a.cross(b).norm(), 1e-6) << "case " << i << ": bones not collinear";
+    EXPECT_GT(a.dot(b), 0);
+    EXPECT_LE(a.cross(u).norm(), 1e-6) << "case " << i << ": limb not aimed at the goal";
+    EXPECT_GT(a.dot(u), 0);
+    EXPECT_NEAR((j.tip - goal).norm(), (goal - j.root).norm() - reach, 1e-6 * reach);
   }
 }
 
-// A limb stretched out of reach and brought back bends again the way it bent before, whichever way that
-// was: a knee that straightened must not come back bent backwards. (An exactly straight limb kept no
-// plane, and came back bent about its X axis, so backwards for half the limbs.)
+// A limb stretched out of reach (straight, above) and brought back bends again as it bends at rest, as
+// Blender's IK (which starts from the rest pose on every frame) bends it: a knee that straightened must
+// not come back bent backwards. (It came back bent about the lower bone's X axis, so backwards for
+// half the limbs, or in whatever plane the rounding of the straight limb left.)
 TEST(TwoBone, ALimbBroughtBackFromFullStretchBendsTheWayItDid) {
   Rng g(709);
   for (int i = 0; i < 20; ++i) {
