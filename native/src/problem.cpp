@@ -487,6 +487,11 @@ bool Problem::beyond_own_reach(int t) const {
 
 void Problem::inset_goals(double inset) {
   restore_goals();
+  // One target alone: its nearest reach lies towards the goal, where the inset point is. Targets that
+  // share bones settle on a compromise, which moving their goals would move (by how far each lies out).
+  int weighted = 0;
+  for (const Target& tg : targets_) weighted += tg.weight > 0;
+  if (weighted != 1) return;
   for (int t = 0; t < static_cast<int>(targets_.size()); ++t) {
     if (!(targets_[t].weight > 0) || !beyond_own_reach(t)) continue;
     const ReachBound r = reach_bound(t);
@@ -505,15 +510,9 @@ void Problem::inset_goals(double inset) {
 
 void Problem::bound_hinge_sides(int t) {
   constexpr double kMargin = 1e-3;  // rad short of straight
-  const int k_targets = static_cast<int>(targets_.size());
   for (int b : chains_[t]) {
     const int p = skel_.parent(b);
-    // A joint between two bones of the chain, which no other target (reached as it is) pulls on.
-    if (p < 0 || first_dof_[b] < 0 || !member_[t * n_ + p]) continue;
-    bool shared = false;
-    for (int u = 0; u < k_targets && !shared; ++u)
-      shared = u != t && targets_[u].weight > 0 && member_[u * n_ + b] && !beyond_own_reach(u);
-    if (shared) continue;
+    if (p < 0 || first_dof_[b] < 0 || !member_[t * n_ + p]) continue;  // a joint between two chain bones
     int turn = -1, turns = 0;
     for (int j = first_dof_[b]; j < dof_count() && dofs_[j].bone == b; ++j)
       if (static_cast<int>(dofs_[j].kind) < 3) ++turns, turn = j;

@@ -222,6 +222,48 @@ TEST_P(Unreachable, AHingeStretchedOutOfReachComesBackBentTheWayItWas) {
   }
 }
 
+// Targets that share bones, all out of reach, settle where the error to their real goals is least:
+// no small turn of any bone lowers it (lm, which converges there; 6e-3 per rad at most here). With
+// each goal moved inside its own chain's reach, as a lone target's is, they settled on another
+// compromise, by how far each lay out (0.8-3.4 per rad; pinv's worst target on the 300-bone tree of
+// bench/tree_solve.py ended 1.97 from its goal against 1.59).
+TEST(Unreachable, SharedChainsOutOfReachSettleWhereTheirRealErrorIsLeast) {
+  Rng g(1211);
+  const Tree tree = humanoid_tree();
+  const int n = tree.skel.bone_count();
+  for (int i = 0; i < 6; ++i) {
+    std::vector<Target> targets;
+    for (int e : tree.effectors) {
+      Target t;
+      t.bone = e;
+      t.position = Vec3(0, 0, 1.0) + random_unit(g) * uniform(g, 2.5, 4.0);
+      t.weight = uniform(g, 0.5, 2.0);
+      targets.push_back(t);
+    }
+    Options opt = options_for(Method::Lm);
+    opt.max_iterations = 2000;
+    opt.restarts = 0;
+    const Result r = pinvik::solve(tree.skel, identity_basis(n), targets, opt);
+    ASSERT_TRUE(all_finite(r));
+    const auto error = [&](const Mat4List& basis) {
+      const Mat4List pose = reference_fk(tree.skel, basis);
+      double sum = 0;
+      for (const Target& t : targets) sum += t.weight * t.weight * (effector_point(tree.skel, pose, t) - t.position).squaredNorm();
+      return sum;
+    };
+    const double f = error(r.basis), h = 1e-5;
+    double steepest = 0;
+    for (int b = 0; b < n; ++b)
+      for (int axis = 0; axis < 3; ++axis)
+        for (double sign : {1.0, -1.0}) {
+          Mat4List turned = r.basis;
+          turned[b].topLeftCorner<3, 3>() = turned[b].topLeftCorner<3, 3>() * axis_angle(Vec3::Unit(axis), sign * h);
+          steepest = std::max(steepest, (f - error(turned)) / h);
+        }
+    EXPECT_LT(steepest, 5e-2) << "case " << i << ": a turn lowers the error by " << steepest << " per rad";
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(Methods, Unreachable, ::testing::Values(Method::Pinv, Method::Dls, Method::Lm),
                          [](const ::testing::TestParamInfo<Method>& i) { return std::string(pinvik::method_name(i.param)); });
 
