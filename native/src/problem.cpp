@@ -504,15 +504,16 @@ void Problem::inset_goals(double inset) {
     real_goals_.emplace_back(t, targets_[t].position);
     set_goal(t, r.at + to_goal * (radius / distance), nullptr);
     inset_[t] = 1;
-    bound_hinge_sides(t);
+    bound_hinge_sides(t, inset);
   }
 }
 
-void Problem::bound_hinge_sides(int t) {
-  constexpr double kMargin = 1e-3;  // rad short of straight
+void Problem::bound_hinge_sides(int t, double inset) {
+  constexpr double kMargin = 1e-3;  // rad short of straight, at most
   for (int b : chains_[t]) {
     const int p = skel_.parent(b);
-    if (p < 0 || first_dof_[b] < 0 || !member_[t * n_ + p]) continue;  // a joint between two chain bones
+    // A joint between two chain bones, turning with its parent (else its straight angle moves).
+    if (p < 0 || first_dof_[b] < 0 || !member_[t * n_ + p] || !skel_.inheritance(b).rotation) continue;
     int turn = -1, turns = 0;
     for (int j = first_dof_[b]; j < dof_count() && dofs_[j].bone == b; ++j)
       if (static_cast<int>(dofs_[j].kind) < 3) ++turns, turn = j;
@@ -521,13 +522,18 @@ void Problem::bound_hinge_sides(int t) {
     // The parent's Y in the frame the basis turns in: R_x(x) e_y = (0, cos x, sin x) and
     // R_z(z) e_y = (-sin z, cos z, 0) lie along it at the straight angle.
     const Vec3 v = frame_linear(b).inverse() * Vec3(pose_[p].block<3, 1>(0, 1));
-    if (!(std::abs(k == 0 ? v.x() : v.z()) <= 0.1 * v.norm())) continue;  // the hinge never comes straight
+    if (!(v.norm() > 0 && std::abs(k == 0 ? v.x() : v.z()) <= 0.1 * v.norm())) continue;  // never straight
     const double straight = k == 0 ? std::atan2(v.z(), v.y()) : std::atan2(-v.x(), v.y());
     const double now = angles_[b][k], side = std::remainder(now - straight, 2.0 * M_PI);
-    // Straight already: rounding decides its side. One left on such a bound (kMargin short) by the
-    // frame before keeps it.
-    if (!(std::abs(side) > 0.5 * kMargin)) continue;
-    const double margin = std::min(kMargin, std::abs(side));
+    // Short of straight by at most half the bend that leaves its two bones `inset` short of their
+    // full length (l1 l2 x^2 / (2 (l1 + l2)) = inset), so the bound never keeps the inset goal from
+    // being reached: 1 mrad on limbs up to about 80 units long at the default tolerance.
+    const double l1 = skel_.length(p), l2 = skel_.length(b);
+    const double limit = l1 > 0 && l2 > 0 ? std::min(kMargin, 0.5 * std::sqrt(2.0 * inset * (l1 + l2) / (l1 * l2)))
+                                          : kMargin;
+    // Straight already: rounding decides its side. One left on such a bound by the frame before keeps it.
+    if (!(std::abs(side) > 0.5 * limit)) continue;
+    const double margin = std::min(limit, std::abs(side));
     Dof& d = dofs_[turn];
     real_bounds_.emplace_back(turn, d.lower, d.upper);
     if (side > 0) d.lower = std::max(d.lower, now - side + margin);

@@ -289,8 +289,8 @@ VecX solve_unit(Problem& P, const Options& opt, Result& r, int budget, ExtraWork
   VecX theta;
   int iterations = P.dof_count() > 0 ? by_priority(P, opt, theta, budget, extra) : -1;
   if (iterations < 0) {
-    // The goals inset for the search only: the problems prioritise and by_priority make of the targets
-    // take their real goals (and inset them themselves).
+    // The goals inset for the search only: prioritise and by_priority take the real goals (the
+    // problems by_priority makes, solved as units, inset their own).
     P.evaluate(P.initial_theta());
     Options as_steps = opt;  // a free two-bone limb goes straight and bends again as at rest instead
     if (opt.method == Method::Analytic) as_steps.method = Method::Dls;

@@ -90,12 +90,14 @@ void run_two_bone(Problem& P, VecX& theta) {
     const double reach = std::clamp(dist, std::abs(l1 - l2), l1 + l2);
     const double cos_inner = std::clamp((l1 * l1 + l2 * l2 - reach * reach) / (2 * l1 * l2), -1.0, 1.0);
     const double bend_wanted = M_PI - std::acos(cos_inner);
-    const double bend_now = std::atan2(a.cross(c).norm(), a.dot(c));
     Vec3 n = a.cross(c);
     // Straight or folded (to rounding: the closed form leaves a limb out of reach straight to about
-    // 1e-8, which no plane survives): as at rest.
+    // 1e-8, which no plane survives): as at rest. The bend now is then measured about that axis, with
+    // its sign (a limb bent a hair the other way would otherwise miss by twice that).
     if (n.norm() < 1e-6 * l1 * l2) n = rest_bend_axis(P, b1, b2, a);
-    const Quat bend(Eigen::AngleAxisd(bend_wanted - bend_now, n.normalized()));
+    n.normalize();
+    const double bend_now = std::atan2(n.dot(a.cross(c)), a.dot(c));
+    const Quat bend(Eigen::AngleAxisd(bend_wanted - bend_now, n));
 
     // Swing the bent limb onto the goal, then turn it about root->goal towards the pole.
     const Vec3 s_bent = h2 + bend * c;

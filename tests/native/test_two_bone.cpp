@@ -135,6 +135,25 @@ TEST(TwoBone, OutOfReachGivesStraightLimbAimedAtGoal) {
   }
 }
 
+// A limb straight to within 1e-6 rad bends about its rest axis; bent a hair the other way about it, that
+// hair counts with its sign, else the bend came out twice the hair short: 1e-6 rad, on a 180-unit limb
+// a miss of about 1e-4, ten tolerances.
+TEST(TwoBone, ALimbBentAHairAgainstItsRestAxisStillReachesExactly) {
+  Rng g(711);
+  for (int i = 0; i < 20; ++i) {
+    const Skeleton s = straight_chain({100.0, 80.0});  // straight at rest: it bends about the lower bone's X
+    Mat4List basis = identity_basis(2);
+    basis[1] = affine(rot_x(-uniform(g, 2e-7, 8e-7)), Vec3::Zero());
+    Target t;
+    t.bone = 1;
+    t.chain = 2;
+    t.position = random_unit(g) * uniform(g, 40.0, 170.0);
+    const Result r = pinvik::solve(s, basis, {t}, analytic());
+    EXPECT_TRUE(r.converged) << "case " << i << ": misses by " << r.residuals[0];
+    EXPECT_EQ(r.iterations, 1) << "case " << i;
+  }
+}
+
 // A limb stretched out of reach (straight, above) and brought back bends again as it bends at rest, as
 // Blender's IK (which starts from the rest pose on every frame) bends it: a knee that straightened must
 // not come back bent backwards. (It came back bent about the lower bone's X axis, so backwards for

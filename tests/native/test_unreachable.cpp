@@ -264,6 +264,34 @@ TEST(Unreachable, SharedChainsOutOfReachSettleWhereTheirRealErrorIsLeast) {
   }
 }
 
+// The hinge's bound leaves room for the inset goal on a long limb too (a rig in millimetres): held a
+// milliradian short of straight, a 900-unit leg stopped about 1e-4 short of its reach, ten tolerances
+// where the inset is two.
+TEST_P(Unreachable, ALongHingedLimbPulledOutOfReachStillStopsTwoTolerancesShort) {
+  Rng g(1213);
+  for (int i = 0; i < 10; ++i) {
+    Skeleton s = straight_chain({450.0, uniform(g, 300.0, 500.0)});
+    pinvik::JointSettings hinge;
+    hinge.lock = {false, true, true};
+    s.set_ik(1, hinge);
+    Mat4List basis = identity_basis(2);
+    basis[1] = affine(axis_angle(Vec3::UnitX(), (i % 2 ? 1 : -1) * uniform(g, 0.2, 1.0)), Vec3::Zero());
+    const Mat4List pose0 = reference_fk(s, basis);
+    const Vec3 root = head_of(pose0[0]), tip = tail_of(pose0[1], s.length(1));
+    const double reach = s.length(0) + s.length(1);
+    const Vec3 goal = root + (tip - root).normalized() * reach * uniform(g, 1.05, 2.0);
+    Options opt = options_for(GetParam());
+    opt.max_iterations = 500;
+    Target t;
+    t.bone = 1;
+    t.chain = 2;
+    t.position = goal;
+    const Result r = pinvik::solve(s, basis, {t}, opt);
+    const std::string at = "case " + std::to_string(i) + " " + pinvik::method_name(GetParam());
+    EXPECT_NEAR(r.residuals[0], (goal - root).norm() - reach + 2 * opt.tolerance, opt.tolerance) << at;
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(Methods, Unreachable, ::testing::Values(Method::Pinv, Method::Dls, Method::Lm),
                          [](const ::testing::TestParamInfo<Method>& i) { return std::string(pinvik::method_name(i.param)); });
 

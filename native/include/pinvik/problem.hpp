@@ -130,7 +130,7 @@ class Problem {
   std::vector<std::pair<int, Vec3>> real_goals_;  // the goals inset_goals moved, as they were
   std::vector<char> inset_;                       // per target: moved by inset_goals
   std::vector<std::tuple<int, double, double>> real_bounds_;  // the DOF bounds it moved (dof, lower, upper)
-  void bound_hinge_sides(int t);
+  void bound_hinge_sides(int t, double inset);
   int n_;
   int rows_ = 0;
   double scale_ = 1.0;
