@@ -487,13 +487,19 @@ bool Problem::beyond_own_reach(int t) const {
 
 void Problem::inset_goals(double inset) {
   restore_goals();
-  // One target alone: its nearest reach lies towards the goal, where the inset point is. Targets that
-  // share bones settle on a compromise, which moving their goals would move (by how far each lies out).
-  int weighted = 0;
-  for (const Target& tg : targets_) weighted += tg.weight > 0;
-  if (weighted != 1) return;
-  for (int t = 0; t < static_cast<int>(targets_.size()); ++t) {
-    if (!(targets_[t].weight > 0) || !beyond_own_reach(t)) continue;
+  // A target whose chain no other weighted target's shares: its nearest reach lies towards the goal,
+  // where the inset point is. Targets that share bones settle on a compromise, which moving their
+  // goals would move (by how far each lies out).
+  const int k = static_cast<int>(targets_.size());
+  const auto shares = [&](int t) {
+    for (int u = 0; u < k; ++u)
+      if (u != t && targets_[u].weight > 0)
+        for (int b : chains_[t])
+          if (member_[u * n_ + b]) return true;
+    return false;
+  };
+  for (int t = 0; t < k; ++t) {
+    if (!(targets_[t].weight > 0) || !beyond_own_reach(t) || shares(t)) continue;
     const ReachBound r = reach_bound(t);
     const Vec3 to_goal = targets_[t].position - r.at;
     const double distance = to_goal.norm();

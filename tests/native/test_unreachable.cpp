@@ -264,6 +264,53 @@ TEST(Unreachable, SharedChainsOutOfReachSettleWhereTheirRealErrorIsLeast) {
   }
 }
 
+// Two hinged legs that share no bone, solved as one system (split_groups off): each is a lone target
+// for its own chain, so each goal out of reach is inset and each knee keeps its side, as when the legs
+// are solved apart. (With the inset kept for problems of one target, a leg solved beside another went
+// to the old straight reach and came back bent either way.)
+TEST_P(Unreachable, HingedLegsSolvedAsOneSystemKeepTheirSidesToo) {
+  Rng g(1217);
+  for (int i = 0; i < 10; ++i) {
+    std::vector<BoneSpec> bones{{-1, {0, 0, 1.0}, {0, 0, 1.1}}};
+    for (double side : {1.0, -1.0}) {
+      const int top = static_cast<int>(bones.size());
+      bones.push_back({0, {0.1 * side, 0, 1.0}, {0.1 * side, 0, 0.5}});
+      bones.push_back({top, {0.1 * side, 0, 0.5}, {0.1 * side, 0, 0.05}});
+    }
+    Skeleton s = skeleton_from(bones);
+    pinvik::JointSettings hinge;
+    hinge.lock = {false, true, true};
+    s.set_ik(2, hinge);
+    s.set_ik(4, hinge);
+    Mat4List basis = identity_basis(5);
+    double knee[2];
+    for (int leg = 0; leg < 2; ++leg) {
+      knee[leg] = ((i + leg) % 2 ? 1 : -1) * uniform(g, 0.2, 1.0);
+      basis[2 + 2 * leg] = affine(axis_angle(Vec3::UnitX(), knee[leg]), Vec3::Zero());
+    }
+    std::vector<Target> targets(2);
+    std::vector<Vec3> positions;
+    const int frames = 30;
+    const Vec3 dir[2] = {Vec3(0.1, 0.2, -1).normalized(), Vec3(-0.1, -0.3, -1).normalized()};
+    for (int f = 0; f < frames; ++f)
+      for (int leg = 0; leg < 2; ++leg) {  // 0.75 of the reach out to 1.4 and back
+        const double d = 0.95 * (0.75 + 0.65 * std::sin(M_PI * f / (frames - 1)));
+        positions.push_back(Vec3((leg ? -0.1 : 0.1), 0, 1.0) + d * (dir[leg] + 0.1 * std::sin(0.3 * f) * Vec3::UnitX()).normalized());
+      }
+    for (int leg = 0; leg < 2; ++leg) targets[leg].bone = 2 + 2 * leg, targets[leg].chain = 2;
+    Options opt = options_for(GetParam());
+    opt.split_groups = false;
+    const pinvik::SequenceResult r = pinvik::solve_sequence(s, basis, targets, positions, {}, opt);
+    const std::string at = "case " + std::to_string(i) + " " + pinvik::method_name(GetParam());
+    EXPECT_FALSE(r.converged[frames / 2]) << at << ": the middle frames are out of reach";
+    for (int f = 0; f < frames; ++f)
+      for (int leg = 0; leg < 2; ++leg) {
+        const Mat4& m = r.basis[static_cast<size_t>(f) * 5 + 2 + 2 * leg];
+        EXPECT_GT(std::atan2(m(2, 1), m(1, 1)) * knee[leg], 0) << at << " frame " << f << " leg " << leg;
+      }
+  }
+}
+
 // The hinge's bound leaves room for the inset goal on a long limb too (a rig in millimetres): held a
 // milliradian short of straight, a 900-unit leg stopped about 1e-4 short of its reach, ten tolerances
 // where the inset is two.

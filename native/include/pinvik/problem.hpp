@@ -75,8 +75,8 @@ class Problem {
   // the others (they keep their lengths as bones turn; false when a bone may stretch or translate).
   // No restart can reach it.
   bool beyond_own_reach(int t) const;
-  // With one weighted target (targets that share bones keep their real goals, so their compromise):
-  // moves its goal, if out of its own reach at the last evaluate, to `inset` inside the nearest point its
+  // Moves the goal of each target out of its own reach at the last evaluate whose chain shares no bone
+  // with another weighted target's (those keep their real goals, so their compromise) to `inset` inside the nearest point its
   // effector can take (towards the goal at the segments' sum from that head, or at their inner bound),
   // until restore_goals(); beyond_own_reach stays true for them meanwhile. Reaching for that point
   // itself would drive the chain straight, a singular pose where rounding (or an overshoot) decides
