@@ -485,8 +485,9 @@ bool Problem::beyond_own_reach(int t) const {
   return distance > r.reach + opt_.tolerance || distance < 2.0 * r.longest - r.reach - opt_.tolerance;
 }
 
-void Problem::inset_goals(double inset) {
+bool Problem::inset_goals(double inset, bool keep_near_sides) {
   restore_goals();
+  bool kept = false;
   // A target whose chain no other weighted target's shares: its nearest reach lies towards the goal,
   // where the inset point is. Targets that share bones settle on a compromise, which moving their
   // goals would move (by how far each lies out).
@@ -499,7 +500,13 @@ void Problem::inset_goals(double inset) {
     return false;
   };
   for (int t = 0; t < k; ++t) {
-    if (!(targets_[t].weight > 0) || !beyond_own_reach(t) || shares(t)) continue;
+    if (!(targets_[t].weight > 0) || shares(t)) continue;
+    if (!beyond_own_reach(t)) {
+      // Within reach, a hinge still about straight (as a stretch out of reach leaves it) keeps its
+      // side too: the first step from straight bends it whichever way the sideways error points.
+      if (keep_near_sides) kept = bound_hinge_sides(t, inset, kNearStraight) || kept;
+      continue;
+    }
     const ReachBound r = reach_bound(t);
     const Vec3 to_goal = targets_[t].position - r.at;
     const double distance = to_goal.norm();
@@ -510,12 +517,14 @@ void Problem::inset_goals(double inset) {
     real_goals_.emplace_back(t, targets_[t].position);
     set_goal(t, r.at + to_goal * (radius / distance), nullptr);
     inset_[t] = 1;
-    bound_hinge_sides(t, inset);
+    bound_hinge_sides(t, inset, std::numeric_limits<double>::infinity());
   }
+  return kept;
 }
 
-void Problem::bound_hinge_sides(int t, double inset) {
+bool Problem::bound_hinge_sides(int t, double inset, double within) {
   constexpr double kMargin = 1e-3;  // rad short of straight, at most
+  bool bounded = false;
   for (int b : chains_[t]) {
     const int p = skel_.parent(b);
     // A joint between two chain bones, turning with its parent (else its straight angle moves).
@@ -538,13 +547,15 @@ void Problem::bound_hinge_sides(int t, double inset) {
     const double limit = l1 > 0 && l2 > 0 ? std::min(kMargin, 0.5 * std::sqrt(2.0 * inset * (l1 + l2) / (l1 * l2)))
                                           : kMargin;
     // Straight already: rounding decides its side. One left on such a bound by the frame before keeps it.
-    if (!(std::abs(side) > 0.5 * limit)) continue;
+    if (!(std::abs(side) > 0.5 * limit) || !(std::abs(side) <= within)) continue;
     const double margin = std::min(limit, std::abs(side));
     Dof& d = dofs_[turn];
     real_bounds_.emplace_back(turn, d.lower, d.upper);
     if (side > 0) d.lower = std::max(d.lower, now - side + margin);
     else d.upper = std::min(d.upper, now - side - margin);
+    bounded = true;
   }
+  return bounded;
 }
 
 void Problem::restore_goals() {

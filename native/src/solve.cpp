@@ -294,10 +294,18 @@ VecX solve_unit(Problem& P, const Options& opt, Result& r, int budget, ExtraWork
     P.evaluate(P.initial_theta());
     Options as_steps = opt;  // a free two-bone limb goes straight and bends again as at rest instead
     if (opt.method == Method::Analytic) as_steps.method = Method::Dls;
-    if (!detail::closed_form_applies(P, as_steps)) P.inset_goals(kInset * opt.tolerance);
+    const bool steps = !detail::closed_form_applies(P, as_steps);
+    const bool sides_kept = steps && P.inset_goals(kInset * opt.tolerance, true);
     iterations = search(P, opt, theta, budget, extra);
-    const bool met = P.within_tolerance();  // every goal, those out of reach inset
+    bool met = P.within_tolerance();  // every goal, those out of reach inset
     P.restore_goals();
+    if (!met && sides_kept) {  // a hinge kept on its side may be what kept its goal from reach: free
+      P.evaluate(P.initial_theta());
+      P.inset_goals(kInset * opt.tolerance);
+      iterations += search(P, opt, theta, budget - iterations, extra);
+      met = P.within_tolerance();
+      P.restore_goals();
+    }
     P.evaluate(theta);
     if (!met && P.dof_count() > 0) iterations += prioritise(P, opt, theta, budget - iterations, extra);
   }

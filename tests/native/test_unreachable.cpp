@@ -339,6 +339,41 @@ TEST_P(Unreachable, ALongHingedLimbPulledOutOfReachStillStopsTwoTolerancesShort)
   }
 }
 
+// The same for a knee that bends about its Z axis (X and Y locked): the straight angle from the
+// parent's Y axis is read in the XY plane there.
+TEST_P(Unreachable, AZHingeStretchedOutOfReachComesBackBentTheWayItWas) {
+  Rng g(1209);
+  for (int i = 0; i < 20; ++i) {
+    Skeleton s = straight_chain({0.5, 0.45});
+    pinvik::JointSettings hinge;
+    hinge.lock = {true, true, false};
+    s.set_ik(1, hinge);
+    Mat4List basis = identity_basis(2);
+    const double knee = (i % 2 ? 1 : -1) * uniform(g, 0.2, 1.0);
+    basis[1] = affine(axis_angle(Vec3::UnitZ(), knee), Vec3::Zero());
+    const Vec3 dir = random_unit(g), side = dir.unitOrthogonal();
+    std::vector<Vec3> positions;
+    const int frames = 40;
+    for (int f = 0; f < frames; ++f) {  // 0.75 of the reach out to 1.4 and back, swaying sideways
+      const double d = 0.95 * (0.75 + 0.65 * std::sin(M_PI * f / (frames - 1)));
+      positions.push_back(d * (dir + 0.1 * std::sin(0.3 * f) * side).normalized());
+    }
+    Target t;
+    t.bone = 1;
+    t.chain = 2;
+    const pinvik::SequenceResult r =
+        pinvik::solve_sequence(s, basis, {t}, positions, {}, options_for(GetParam()));
+    const std::string at = "case " + std::to_string(i) + " " + pinvik::method_name(GetParam());
+    EXPECT_TRUE(r.converged.front() && r.converged.back()) << at;
+    EXPECT_FALSE(r.converged[frames / 2]) << at << ": the middle frames are out of reach";
+    const auto bend = [&](int f) {  // the knee's angle about its Z axis: R_z(z) e_y = (-sin z, cos z, 0)
+      const Mat4& m = r.basis[static_cast<size_t>(f) * 2 + 1];
+      return std::atan2(-m(0, 1), m(1, 1));
+    };
+    for (int f = 0; f < frames; ++f) EXPECT_GT(bend(f) * knee, 0) << at << " frame " << f << ": bent the other way";
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(Methods, Unreachable, ::testing::Values(Method::Pinv, Method::Dls, Method::Lm),
                          [](const ::testing::TestParamInfo<Method>& i) { return std::string(pinvik::method_name(i.param)); });
 

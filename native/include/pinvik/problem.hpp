@@ -86,7 +86,11 @@ class Problem {
   // its X or Z axis alone, as Rigify's knees and elbows) are bounded meanwhile on the side of straight
   // they bend to, a milliradian short of it: the inset goal lies on both sides, and the other joints'
   // sideways error would otherwise swing a near-straight knee across.
-  void inset_goals(double inset);
+  // With keep_near_sides, the hinges of lone targets within reach are bounded too where they are
+  // within kNearStraight of straight; true when any such bound was set (a goal it keeps from reach
+  // is then solved again without: see solve_unit).
+  bool inset_goals(double inset, bool keep_near_sides = false);
+  static constexpr double kNearStraight = 0.1;  // rad
   void restore_goals();
   // Targets in groups that cannot affect each other (see solver.hpp), each in target order.
   std::vector<std::vector<int>> independent_groups() const;
@@ -130,7 +134,7 @@ class Problem {
   std::vector<std::pair<int, Vec3>> real_goals_;  // the goals inset_goals moved, as they were
   std::vector<char> inset_;                       // per target: moved by inset_goals
   std::vector<std::tuple<int, double, double>> real_bounds_;  // the DOF bounds it moved (dof, lower, upper)
-  void bound_hinge_sides(int t, double inset);
+  bool bound_hinge_sides(int t, double inset, double within);  // within: of straight, rad
   int n_;
   int rows_ = 0;
   double scale_ = 1.0;
