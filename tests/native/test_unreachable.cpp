@@ -374,6 +374,38 @@ TEST_P(Unreachable, AZHingeStretchedOutOfReachComesBackBentTheWayItWas) {
   }
 }
 
+// A hinge near straight keeps its side only while that still reaches: a planar arm whose shoulder's
+// limits leave only the other bend for its goal bends that way (the solve runs again with the knee free).
+TEST_P(Unreachable, AHingeNearStraightBendsTheOtherWayWhereOnlyThatReaches) {
+  Rng g(1219);
+  for (int i = 0; i < 10; ++i) {
+    Skeleton s = straight_chain({0.5, 0.45});
+    pinvik::JointSettings shoulder, elbow;
+    shoulder.lock = {true, true, false};
+    shoulder.use_limit = {false, false, true};
+    shoulder.min = Vec3(0, 0, -0.2);
+    shoulder.max = Vec3(0, 0, 0.2);
+    elbow.lock = {true, true, false};
+    s.set_ik(0, shoulder);
+    s.set_ik(1, elbow);
+    const double side = i % 2 ? 1.0 : -1.0, want = -side * uniform(g, 0.6, 1.2);
+    Mat4List goal_basis = identity_basis(2);
+    goal_basis[0] = affine(axis_angle(Vec3::UnitZ(), uniform(g, -0.15, 0.15)), Vec3::Zero());
+    goal_basis[1] = affine(axis_angle(Vec3::UnitZ(), want), Vec3::Zero());
+    Target t;
+    t.bone = 1;
+    t.chain = 2;
+    t.position = tail_of(reference_fk(s, goal_basis)[1], s.length(1));
+    Mat4List basis = identity_basis(2);
+    basis[1] = affine(axis_angle(Vec3::UnitZ(), side * uniform(g, 0.01, 0.08)), Vec3::Zero());
+    const Result r = pinvik::solve(s, basis, {t}, options_for(GetParam()));
+    const std::string at = "case " + std::to_string(i) + " " + pinvik::method_name(GetParam());
+    EXPECT_TRUE(r.converged) << at << ": misses by " << r.residuals[0];
+    const Mat4& m = r.basis[1];
+    EXPECT_LT(std::atan2(-m(0, 1), m(1, 1)) * side, 0) << at << ": the elbow kept its side";
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(Methods, Unreachable, ::testing::Values(Method::Pinv, Method::Dls, Method::Lm),
                          [](const ::testing::TestParamInfo<Method>& i) { return std::string(pinvik::method_name(i.param)); });
 
