@@ -184,21 +184,22 @@ TEST_P(Unreachable, APulledChainStopsTwoTolerancesShortOfItsBestReachStillBent) 
   }
 }
 
-// A knee that only bends about its X axis (Rigify's legs lock Y and Z), stretched out of reach while its
-// goal sways sideways and brought back, keeps to the side of straight it bent to on every frame,
-// whichever side that was. Reaching for the straight leg, the steps overshot through straight (from 0.8
-// degrees to the other side) and the knee came back bent backwards; with the goal inset but the knee
-// free, the hip's sideways error still swung it across on 6 of these 20 legs (dls).
-TEST_P(Unreachable, AHingeStretchedOutOfReachComesBackBentTheWayItWas) {
-  Rng g(1207);
+// A knee that only bends about its X axis (Rigify's legs lock Y and Z), or its Z axis, stretched out of
+// reach while its goal sways sideways and brought back, keeps to the side of straight it bent to on
+// every frame, whichever side that was. Reaching for the straight leg, the steps overshot through
+// straight (from 0.8 degrees to the other side) and the knee came back bent backwards; with the goal
+// inset but the knee free, the hip's sideways error still swung it across on 6 of these 20 legs (dls);
+// with the knee bounded out of reach only, the first frame back in reach bent a Z knee across (1 of 20).
+static void expect_hinge_keeps_its_side(Method method, int axis, unsigned seed) {
+  Rng g(seed);
   for (int i = 0; i < 20; ++i) {
     Skeleton s = straight_chain({0.5, 0.45});
     pinvik::JointSettings hinge;
-    hinge.lock = {false, true, true};
+    hinge.lock = {axis != 0, true, axis != 2};
     s.set_ik(1, hinge);
     Mat4List basis = identity_basis(2);
     const double knee = (i % 2 ? 1 : -1) * uniform(g, 0.2, 1.0);
-    basis[1] = affine(axis_angle(Vec3::UnitX(), knee), Vec3::Zero());
+    basis[1] = affine(axis_angle(Vec3::Unit(axis), knee), Vec3::Zero());
     const Vec3 dir = random_unit(g), side = dir.unitOrthogonal();
     std::vector<Vec3> positions;
     const int frames = 40;
@@ -209,17 +210,22 @@ TEST_P(Unreachable, AHingeStretchedOutOfReachComesBackBentTheWayItWas) {
     Target t;
     t.bone = 1;
     t.chain = 2;
-    const pinvik::SequenceResult r =
-        pinvik::solve_sequence(s, basis, {t}, positions, {}, options_for(GetParam()));
-    const std::string at = "case " + std::to_string(i) + " " + pinvik::method_name(GetParam());
+    const pinvik::SequenceResult r = pinvik::solve_sequence(s, basis, {t}, positions, {}, options_for(method));
+    const std::string at = "case " + std::to_string(i) + " " + pinvik::method_name(method) + " axis " +
+                           std::to_string(axis);
     EXPECT_TRUE(r.converged.front() && r.converged.back()) << at;
     EXPECT_FALSE(r.converged[frames / 2]) << at << ": the middle frames are out of reach";
-    const auto bend = [&](int f) {  // the knee's angle about its X axis
+    const auto bend = [&](int f) {  // about X: R_x(x) e_y = (0, cos x, sin x); about Z: (-sin z, cos z, 0)
       const Mat4& m = r.basis[static_cast<size_t>(f) * 2 + 1];
-      return std::atan2(m(2, 1), m(1, 1));
+      return axis == 0 ? std::atan2(m(2, 1), m(1, 1)) : std::atan2(-m(0, 1), m(1, 1));
     };
     for (int f = 0; f < frames; ++f) EXPECT_GT(bend(f) * knee, 0) << at << " frame " << f << ": bent the other way";
   }
+}
+
+TEST_P(Unreachable, AHingeStretchedOutOfReachComesBackBentTheWayItWas) {
+  expect_hinge_keeps_its_side(GetParam(), 0, 1207);
+  expect_hinge_keeps_its_side(GetParam(), 2, 1209);
 }
 
 // Targets that share bones, all out of reach, settle where the error to their real goals is least:
@@ -336,41 +342,6 @@ TEST_P(Unreachable, ALongHingedLimbPulledOutOfReachStillStopsTwoTolerancesShort)
     const Result r = pinvik::solve(s, basis, {t}, opt);
     const std::string at = "case " + std::to_string(i) + " " + pinvik::method_name(GetParam());
     EXPECT_NEAR(r.residuals[0], (goal - root).norm() - reach + 2 * opt.tolerance, opt.tolerance) << at;
-  }
-}
-
-// The same for a knee that bends about its Z axis (X and Y locked): the straight angle from the
-// parent's Y axis is read in the XY plane there.
-TEST_P(Unreachable, AZHingeStretchedOutOfReachComesBackBentTheWayItWas) {
-  Rng g(1209);
-  for (int i = 0; i < 20; ++i) {
-    Skeleton s = straight_chain({0.5, 0.45});
-    pinvik::JointSettings hinge;
-    hinge.lock = {true, true, false};
-    s.set_ik(1, hinge);
-    Mat4List basis = identity_basis(2);
-    const double knee = (i % 2 ? 1 : -1) * uniform(g, 0.2, 1.0);
-    basis[1] = affine(axis_angle(Vec3::UnitZ(), knee), Vec3::Zero());
-    const Vec3 dir = random_unit(g), side = dir.unitOrthogonal();
-    std::vector<Vec3> positions;
-    const int frames = 40;
-    for (int f = 0; f < frames; ++f) {  // 0.75 of the reach out to 1.4 and back, swaying sideways
-      const double d = 0.95 * (0.75 + 0.65 * std::sin(M_PI * f / (frames - 1)));
-      positions.push_back(d * (dir + 0.1 * std::sin(0.3 * f) * side).normalized());
-    }
-    Target t;
-    t.bone = 1;
-    t.chain = 2;
-    const pinvik::SequenceResult r =
-        pinvik::solve_sequence(s, basis, {t}, positions, {}, options_for(GetParam()));
-    const std::string at = "case " + std::to_string(i) + " " + pinvik::method_name(GetParam());
-    EXPECT_TRUE(r.converged.front() && r.converged.back()) << at;
-    EXPECT_FALSE(r.converged[frames / 2]) << at << ": the middle frames are out of reach";
-    const auto bend = [&](int f) {  // the knee's angle about its Z axis: R_z(z) e_y = (-sin z, cos z, 0)
-      const Mat4& m = r.basis[static_cast<size_t>(f) * 2 + 1];
-      return std::atan2(-m(0, 1), m(1, 1));
-    };
-    for (int f = 0; f < frames; ++f) EXPECT_GT(bend(f) * knee, 0) << at << " frame " << f << ": bent the other way";
   }
 }
 
