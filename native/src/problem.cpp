@@ -89,6 +89,15 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
     }
     for (int a = tg.bone; a >= 0; a = skel.parent(a)) needed[a] = 1;
   }
+  // A weighted target is alone when no other weighted target's chain holds a bone of its own
+  // (inset_goals moves only such goals).
+  std::vector<int> holders(n_, 0);
+  for (int t = 0; t < k; ++t)
+    if (targets_[t].weight > 0)
+      for (int b : chains_[t]) ++holders[b];
+  alone_.resize(k);
+  for (int t = 0; t < k; ++t)
+    alone_[t] = std::all_of(chains_[t].begin(), chains_[t].end(), [&](int b) { return holders[b] <= 1; });
   moves_.assign(static_cast<size_t>(k) * n_, 0);
   for (int t = 0; t < k; ++t)
     for (int a = targets_[t].bone; a >= 0; a = skel.parent(a))
@@ -485,22 +494,18 @@ bool Problem::beyond_own_reach(int t) const {
   return distance > r.reach + opt_.tolerance || distance < 2.0 * r.longest - r.reach - opt_.tolerance;
 }
 
+namespace {
+constexpr double kNearStraight = 0.1;  // rad: a hinge this near straight keeps its side within reach
+}  // namespace
+
 bool Problem::inset_goals(double inset, bool keep_near_sides) {
   restore_goals();
   bool kept = false;
-  // A target whose chain no other weighted target's shares: its nearest reach lies towards the goal,
-  // where the inset point is. Targets that share bones settle on a compromise, which moving their
-  // goals would move (by how far each lies out).
-  const int k = static_cast<int>(targets_.size());
-  const auto shares = [&](int t) {
-    for (int u = 0; u < k; ++u)
-      if (u != t && targets_[u].weight > 0)
-        for (int b : chains_[t])
-          if (member_[u * n_ + b]) return true;
-    return false;
-  };
-  for (int t = 0; t < k; ++t) {
-    if (!(targets_[t].weight > 0) || shares(t)) continue;
+  // A target alone on its chain: its nearest reach lies towards the goal, where the inset point is.
+  // Targets that share bones settle on a compromise, which moving their goals would move (by how far
+  // each lies out).
+  for (int t = 0; t < static_cast<int>(targets_.size()); ++t) {
+    if (!(targets_[t].weight > 0) || !alone_[t]) continue;
     if (!beyond_own_reach(t)) {
       // Within reach, a hinge still about straight (as a stretch out of reach leaves it) keeps its
       // side too: the first step from straight bends it whichever way the sideways error points.

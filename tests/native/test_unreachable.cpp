@@ -377,6 +377,36 @@ TEST_P(Unreachable, AHingeNearStraightBendsTheOtherWayWhereOnlyThatReaches) {
   }
 }
 
+// The inset's edge cases give finite poses and residuals to the real goals (the inset goals put back):
+// a tolerance wider than the chain (no point lies the inset inside its reach), a zero-length hinge, a
+// goal at the chain's root. (Left inset, the residuals were reported to the moved goals: 6 failures.)
+TEST_P(Unreachable, InsetEdgeCasesStayFinite) {
+  for (const std::vector<double>& lengths : {std::vector<double>{0.1, 0.1}, {0.3, 0.0, 0.2}}) {
+    Skeleton s = straight_chain(lengths);
+    pinvik::JointSettings hinge;
+    hinge.lock = {false, true, true};
+    for (int b = 1; b < s.bone_count(); ++b) s.set_ik(b, hinge);
+    Mat4List basis = identity_basis(s.bone_count());
+    basis.back() = affine(axis_angle(Vec3::UnitX(), 0.05), Vec3::Zero());
+    for (double tolerance : {1e-5, 0.5}) {
+      const Vec3 root = head_of(reference_fk(s, basis)[0]);
+      for (const Vec3& goal : {Vec3(root + Vec3(0.0, 5.0, 1.0)), root}) {
+        Target t;
+        t.bone = s.bone_count() - 1;
+        t.chain = s.bone_count();
+        t.position = goal;
+        Options opt = options_for(GetParam());
+        opt.tolerance = tolerance;
+        const Result r = pinvik::solve(s, basis, {t}, opt);
+        ASSERT_TRUE(all_finite(r)) << pinvik::method_name(GetParam()) << " tolerance " << tolerance;
+        // The reported residual is to the real goal, not the inset one.
+        const Vec3 tip = tail_of(reference_fk(s, r.basis).back(), s.length(s.bone_count() - 1));
+        EXPECT_NEAR(r.residuals[0], (tip - goal).norm(), 1e-12);
+      }
+    }
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(Methods, Unreachable, ::testing::Values(Method::Pinv, Method::Dls, Method::Lm),
                          [](const ::testing::TestParamInfo<Method>& i) { return std::string(pinvik::method_name(i.param)); });
 

@@ -34,7 +34,6 @@ class Problem {
   const std::vector<Target>& targets() const { return targets_; }
   double length_scale() const { return scale_; }
   const Skeleton& skeleton() const { return skel_; }
-  const Options& options() const { return opt_; }
   const Vec3& angles(int bone) const { return angles_[bone]; }  // swing-twist angles at the last evaluate
   const Mat3& rotation(int bone) const { return rotation_[bone]; }  // what they turn by, S(x, z) T(y)
   int first_dof(int bone) const { return first_dof_[bone]; }     // -1 when the bone has no DOF
@@ -75,22 +74,22 @@ class Problem {
   // the others (they keep their lengths as bones turn; false when a bone may stretch or translate).
   // No restart can reach it.
   bool beyond_own_reach(int t) const;
-  // Moves the goal of each target out of its own reach at the last evaluate whose chain shares no bone
-  // with another weighted target's (those keep their real goals, so their compromise) to `inset` inside the nearest point its
-  // effector can take (towards the goal at the segments' sum from that head, or at their inner bound),
-  // until restore_goals(); beyond_own_reach stays true for them meanwhile. Reaching for that point
-  // itself would drive the chain straight, a singular pose where rounding (or an overshoot) decides
-  // which way it bends when the goal comes back; a point just inside it is reached exactly, the chain
-  // still bent the way it was (so a knee stretched out of reach bends forward again, as Blender's IK,
+  // Moves the goal of each target that is out of its own reach at the last evaluate and alone on its
+  // chain (no other weighted target's chain holds one of its bones: targets that share bones keep
+  // their real goals, so their compromise) to `inset` inside the nearest point its effector can take
+  // (towards the goal at the segments' sum from that head, or at their inner bound), until
+  // restore_goals(); beyond_own_reach stays true for them meanwhile. Reaching for that point itself
+  // would drive the chain straight, a singular pose where rounding (or an overshoot) decides which
+  // way it bends when the goal comes back; a point just inside it is reached exactly, the chain still
+  // bent the way it was (so a knee stretched out of reach bends forward again, as Blender's IK,
   // starting from the rest pose's bend, bends it). The hinges of their chains (a bone turning about
   // its X or Z axis alone, as Rigify's knees and elbows) are bounded meanwhile on the side of straight
-  // they bend to, a milliradian short of it: the inset goal lies on both sides, and the other joints'
-  // sideways error would otherwise swing a near-straight knee across.
-  // With keep_near_sides, the hinges of lone targets within reach are bounded too where they are
-  // within kNearStraight of straight; true when any such bound was set (a goal it keeps from reach
-  // is then solved again without: see solve_unit).
+  // they bend to, at most a milliradian short of it (less on long limbs, so the inset point stays
+  // within reach): the inset goal lies on both sides, and the other joints' sideways error would
+  // otherwise swing a near-straight knee across. With keep_near_sides, the hinges of lone targets
+  // within reach are bounded too where they are within 0.1 rad of straight; true when any such bound
+  // was set (should it keep a goal from reach, solve_unit solves again without).
   bool inset_goals(double inset, bool keep_near_sides = false);
-  static constexpr double kNearStraight = 0.1;  // rad
   void restore_goals();
   // Targets in groups that cannot affect each other (see solver.hpp), each in target order.
   std::vector<std::vector<int>> independent_groups() const;
@@ -133,6 +132,7 @@ class Problem {
   std::vector<Target> targets_;
   std::vector<std::pair<int, Vec3>> real_goals_;  // the goals inset_goals moved, as they were
   std::vector<char> inset_;                       // per target: moved by inset_goals
+  std::vector<char> alone_;                       // per target: no other weighted chain shares its bones
   std::vector<std::tuple<int, double, double>> real_bounds_;  // the DOF bounds it moved (dof, lower, upper)
   bool bound_hinge_sides(int t, double inset, double within);  // within: of straight, rad
   int n_;
