@@ -34,11 +34,15 @@ MatX gram(const MatX& J, bool transpose = false) {
   if (k <= kSmallGram) {
     for (Eigen::Index c = 0; c < n; ++c) {
       const double* v = M.col(c).data();
-      for (Eigen::Index b = 0; b < k; ++b) {
+      // Only up to the column's last non-zero: the products past it are zeros, which would leave
+      // every sum as it is (no entry is ever -0), so the bits are those of the full loop.
+      Eigen::Index end = k;
+      while (end > 0 && v[end - 1] == 0.0) --end;
+      for (Eigen::Index b = 0; b < end; ++b) {
         if (v[b] == 0.0) continue;
         const double s = v[b];
         double* a = A.col(b).data();
-        for (Eigen::Index r = b; r < k; ++r) a[r] += s * v[r];
+        for (Eigen::Index r = b; r < end; ++r) a[r] += s * v[r];
       }
     }
     return A;

@@ -690,10 +690,12 @@ void Problem::jacobian(MatX& J, MatX* coupling) const {
   std::vector<char>& M_uniform = jac_uniform_;
   M_eff.resize(k), R_eff.resize(k), G_eff.resize(k);
   M_uniform.assign(k, 0);
+  bool any_rotation = false;
   for (int t = 0, r = 0; t < k; ++t) {
     row_of[t] = r;
     r += targets_[t].use_rotation ? 6 : 3;
     if (!targets_[t].use_rotation) continue;
+    any_rotation = true;
     M_eff[t] = pose_[targets_[t].bone].topLeftCorner<3, 3>();
     R_eff[t] = orthonormalize(M_eff[t]);
     Mat3 P = R_eff[t].transpose() * M_eff[t];
@@ -716,9 +718,10 @@ void Problem::jacobian(MatX& J, MatX* coupling) const {
     Eigen::Vector2d jl;
     swing_terms(b, swing_y, jl);
     const Mat3 Jl = Mat3::Identity() + jl[0] * W + jl[1] * W * W;  // so3_left_jacobian(swing)
-    // A rotation times a uniform scale turns angular velocities into angular velocities unchanged.
+    // A rotation times a uniform scale turns angular velocities into angular velocities unchanged
+    // (only rotation rows ask).
     double c2 = 0.0;
-    const bool A_uniform = invertible && off_similarity(A, c2) <= 1e-12 * c2;
+    const bool A_uniform = any_rotation && invertible && off_similarity(A, c2) <= 1e-12 * c2;
     for (; j < d && dofs_[j].bone == b; ++j) {
       const DofKind kind = dofs_[j].kind;
       Vec3 v_local = Vec3::Zero();
