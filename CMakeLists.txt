@@ -29,12 +29,13 @@ if(PINVIK_SANITIZE)
 endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(Threads REQUIRED)  # SequenceSolver's lanes (Options::threads)
 
 # --- core library (pure C++17 + Eigen, no Python) ---------------------------
 file(GLOB PINVIK_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/native/src/*.cpp)
 add_library(pinvik STATIC ${PINVIK_SOURCES})
 target_include_directories(pinvik PUBLIC ${PROJECT_SOURCE_DIR}/native/include)
-target_link_libraries(pinvik PUBLIC Eigen3::Eigen)
+target_link_libraries(pinvik PUBLIC Eigen3::Eigen Threads::Threads)
 set_target_properties(pinvik PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 # --- Python module ------------------------------------------------------------

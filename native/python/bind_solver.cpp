@@ -129,7 +129,7 @@ void bind_solver(py::module_& m) {
                        double damping, double step, int max_halvings, double max_step, double rest_weight,
                        const py::handle& preferred, const py::handle& beta, bool use_stretch, bool root_translation,
                        int restarts, std::uint64_t seed, int iteration_budget,
-                       double restart_budget, bool split_groups) {
+                       double restart_budget, bool split_groups, int threads) {
              Options o;
              o.method = parse_method(method);
              o.max_iterations = max_iterations;
@@ -153,6 +153,7 @@ void bind_solver(py::module_& m) {
              o.iteration_budget = iteration_budget;
              o.restart_budget = restart_budget;
              o.split_groups = split_groups;
+             o.threads = threads;
              return o;
            }),
            py::arg("method") = "dls", py::arg("max_iterations") = 100, py::arg("tolerance") = 1e-5,
@@ -160,7 +161,8 @@ void bind_solver(py::module_& m) {
            py::arg("max_halvings") = 12, py::arg("max_step") = 1.0, py::arg("rest_weight") = 0.0,
            py::arg("preferred") = py::none(), py::arg("beta") = py::none(), py::arg("use_stretch") = true,
            py::arg("root_translation") = false, py::arg("restarts") = 20, py::arg("seed") = 0,
-           py::arg("iteration_budget") = 10000, py::arg("restart_budget") = 2e6, py::arg("split_groups") = true)
+           py::arg("iteration_budget") = 10000, py::arg("restart_budget") = 2e6, py::arg("split_groups") = true,
+           py::arg("threads") = 0)
       .def_property(
           "method", [](const Options& o) { return std::string(method_name(o.method)); },
           [](Options& o, const std::string& s) { o.method = parse_method(s); })
@@ -179,7 +181,8 @@ void bind_solver(py::module_& m) {
       .def_readwrite("seed", &Options::seed)
       .def_readwrite("iteration_budget", &Options::iteration_budget)
       .def_readwrite("restart_budget", &Options::restart_budget)
-      .def_readwrite("split_groups", &Options::split_groups);
+      .def_readwrite("split_groups", &Options::split_groups)
+      .def_readwrite("threads", &Options::threads);
 
   py::class_<Result>(m, "Result", "One solved pose.")
       .def_property_readonly("basis",

@@ -93,6 +93,7 @@ class Options:
     iteration_budget: int  # most iterations of one solve (one frame) over its first run and all restarts
     restart_budget: float  # most work beyond the first run (restarts, targets set aside); an iteration costs rows x DOFs
     split_groups: bool  # each independent group its own problem, units upstream first; False: every target in one system (benchmarks)
+    threads: int  # SequenceSolver: independent groups side by side on up to this many threads (0: one per core), the same bits as 1
     @property
     def preferred(self) -> Optional[FloatArray]: ...
     def __init__(
@@ -115,6 +116,7 @@ class Options:
         iteration_budget: int = 10000,
         restart_budget: float = 2e6,
         split_groups: bool = True,
+        threads: int = 0,
     ) -> None: ...
 
 class Result:

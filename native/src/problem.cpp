@@ -32,6 +32,7 @@ void validate_options(const Options& o, int n) {
   require(o.iteration_budget >= 1 && o.iteration_budget <= 100000000,
           "options.iteration_budget must lie in [1, 100000000]");
   require(std::isfinite(o.restart_budget) && o.restart_budget >= 0, "options.restart_budget must be finite and >= 0");
+  require(o.threads >= 0 && o.threads <= 4096, "options.threads must lie in [0, 4096]");
   require(o.preferred.empty() || static_cast<int>(o.preferred.size()) == n,
           "options.preferred must be empty or hold one basis per bone");
   for (size_t i = 0; i < o.preferred.size(); ++i)

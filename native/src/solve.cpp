@@ -1,6 +1,9 @@
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <exception>
 #include <memory>
+#include <thread>
 #include <utility>
 
 #include "methods.hpp"
@@ -460,6 +463,135 @@ struct SequenceSolver::State {
   bool meter_reads_P = false;  // the one Problem poses every measured bone (else FK of the result)
   Mat4List pose;               // that FK
 
+  // With two or more independent groups (and Options::threads != 1): one lane per group, which solves
+  // the group's frames on its own, as G would (its units, in their order, on the same Problems), while
+  // other lanes solve theirs. A group reads only its own chains and the bones above them, which no
+  // other group moves, so a lane's frames are bit for bit G's.
+  struct Lane {
+    std::vector<int> targets;  // indices into `targets`, in order
+    std::unique_ptr<Problem> P;
+    std::unique_ptr<GroupedProblem> G;
+    Mat4List start;
+    Result r;
+    std::vector<int> iterations;
+    std::vector<char> converged;
+    int failed_at = -1;  // the frame of this piece that threw, and what it threw
+    std::exception_ptr error;
+  };
+  std::vector<Lane> lanes;
+
+  void make_lanes() {
+    if (opt.threads == 1 || !opt.split_groups || G->size() < 2) return;
+    const std::vector<std::vector<int>> groups = P.independent_groups();
+    if (groups.size() < 2) return;
+    for (const std::vector<int>& group : groups) {
+      Lane L;
+      L.targets = group;
+      std::vector<Target> mine;
+      for (int t : group) mine.push_back(targets[t]);
+      L.P = std::make_unique<Problem>(skel, basis0, mine, opt);
+      L.G = std::make_unique<GroupedProblem>(skel, basis0, mine, opt, *L.P);
+      L.G->follow_frames();
+      L.start = basis0;
+      lanes.push_back(std::move(L));
+    }
+  }
+
+  // Lane L's frames of a piece (goals as SequenceSolver::solve takes them), its bones' bases and its
+  // targets' results written into `s` or `rows`; stops at the first frame that throws.
+  void run_lane(Lane& L, const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
+                const Mat4List& poses, int frames, SequenceResult& s, double* rows) {
+    const int k = static_cast<int>(targets.size()), n = skel.bone_count();
+    L.iterations.assign(frames, 0);
+    L.converged.assign(frames, 1);
+    L.failed_at = -1;
+    for (int f = 0; f < frames; ++f) {
+      try {
+        const int before = done + f;  // frames this solver made before this one
+        if (!poses.empty()) {
+          const Mat4List& previous = before > 0 ? L.r.basis : basis0;
+          for (int b = 0; b < n; ++b) {
+            const Mat4& pose = poses[static_cast<size_t>(f) * n + b];
+            L.start[b] = L.P->first_dof(b) < 0 ? pose
+                         : replace_rotation(pose, split_basis(pose), split_basis(previous[b]).rotation.toRotationMatrix(), 1.0);
+          }
+          L.G->reset(L.start);
+        } else if (before > 0) {
+          std::swap(L.start, L.r.basis);
+          L.G->reset(L.start);
+        }
+        for (size_t i = 0; i < L.targets.size(); ++i) {
+          const int t = L.targets[i];
+          L.G->set_goal(static_cast<int>(i), positions[f * k + t], rotations.empty() ? &targets[t].rotation : &rotations[f * k + t]);
+        }
+        L.G->solve(L.start, opt, L.r);
+      } catch (...) {
+        L.failed_at = f;
+        L.error = std::current_exception();
+        return;
+      }
+      for (int b = 0; b < n; ++b) {
+        if (L.P->first_dof(b) < 0) continue;
+        if (rows) Eigen::Map<RowMat4>(rows + 16 * (static_cast<size_t>(f) * n + b)) = L.r.basis[b];
+        else s.basis[static_cast<size_t>(f) * n + b] = L.r.basis[b];
+      }
+      for (size_t i = 0; i < L.targets.size(); ++i) {
+        const size_t at = static_cast<size_t>(f) * k + L.targets[i];
+        s.residuals[at] = L.r.residuals[i];
+        s.rotation_residuals[at] = L.r.rotation_residuals[i];
+        s.target_converged[at] = L.r.target_converged[i];
+      }
+      L.iterations[f] = L.r.iterations;
+      L.converged[f] = L.r.converged;
+    }
+  }
+
+  // A piece's frames, the lanes side by side; then each frame merged as G's solve merges: the bones no
+  // target moves from the pose (or basis0), iterations summed. Rethrows the earliest frame's error.
+  void solve_lanes(const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations, const Mat4List& poses,
+                   int frames, SequenceResult& s, double* rows) {
+    const int n = skel.bone_count(), count = static_cast<int>(lanes.size());
+    const int wanted = opt.threads > 0 ? opt.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    std::atomic<int> next{0};
+    const auto work = [&] {
+      for (int i; (i = next.fetch_add(1)) < count;) run_lane(lanes[i], positions, rotations, poses, frames, s, rows);
+    };
+    std::vector<std::thread> pool;
+    for (int t = 1; t < std::min(wanted, count); ++t) {
+      try {
+        pool.emplace_back(work);
+      } catch (...) {  // no thread to be had: this one does the rest
+        break;
+      }
+    }
+    work();
+    for (std::thread& t : pool) t.join();
+    int upto = frames;
+    const Lane* failed = nullptr;
+    for (const Lane& L : lanes)
+      if (L.failed_at >= 0 && L.failed_at < upto) upto = L.failed_at, failed = &L;
+    Mat4List merged(n);
+    for (int f = 0; f < upto; ++f, ++done) {
+      int its = 0;
+      bool ok = true;
+      for (const Lane& L : lanes) its += L.iterations[f], ok = ok && L.converged[f];
+      s.iterations[f] = its;
+      s.converged[f] = ok;
+      for (int b = 0; b < n; ++b) {
+        const size_t at = static_cast<size_t>(f) * n + b;
+        if (P.first_dof(b) < 0) {
+          const Mat4& still = poses.empty() ? basis0[b] : poses[at];
+          if (rows) Eigen::Map<RowMat4>(rows + 16 * at) = still;
+          else s.basis[at] = still;
+        }
+        merged[b] = rows ? Mat4(Eigen::Map<const RowMat4>(rows + 16 * at)) : s.basis[at];
+      }
+      if (meter) measure(merged, s.turns.data() + static_cast<size_t>(f) * s.turn_bones);
+      if (f == upto - 1) r.basis = merged;  // what track_turns measures a later frame from
+    }
+    if (failed) std::rethrow_exception(failed->error);
+  }
+
   // The meter's turns into `out` for the frame whose result is `basis`, P evaluated on it.
   void measure(const Mat4List& basis, double* out) {
     if (!meter_reads_P)
@@ -479,6 +611,7 @@ SequenceSolver::SequenceSolver(const Skeleton& skel, const Mat4List& basis0, con
   if (opt.method == Method::Analytic) detail::check_two_bone(st.P);
   st.G = std::make_unique<GroupedProblem>(st.skel, st.basis0, st.targets, st.opt, st.P);
   st.G->follow_frames();
+  st.make_lanes();
 }
 
 SequenceSolver::~SequenceSolver() = default;
@@ -544,6 +677,11 @@ SequenceResult SequenceSolver::solve(const std::vector<Vec3>& positions, const s
   Result& r = st.r;
   Mat4List& start = st.start;
   st.broken = true;  // until the frames are through: a throw below leaves the Problems mid-frame
+  if (!st.lanes.empty()) {
+    st.solve_lanes(positions, rotations, poses, frames, s, basis_rows);
+    st.broken = false;
+    return s;
+  }
   for (int f = 0; f < frames; ++f, ++st.done) {
     if (!poses.empty()) {  // frame f's pose, the moved bones turned as the previous solution (basis0 at first)
       const Mat4List& previous = st.done > 0 ? r.basis : st.basis0;

@@ -543,3 +543,111 @@ TEST(Sequence, BadPosesAreNamed) {
   poses[2 * n + 4](0, 3) = std::nan("");
   EXPECT_NE(message(poses).find("poses[2]"), std::string::npos) << message(poses);
 }
+
+namespace {
+
+// Every field of two sequence results, bit for bit (bases from `rows` when given).
+void expect_same_results(const SequenceResult& a, const SequenceResult& b, const std::string& label) {
+  ASSERT_EQ(a.basis.size(), b.basis.size()) << label;
+  for (size_t i = 0; i < a.basis.size(); ++i) EXPECT_TRUE(same_bits(a.basis[i], b.basis[i])) << label << " basis " << i;
+  EXPECT_EQ(a.residuals, b.residuals) << label;
+  EXPECT_EQ(a.rotation_residuals, b.rotation_residuals) << label;
+  EXPECT_EQ(a.target_converged, b.target_converged) << label;
+  EXPECT_EQ(a.iterations, b.iterations) << label;
+  EXPECT_EQ(a.converged, b.converged) << label;
+  EXPECT_EQ(a.turns, b.turns) << label;
+}
+
+}  // namespace
+
+// Independent groups solved side by side (one lane per group, Options::threads) give one thread's
+// bits: bases (also written as rows), residuals, iterations and tracked turns, across pieces, with
+// poses, and with a goal out of reach (its restarts and set-aside solve in its own lane).
+TEST(Sequence, GroupsSideBySideGiveOneThreadsBits) {
+  Rng g(917);
+  Scene sc = tree_limbs_scene(g, kFrames);
+  const int n = sc.skel.bone_count(), k = static_cast<int>(sc.targets.size());
+  for (int f = 8; f < 14; ++f) sc.positions[f * k + 1] += Vec3(5.0, 0.0, 0.0);  // hand.R out of reach
+  Mat4List poses;
+  for (int f = 0; f < kFrames; ++f)
+    for (int b = 0; b < n; ++b) poses.push_back(affine(joint_rotation(Vec3(0.02 * f, 0.01 * b, 0.0)), Vec3(0, 0.01 * f, 0)));
+  std::vector<int> bones, anchors;
+  for (int b = 1; b < n; ++b) bones.push_back(b), anchors.push_back(sc.skel.parent(b));
+  for (const Mat4List* given : std::vector<const Mat4List*>{nullptr, &poses}) {
+    std::vector<SequenceResult> runs;
+    for (int threads : {1, 0, 3}) {
+      Options opt = options_for(Method::Dls);
+      opt.threads = threads;
+      pinvik::SequenceSolver solver(sc.skel, sc.basis0, sc.targets, opt);
+      solver.track_turns(bones, anchors);
+      SequenceResult all;
+      for (const auto& [a, b] : {std::pair<int, int>{0, 5}, {5, 11}, {11, kFrames}}) {
+        std::vector<double> rows(static_cast<size_t>(b - a) * n * 16, std::nan(""));
+        const bool into_rows = a == 5;
+        const SequenceResult part = solver.solve(
+            {sc.positions.begin() + a * k, sc.positions.begin() + b * k}, {},
+            given ? Mat4List(given->begin() + a * n, given->begin() + b * n) : Mat4List{}, into_rows ? rows.data() : nullptr);
+        for (int i = 0; i < (b - a) * n; ++i)
+          all.basis.push_back(into_rows ? Mat4(Eigen::Map<const pinvik::RowMat4>(rows.data() + 16 * i)) : part.basis[i]);
+        for (auto [to, from] : {std::pair{&all.residuals, &part.residuals}, {&all.rotation_residuals, &part.rotation_residuals},
+                                {&all.turns, &part.turns}})
+          to->insert(to->end(), from->begin(), from->end());
+        all.target_converged.insert(all.target_converged.end(), part.target_converged.begin(), part.target_converged.end());
+        all.iterations.insert(all.iterations.end(), part.iterations.begin(), part.iterations.end());
+        all.converged.insert(all.converged.end(), part.converged.begin(), part.converged.end());
+        EXPECT_EQ(solver.frames_done(), b);
+      }
+      runs.push_back(all);
+    }
+    EXPECT_FALSE(runs[0].converged[10]) << "hand.R out of reach";
+    for (size_t r = 1; r < runs.size(); ++r)
+      expect_same_results(runs[r], runs[0], std::string(given ? "poses" : "no poses") + ", run " + std::to_string(r));
+  }
+}
+
+// A lane whose frame throws stops the solver as one thread does: the same error, frames_done the
+// frames before it, and later calls refused.
+TEST(Sequence, AGroupThatThrowsStopsTheSolverAsOneThreadDoes) {
+  Tree tree = humanoid_tree();
+  const int n = tree.skel.bone_count();
+  const int hand = tree.effectors[0], upper_arm = tree.skel.parent(tree.skel.parent(hand));
+  pinvik::Inheritance aligned;
+  aligned.scale = pinvik::InheritScale::Aligned;
+  tree.skel.set_inheritance(hand, aligned);
+  const Mat4List basis0 = identity_basis(n);
+  const Mat4List rest_pose = reference_fk(tree.skel, basis0);
+  std::vector<Target> targets;
+  for (int e : tree.effectors) {
+    Target t;
+    t.bone = e;
+    t.chain = 2;
+    t.position = tail_of(rest_pose[e], tree.skel.length(e));
+    targets.push_back(t);
+  }
+  const int k = static_cast<int>(targets.size());
+  Mat4List poses;
+  std::vector<Vec3> goals;
+  for (int f = 0; f < 6; ++f) {
+    poses.insert(poses.end(), basis0.begin(), basis0.end());
+    if (f == 4) poses[f * n + upper_arm] = trs(Vec3::Zero(), Mat3::Identity(), Vec3(1.0, 2.0, 0.5));
+    for (const Target& t : targets) goals.push_back(t.position);
+  }
+  std::vector<std::string> errors;
+  for (int threads : {1, 2}) {
+    Options opt;
+    opt.threads = threads;
+    pinvik::SequenceSolver solver(tree.skel, basis0, targets, opt);
+    EXPECT_EQ(solver.solve({goals.begin(), goals.begin() + 2 * k}, {}, {poses.begin(), poses.begin() + 2 * n}).frames, 2);
+    try {
+      solver.solve({goals.begin() + 2 * k, goals.end()}, {}, {poses.begin() + 2 * n, poses.end()});
+      ADD_FAILURE() << "threads " << threads << ": accepted a non-uniform frame above an ALIGNED bone";
+    } catch (const std::invalid_argument& e) {
+      errors.push_back(e.what());
+    }
+    EXPECT_EQ(solver.frames_done(), 4) << "threads " << threads;
+    EXPECT_THROW(solver.solve({goals.begin(), goals.begin() + k}, {}, {basis0.begin(), basis0.end()}), std::invalid_argument);
+  }
+  ASSERT_EQ(errors.size(), 2u);
+  EXPECT_EQ(errors[0], errors[1]);
+  EXPECT_NE(errors[0].find("turns in a non-uniformly scaled frame"), std::string::npos) << errors[0];
+}

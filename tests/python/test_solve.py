@@ -365,3 +365,31 @@ def test_split_groups_false_solves_every_target_as_one_system():
     seq_joint = pk.solve_sequence(skel, identity(5), goals, frames, None, pk.Options(split_groups=False))
     assert seq_apart.iterations[0] == 2 and seq_joint.iterations[0] == joint.iterations
     assert np.array_equal(seq_joint.basis[0], joint.basis) and seq_joint.converged.all()
+
+
+def test_threads_solve_groups_side_by_side_with_one_threads_bits():
+    """Options.threads: two limbs (independent groups) over moving goals, one out of reach on some
+    frames, give the same bits on 1, 2 or 4 threads; a negative count is refused by name."""
+    parents = np.array([-1, 0, 1, 0, 3])
+    rest = np.tile(np.eye(4), (5, 1, 1))
+    rest[1, :3, 3], rest[2, :3, 3] = [0.1, 1, 0], [0.1, 2, 0]
+    rest[3, :3, 3], rest[4, :3, 3] = [-0.1, 1, 0], [-0.1, 2, 0]
+    skel = pk.Skeleton(parents, rest, np.ones(5))
+    goals = [pk.Target(2, [1.0, 2.0, 0.5], chain=2), pk.Target(4, [-0.8, 1.5, -0.6], chain=2)]
+    t = np.linspace(0, 1, 40)[:, None]
+    frames = np.stack([[1.0, 2.0, 0.5] + 0.6 * np.hstack([np.sin(3 * t), np.cos(2 * t), t]),
+                       [-0.8, 1.5, -0.6] + 4.0 * np.hstack([t, t ** 2, np.sin(t)])], axis=1)
+    assert pk.Options().threads == 0 and pk.Options(threads=2).threads == 2
+    runs = []
+    for threads in (1, 2, 4):
+        solver = pk.SequenceSolver(skel, identity(5), goals, pk.Options(method="dls", threads=threads))
+        solver.track_turns([1, 2, 3, 4], [0, 1, 0, 3])
+        parts = [solver.solve(frames[a:b]) for a, b in ((0, 15), (15, 40))]
+        runs.append([np.concatenate([getattr(p, name) for p in parts])
+                     for name in ("basis", "residuals", "iterations", "converged", "turns")])
+    assert not runs[0][3].all()  # the second limb out of reach on the later frames
+    for run in runs[1:]:
+        for mine, one in zip(run, runs[0]):
+            assert mine.tobytes() == one.tobytes()
+    with pytest.raises(ValueError, match="options.threads"):
+        pk.solve_sequence(skel, identity(5), goals, frames, None, pk.Options(threads=-1))

@@ -51,6 +51,10 @@ struct Options {
   // the units that share no bone upstream first (see Problem::solve_order). false solves every target
   // as one system, as PinvIK did before groups: what the split saves, for the benchmarks.
   bool split_groups = true;
+  // SequenceSolver: with two or more independent groups, each group's frames are solved on their own,
+  // side by side on up to this many threads (0: one per core, 1: every frame's groups one after the
+  // other). A group never reads another's bones, so the bits are those of one thread.
+  int threads = 0;
 };
 
 struct Result {
