@@ -191,10 +191,13 @@ bool factor_damped(const MatX& J, double lambda2, bool wide, Eigen::LLT<MatX>& l
 // plain loops cost a third of the blocked triangular solver's dispatch at 15 x 15.
 void substitute(const MatX& L, VecX& y) {
   const int n = static_cast<int>(L.rows());
-  for (int i = 0; i < n; ++i) {
-    double s = y[i];
-    for (int k = 0; k < i; ++k) s -= L(i, k) * y[k];
-    y[i] = s / L(i, i);
+  // Forward by columns: each y[i] takes the same subtractions in the same order (k ascending) as a
+  // row-by-row loop, so the same bits, but down a contiguous column and without one long chain of
+  // dependent operations.
+  for (int k = 0; k < n; ++k) {
+    const double yk = y[k] /= L(k, k);
+    const double* column = L.col(k).data();
+    for (int i = k + 1; i < n; ++i) y[i] -= column[i] * yk;
   }
   for (int i = n - 1; i >= 0; --i) {
     double s = y[i];
