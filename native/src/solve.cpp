@@ -502,9 +502,6 @@ struct SequenceSolver::State {
   void run_lane(Lane& L, const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
                 const Mat4List& poses, int frames, SequenceResult& s, double* rows) {
     const int k = static_cast<int>(targets.size()), n = skel.bone_count();
-    L.iterations.assign(frames, 0);
-    L.converged.assign(frames, 1);
-    L.failed_at = -1;
     for (int f = 0; f < frames; ++f) {
       try {
         const int before = done + f;  // frames this solver made before this one
@@ -525,12 +522,12 @@ struct SequenceSolver::State {
           L.G->set_goal(static_cast<int>(i), positions[f * k + t], rotations.empty() ? &targets[t].rotation : &rotations[f * k + t]);
         }
         L.G->solve(L.start, opt, L.r);
-      } catch (...) {
+      } catch (...) {  // nothing may leave a thread
         L.failed_at = f;
         L.error = std::current_exception();
         return;
       }
-      for (int b = 0; b < n; ++b) {
+      for (int b = 0; b < n; ++b) {  // plain stores into memory made before the lanes started
         if (L.P->first_dof(b) < 0) continue;
         if (rows) Eigen::Map<RowMat4>(rows + 16 * (static_cast<size_t>(f) * n + b)) = L.r.basis[b];
         else s.basis[static_cast<size_t>(f) * n + b] = L.r.basis[b];
@@ -551,6 +548,13 @@ struct SequenceSolver::State {
   void solve_lanes(const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations, const Mat4List& poses,
                    int frames, SequenceResult& s, double* rows) {
     const int n = skel.bone_count(), count = static_cast<int>(lanes.size());
+    for (Lane& L : lanes) {  // everything a lane writes to exists before any lane runs
+      L.iterations.assign(frames, 0);
+      L.converged.assign(frames, 1);
+      L.failed_at = -1;
+      L.error = nullptr;
+    }
+    if (frames == 0) return;
     const int wanted = opt.threads > 0 ? opt.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
     std::atomic<int> next{0};
     const auto work = [&] {

@@ -561,8 +561,8 @@ void expect_same_results(const SequenceResult& a, const SequenceResult& b, const
 }  // namespace
 
 // Independent groups solved side by side (one lane per group, Options::threads) give one thread's
-// bits: bases (also written as rows), residuals, iterations and tracked turns, across pieces, with
-// poses, and with a goal out of reach (its restarts and set-aside solve in its own lane).
+// bits: bases (also written as rows), residuals, iterations and tracked turns, across pieces (one of
+// them empty), with poses, and with a goal out of reach (its restarts and set-aside solve in its own lane).
 TEST(Sequence, GroupsSideBySideGiveOneThreadsBits) {
   Rng g(917);
   Scene sc = tree_limbs_scene(g, kFrames);
@@ -581,9 +581,9 @@ TEST(Sequence, GroupsSideBySideGiveOneThreadsBits) {
       pinvik::SequenceSolver solver(sc.skel, sc.basis0, sc.targets, opt);
       solver.track_turns(bones, anchors);
       SequenceResult all;
-      for (const auto& [a, b] : {std::pair<int, int>{0, 5}, {5, 11}, {11, kFrames}}) {
+      for (const auto& [a, b] : {std::pair<int, int>{0, 5}, {5, 5}, {5, 11}, {11, kFrames}}) {
         std::vector<double> rows(static_cast<size_t>(b - a) * n * 16, std::nan(""));
-        const bool into_rows = a == 5;
+        const bool into_rows = a == 5 && b == 11;
         const SequenceResult part = solver.solve(
             {sc.positions.begin() + a * k, sc.positions.begin() + b * k}, {},
             given ? Mat4List(given->begin() + a * n, given->begin() + b * n) : Mat4List{}, into_rows ? rows.data() : nullptr);
