@@ -345,15 +345,20 @@ def test_independent_groups_and_per_target_convergence():
 
 
 
-def test_split_groups_false_solves_every_target_as_one_system():
-    """The same two limbs solved apart take one closed-form step each; as one system they take the
-    iterative path (no closed form for two targets at once), still converging: the benchmark's baseline."""
+def two_limbs():
+    """Two two-bone limbs on one root (independent groups), each with a reachable goal."""
     parents = np.array([-1, 0, 1, 0, 3])
     rest = np.tile(np.eye(4), (5, 1, 1))
     rest[1, :3, 3], rest[2, :3, 3] = [0.1, 1, 0], [0.1, 2, 0]
     rest[3, :3, 3], rest[4, :3, 3] = [-0.1, 1, 0], [-0.1, 2, 0]
     skel = pk.Skeleton(parents, rest, np.ones(5))
-    goals = [pk.Target(2, [1.0, 2.0, 0.5], chain=2), pk.Target(4, [-0.8, 1.5, -0.6], chain=2)]
+    return skel, [pk.Target(2, [1.0, 2.0, 0.5], chain=2), pk.Target(4, [-0.8, 1.5, -0.6], chain=2)]
+
+
+def test_split_groups_false_solves_every_target_as_one_system():
+    """The same two limbs solved apart take one closed-form step each; as one system they take the
+    iterative path (no closed form for two targets at once), still converging: the benchmark's baseline."""
+    skel, goals = two_limbs()
     apart = pk.solve(skel, identity(5), goals)
     joint = pk.solve(skel, identity(5), goals, pk.Options(split_groups=False))
     assert pk.Options().split_groups and not pk.Options(split_groups=False).split_groups
@@ -370,12 +375,7 @@ def test_split_groups_false_solves_every_target_as_one_system():
 def test_threads_solve_groups_side_by_side_with_one_threads_bits():
     """Options.threads: two limbs (independent groups) over moving goals, one out of reach on some
     frames, give the same bits on 1, 2 or 4 threads; a negative count is refused by name."""
-    parents = np.array([-1, 0, 1, 0, 3])
-    rest = np.tile(np.eye(4), (5, 1, 1))
-    rest[1, :3, 3], rest[2, :3, 3] = [0.1, 1, 0], [0.1, 2, 0]
-    rest[3, :3, 3], rest[4, :3, 3] = [-0.1, 1, 0], [-0.1, 2, 0]
-    skel = pk.Skeleton(parents, rest, np.ones(5))
-    goals = [pk.Target(2, [1.0, 2.0, 0.5], chain=2), pk.Target(4, [-0.8, 1.5, -0.6], chain=2)]
+    skel, goals = two_limbs()
     t = np.linspace(0, 1, 40)[:, None]
     frames = np.stack([[1.0, 2.0, 0.5] + 0.6 * np.hstack([np.sin(3 * t), np.cos(2 * t), t]),
                        [-0.8, 1.5, -0.6] + 4.0 * np.hstack([t, t ** 2, np.sin(t)])], axis=1)
