@@ -498,11 +498,12 @@ struct SequenceSolver::State {
   }
 
   // Lane L's frames of a piece (goals as SequenceSolver::solve takes them), its bones' bases and its
-  // targets' results written into `s` or `rows`; stops at the first frame that throws.
+  // targets' results written into `s` or `rows`; stops at the first frame that throws, and at the frame
+  // where another lane's threw (`stop`: nothing after it is kept).
   void run_lane(Lane& L, const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
-                const Mat4List& poses, int frames, SequenceResult& s, double* rows) {
+                const Mat4List& poses, int frames, SequenceResult& s, double* rows, std::atomic<int>& stop) {
     const int k = static_cast<int>(targets.size()), n = skel.bone_count();
-    for (int f = 0; f < frames; ++f) {
+    for (int f = 0; f < frames && f < stop.load(); ++f) {  // no frame past one that threw elsewhere
       try {
         const int before = done + f;  // frames this solver made before this one
         if (!poses.empty()) {
@@ -525,6 +526,8 @@ struct SequenceSolver::State {
       } catch (...) {  // nothing may leave a thread
         L.failed_at = f;
         L.error = std::current_exception();
+        for (int now = stop.load(); f < now && !stop.compare_exchange_weak(now, f);) {
+        }
         return;
       }
       for (int b = 0; b < n; ++b) {  // plain stores into memory made before the lanes started
@@ -556,9 +559,9 @@ struct SequenceSolver::State {
     }
     if (frames == 0) return;
     const int wanted = opt.threads > 0 ? opt.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-    std::atomic<int> next{0};
+    std::atomic<int> next{0}, stop{frames};
     const auto work = [&] {
-      for (int i; (i = next.fetch_add(1)) < count;) run_lane(lanes[i], positions, rotations, poses, frames, s, rows);
+      for (int i; (i = next.fetch_add(1)) < count;) run_lane(lanes[i], positions, rotations, poses, frames, s, rows, stop);
     };
     std::vector<std::thread> pool;
     for (int t = 1; t < std::min(wanted, count); ++t) {
@@ -575,6 +578,7 @@ struct SequenceSolver::State {
     for (const Lane& L : lanes)
       if (L.failed_at >= 0 && L.failed_at < upto) upto = L.failed_at, failed = &L;
     Mat4List merged(n);
+    const Mat4List& before = done > 0 ? r.basis : basis0;  // the last frame merged before this piece
     for (int f = 0; f < upto; ++f, ++done) {
       int its = 0;
       bool ok = true;
@@ -584,7 +588,8 @@ struct SequenceSolver::State {
       for (int b = 0; b < n; ++b) {
         const size_t at = static_cast<size_t>(f) * n + b;
         if (P.first_dof(b) < 0) {
-          const Mat4& still = poses.empty() ? basis0[b] : poses[at];
+          // Without poses a frame keeps what the one before had (the last pose given, if any).
+          const Mat4& still = !poses.empty() ? poses[at] : before[b];
           if (rows) Eigen::Map<RowMat4>(rows + 16 * at) = still;
           else s.basis[at] = still;
         }

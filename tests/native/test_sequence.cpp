@@ -562,7 +562,8 @@ void expect_same_results(const SequenceResult& a, const SequenceResult& b, const
 
 // Independent groups solved side by side (one lane per group, Options::threads) give one thread's
 // bits: bases (also written as rows), residuals, iterations and tracked turns, across pieces (one of
-// them empty), with poses, and with a goal out of reach (its restarts and set-aside solve in its own lane).
+// them empty), with poses, with poses on some pieces only (the bones no target moves keep the last
+// pose given), and with a goal out of reach (its restarts and set-aside solve in its own lane).
 TEST(Sequence, GroupsSideBySideGiveOneThreadsBits) {
   Rng g(917);
   Scene sc = tree_limbs_scene(g, kFrames);
@@ -573,7 +574,7 @@ TEST(Sequence, GroupsSideBySideGiveOneThreadsBits) {
     for (int b = 0; b < n; ++b) poses.push_back(affine(joint_rotation(Vec3(0.02 * f, 0.01 * b, 0.0)), Vec3(0, 0.01 * f, 0)));
   std::vector<int> bones, anchors;
   for (int b = 1; b < n; ++b) bones.push_back(b), anchors.push_back(sc.skel.parent(b));
-  for (const Mat4List* given : std::vector<const Mat4List*>{nullptr, &poses}) {
+  for (int mode : {0, 1, 2}) {  // no poses, poses on every piece, poses on every other piece
     std::vector<SequenceResult> runs;
     for (int threads : {1, 0, 3}) {
       Options opt = options_for(Method::Dls);
@@ -581,12 +582,14 @@ TEST(Sequence, GroupsSideBySideGiveOneThreadsBits) {
       pinvik::SequenceSolver solver(sc.skel, sc.basis0, sc.targets, opt);
       solver.track_turns(bones, anchors);
       SequenceResult all;
+      int piece = 0;
       for (const auto& [a, b] : {std::pair<int, int>{0, 5}, {5, 5}, {5, 11}, {11, kFrames}}) {
+        const bool posed = mode == 1 || (mode == 2 && piece++ % 2 == 0);
         std::vector<double> rows(static_cast<size_t>(b - a) * n * 16, std::nan(""));
         const bool into_rows = a == 5 && b == 11;
         const SequenceResult part = solver.solve(
             {sc.positions.begin() + a * k, sc.positions.begin() + b * k}, {},
-            given ? Mat4List(given->begin() + a * n, given->begin() + b * n) : Mat4List{}, into_rows ? rows.data() : nullptr);
+            posed ? Mat4List(poses.begin() + a * n, poses.begin() + b * n) : Mat4List{}, into_rows ? rows.data() : nullptr);
         for (int i = 0; i < (b - a) * n; ++i)
           all.basis.push_back(into_rows ? Mat4(Eigen::Map<const pinvik::RowMat4>(rows.data() + 16 * i)) : part.basis[i]);
         for (auto [to, from] : {std::pair{&all.residuals, &part.residuals}, {&all.rotation_residuals, &part.rotation_residuals},
@@ -601,7 +604,7 @@ TEST(Sequence, GroupsSideBySideGiveOneThreadsBits) {
     }
     EXPECT_FALSE(runs[0].converged[10]) << "hand.R out of reach";
     for (size_t r = 1; r < runs.size(); ++r)
-      expect_same_results(runs[r], runs[0], std::string(given ? "poses" : "no poses") + ", run " + std::to_string(r));
+      expect_same_results(runs[r], runs[0], "poses mode " + std::to_string(mode) + ", run " + std::to_string(r));
   }
 }
 
