@@ -448,15 +448,13 @@ Result solve(const Skeleton& skel, const Mat4List& basis, const std::vector<Targ
 // frame's result, which the next frame starts from.
 struct SequenceSolver::State {
   State(const Skeleton& s, const Mat4List& b, const std::vector<Target>& t, const Options& o)
-      : skel(s), basis0(b), targets(t), opt(o), P(skel, basis0, targets, opt), start(basis0) {}
+      : skel(s), basis0(b), targets(t), opt(o), P(skel, basis0, targets, opt) {}
   Skeleton skel;  // a copy: the Problems refer to it, and the caller's may go
   Mat4List basis0;
   std::vector<Target> targets;
   Options opt;
   Problem P;
   std::unique_ptr<GroupedProblem> G;
-  Mat4List start;  // the basis the next frame starts from (without poses)
-  Result r;        // the last frame's
   int done = 0;
   bool broken = false;  // a frame threw: the state is half a frame's
   std::unique_ptr<TurnMeter> meter;
@@ -467,20 +465,27 @@ struct SequenceSolver::State {
   // the group's frames on its own, as G would (its units, in their order, on the same Problems), while
   // other lanes solve theirs. A group reads only its own chains and the bones above them, which no
   // other group moves, so a lane's frames are bit for bit G's.
+  // `whole`, every target on P and G, is the one lane of a single thread.
   struct Lane {
     std::vector<int> targets;  // indices into `targets`, in order
-    std::unique_ptr<Problem> P;
-    std::unique_ptr<GroupedProblem> G;
-    Mat4List start;
-    Result r;
+    Problem* P = nullptr;
+    GroupedProblem* G = nullptr;
+    std::unique_ptr<Problem> own_P;  // a group's own (not whole's)
+    std::unique_ptr<GroupedProblem> own_G;
+    Mat4List start;  // the basis the next frame starts from (without poses)
+    Result r;        // the last frame's (whole's, with lanes: the last frame merged)
     std::vector<int> iterations;
     std::vector<char> converged;
     int failed_at = -1;  // the frame of this piece that threw, and what it threw
     std::exception_ptr error;
   };
+  Lane whole;
   std::vector<Lane> lanes;
 
+  // `whole` on P and G; a lane per independent group where they go side by side.
   void make_lanes() {
+    whole.P = &P, whole.G = G.get(), whole.start = basis0;
+    for (int t = 0; t < static_cast<int>(targets.size()); ++t) whole.targets.push_back(t);
     if (opt.threads == 1 || !opt.split_groups || G->size() < 2) return;
     const std::vector<std::vector<int>> groups = P.independent_groups();
     if (groups.size() < 2) return;
@@ -489,12 +494,38 @@ struct SequenceSolver::State {
       L.targets = group;
       std::vector<Target> mine;
       for (int t : group) mine.push_back(targets[t]);
-      L.P = std::make_unique<Problem>(skel, basis0, mine, opt);
-      L.G = std::make_unique<GroupedProblem>(skel, basis0, mine, opt, *L.P);
+      L.own_P = std::make_unique<Problem>(skel, basis0, mine, opt);
+      L.own_G = std::make_unique<GroupedProblem>(skel, basis0, mine, opt, *L.own_P);
+      L.P = L.own_P.get(), L.G = L.own_G.get();
       L.G->follow_frames();
       L.start = basis0;
       lanes.push_back(std::move(L));
     }
+  }
+
+  // Frame f of a piece in lane L, `before` frames solved before it: its start (with poses, the frame's
+  // pose, the moved bones turned as the lane's previous result; else that result, basis0 at first),
+  // its goals (without rotations, each target's own, as one call keeps it), solved into L.r.
+  void step(Lane& L, int f, int before, const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
+            const Mat4List& poses) {
+    const int k = static_cast<int>(targets.size()), n = skel.bone_count();
+    if (!poses.empty()) {
+      const Mat4List& previous = before > 0 ? L.r.basis : basis0;
+      for (int b = 0; b < n; ++b) {
+        const Mat4& pose = poses[static_cast<size_t>(f) * n + b];
+        L.start[b] = L.P->first_dof(b) < 0 ? pose
+                     : replace_rotation(pose, split_basis(pose), split_basis(previous[b]).rotation.toRotationMatrix(), 1.0);
+      }
+      L.G->reset(L.start);
+    } else if (before > 0) {
+      std::swap(L.start, L.r.basis);  // G.solve sets r.basis afresh
+      L.G->reset(L.start);            // warm start: what solve() on the previous result sees
+    }
+    for (size_t i = 0; i < L.targets.size(); ++i) {
+      const int t = L.targets[i];
+      L.G->set_goal(static_cast<int>(i), positions[f * k + t], rotations.empty() ? &targets[t].rotation : &rotations[f * k + t]);
+    }
+    L.G->solve(L.start, opt, L.r);
   }
 
   // Lane L's frames of a piece (goals as SequenceSolver::solve takes them), its bones' bases and its
@@ -505,24 +536,7 @@ struct SequenceSolver::State {
     const int k = static_cast<int>(targets.size()), n = skel.bone_count();
     for (int f = 0; f < frames && f < stop.load(); ++f) {  // no frame past one that threw elsewhere
       try {
-        const int before = done + f;  // frames this solver made before this one
-        if (!poses.empty()) {
-          const Mat4List& previous = before > 0 ? L.r.basis : basis0;
-          for (int b = 0; b < n; ++b) {
-            const Mat4& pose = poses[static_cast<size_t>(f) * n + b];
-            L.start[b] = L.P->first_dof(b) < 0 ? pose
-                         : replace_rotation(pose, split_basis(pose), split_basis(previous[b]).rotation.toRotationMatrix(), 1.0);
-          }
-          L.G->reset(L.start);
-        } else if (before > 0) {
-          std::swap(L.start, L.r.basis);
-          L.G->reset(L.start);
-        }
-        for (size_t i = 0; i < L.targets.size(); ++i) {
-          const int t = L.targets[i];
-          L.G->set_goal(static_cast<int>(i), positions[f * k + t], rotations.empty() ? &targets[t].rotation : &rotations[f * k + t]);
-        }
-        L.G->solve(L.start, opt, L.r);
+        step(L, f, done + f, positions, rotations, poses);
       } catch (...) {  // nothing may leave a thread
         L.failed_at = f;
         L.error = std::current_exception();
@@ -578,7 +592,7 @@ struct SequenceSolver::State {
     for (const Lane& L : lanes)
       if (L.failed_at >= 0 && L.failed_at < upto) upto = L.failed_at, failed = &L;
     Mat4List merged(n);
-    const Mat4List& before = done > 0 ? r.basis : basis0;  // the last frame merged before this piece
+    const Mat4List& before = done > 0 ? whole.r.basis : basis0;  // the last frame merged before this piece
     for (int f = 0; f < upto; ++f, ++done) {
       int its = 0;
       bool ok = true;
@@ -596,7 +610,7 @@ struct SequenceSolver::State {
         merged[b] = rows ? Mat4(Eigen::Map<const RowMat4>(rows + 16 * at)) : s.basis[at];
       }
       if (meter) measure(merged, s.turns.data() + static_cast<size_t>(f) * s.turn_bones);
-      if (f == upto - 1) r.basis = merged;  // what track_turns measures a later frame from
+      if (f == upto - 1) whole.r.basis = merged;  // what track_turns measures a later frame from
     }
     if (failed) std::rethrow_exception(failed->error);
   }
@@ -635,7 +649,7 @@ void SequenceSolver::track_turns(const std::vector<int>& bones, const std::vecto
   st.pose.assign(st.skel.bone_count(), Mat4::Identity());
   if (st.done > 0) {  // called mid-sequence: the next frame's turns are from the last one solved
     std::vector<double> none(st.meter->size());
-    st.measure(st.r.basis, none.data());
+    st.measure(st.whole.r.basis, none.data());
   }
 }
 const Skeleton& SequenceSolver::skeleton() const { return state_->skel; }
@@ -650,7 +664,6 @@ SequenceResult SequenceSolver::solve(const std::vector<Vec3>& positions, const s
   const std::vector<Target>& targets = st.targets;
   const Options& opt = st.opt;
   Problem& P = st.P;
-  GroupedProblem& G = *st.G;
   const int k = static_cast<int>(targets.size());
   const int n = skel.bone_count();
   if (st.done == 0 && poses.empty()) require_pose_in_range(P, opt, st.basis0, "basis0");
@@ -683,8 +696,7 @@ SequenceResult SequenceSolver::solve(const std::vector<Vec3>& positions, const s
   s.iterations.resize(frames);
   s.converged.resize(frames);
   if (st.meter) s.turn_bones = st.meter->size(), s.turns.resize(static_cast<size_t>(frames) * s.turn_bones);
-  Result& r = st.r;
-  Mat4List& start = st.start;
+  const Result& r = st.whole.r;
   st.broken = true;  // until the frames are through: a throw below leaves the Problems mid-frame
   if (!st.lanes.empty()) {
     st.solve_lanes(positions, rotations, poses, frames, s, basis_rows);
@@ -692,21 +704,7 @@ SequenceResult SequenceSolver::solve(const std::vector<Vec3>& positions, const s
     return s;
   }
   for (int f = 0; f < frames; ++f, ++st.done) {
-    if (!poses.empty()) {  // frame f's pose, the moved bones turned as the previous solution (basis0 at first)
-      const Mat4List& previous = st.done > 0 ? r.basis : st.basis0;
-      for (int b = 0; b < n; ++b) {
-        const Mat4& pose = poses[static_cast<size_t>(f) * n + b];
-        start[b] = P.first_dof(b) < 0 ? pose
-                   : replace_rotation(pose, split_basis(pose), split_basis(previous[b]).rotation.toRotationMatrix(), 1.0);
-      }
-      G.reset(start);
-    } else if (st.done > 0) {
-      std::swap(start, r.basis);  // G.solve sets r.basis afresh
-      G.reset(start);  // warm start: what solve() on the previous result sees
-    }
-    for (int t = 0; t < k; ++t)  // without rotations, each target's own (as one call keeps it)
-      G.set_goal(t, positions[f * k + t], rotations.empty() ? &targets[t].rotation : &rotations[f * k + t]);
-    G.solve(start, opt, r);
+    st.step(st.whole, f, st.done, positions, rotations, poses);
     if (basis_rows)
       for (int b = 0; b < n; ++b)
         Eigen::Map<RowMat4>(basis_rows + 16 * (static_cast<size_t>(f) * n + b)) = r.basis[b];
