@@ -359,7 +359,12 @@ def _solve(pk, job, frames, options):
                           f"frame {frames[f]:g}")
     positions = local[:, :, :3, 3]
     rotations = goals.rotation_of(local) if any(t.rotation is not None for t in job.core_targets) else None
-    opt = options if options is not None else api.options_from_settings(obj.pinvik)
+    opt = options
+    if opt is None:
+        opt = api.options_from_settings(obj.pinvik)
+        # Independent groups go side by side on as many threads as Blender itself uses: every core, or
+        # what `blender -t N` or the render's fixed thread count says (a farm's one-thread jobs stay so).
+        opt.threads = bpy.context.scene.render.threads
     n_frames, k = len(frames), len(job.core_targets)
     basis = np.empty((n_frames, len(rig.names), 4, 4))
     stats = {"residuals": np.empty((n_frames, k)), "rotation_residuals": np.empty((n_frames, k)),

@@ -355,3 +355,31 @@ def test_a_stretch_starts_from_the_keyed_scale_on_every_frame():
     assert max(pb.scale.y for pb in obj.pose.bones) > 1.05  # stretched out of reach
     bpy.context.scene.frame_set(30)
     assert all(abs(pb.scale.y - 1.0) <= 1e-2 for pb in obj.pose.bones), [tuple(pb.scale) for pb in obj.pose.bones]
+
+
+@pytest.mark.parametrize("threads", [1, 3])
+def test_the_solve_uses_as_many_threads_as_blender(monkeypatch, threads):
+    """Independent groups go side by side on no more threads than Blender's own count (`blender -t N`,
+    or the render's fixed count); Options given are taken as they are."""
+    real = pinvik.native.core
+    seen = []
+
+    class Spy:
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+        def SequenceSolver(self, skel, start, targets, opt):
+            seen.append(opt.threads)
+            return real.SequenceSolver(skel, start, targets, opt)
+
+    monkeypatch.setattr(pinvik.native, "core", Spy())
+    render = bpy.context.scene.render
+    monkeypatch.setattr(render, "threads_mode", 'FIXED')
+    monkeypatch.setattr(render, "threads", threads)
+    obj = rigs.chain("Arm", n=3)
+    add_target(obj, "B2", animated_goal())
+    pinvik.api.bake(obj, 1, 21)
+    given = pinvik.api.options_from_settings(obj.pinvik)
+    given.threads = 2
+    pinvik.api.bake(obj, 1, 21, options=given)
+    assert seen == [threads, 2]
