@@ -312,7 +312,8 @@ void bind_solver(py::module_& m) {
           py::arg("out") = py::none(),
           "The next F frames, going on from the last frame solved: the pieces together give one "
           "solve_sequence's bits. With `out` (a writeable C-contiguous float64 (F, n, 4, 4) array) the bases "
-          "are written there, and the result's basis is `out`.")
+          "are written there, and the result's basis is `out`. Should a frame throw, frames_done tells how many "
+          "rows of `out` hold results; with groups side by side the rows after them may be partly written.")
       .def("track_turns", &SequenceSolver::track_turns, py::arg("bones"), py::arg("anchors"),
            "From the next frame on, each result's turns (F, len(bones)): how far each bone turns from the frame "
            "solved before in its anchor's space (anchors[i], -1: the armature), as Skeleton.frame_turns measures "

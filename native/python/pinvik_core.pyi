@@ -174,7 +174,8 @@ class SequenceSolver:
     def solve(self, positions: npt.ArrayLike, rotations: Optional[npt.ArrayLike] = None,
               poses: Optional[npt.ArrayLike] = None, out: Optional[npt.NDArray[np.float64]] = None) -> SequenceResult:
         """The next F frames; with `out` (writeable, C-contiguous float64 (F, n, 4, 4)) the bases are
-        written there and the result's basis is `out`."""
+        written there and the result's basis is `out`. Should a frame throw, frames_done tells how many
+        rows of `out` hold results; with groups side by side the rows after them may be partly written."""
     def track_turns(self, bones: Sequence[int], anchors: Sequence[int]) -> None:
         """From the next frame on, each result's turns: Skeleton.frame_turns' angles, measured on the poses
         the solve has just computed, from the frame solved before (0 on the solver's first frame)."""

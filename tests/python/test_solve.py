@@ -391,5 +391,6 @@ def test_threads_solve_groups_side_by_side_with_one_threads_bits():
     for run in runs[1:]:
         for mine, one in zip(run, runs[0]):
             assert mine.tobytes() == one.tobytes()
-    with pytest.raises(ValueError, match="options.threads"):
-        pk.solve_sequence(skel, identity(5), goals, frames, None, pk.Options(threads=-1))
+    for bad in (-1, 4097):
+        with pytest.raises(ValueError, match="options.threads"):
+            pk.solve_sequence(skel, identity(5), goals, frames, None, pk.Options(threads=bad))
