@@ -129,7 +129,7 @@ void bind_solver(py::module_& m) {
                        double damping, double step, int max_halvings, double max_step, double rest_weight,
                        const py::handle& preferred, const py::handle& beta, bool use_stretch, bool root_translation,
                        int restarts, std::uint64_t seed, int iteration_budget,
-                       double restart_budget, bool split_groups, int threads) {
+                       double restart_budget, bool split_groups, int threads, bool warm_start) {
              Options o;
              o.method = parse_method(method);
              o.max_iterations = max_iterations;
@@ -154,6 +154,7 @@ void bind_solver(py::module_& m) {
              o.restart_budget = restart_budget;
              o.split_groups = split_groups;
              o.threads = threads;
+             o.warm_start = warm_start;
              return o;
            }),
            py::arg("method") = "dls", py::arg("max_iterations") = 100, py::arg("tolerance") = 1e-5,
@@ -162,7 +163,7 @@ void bind_solver(py::module_& m) {
            py::arg("preferred") = py::none(), py::arg("beta") = py::none(), py::arg("use_stretch") = true,
            py::arg("root_translation") = false, py::arg("restarts") = 20, py::arg("seed") = 0,
            py::arg("iteration_budget") = 10000, py::arg("restart_budget") = 2e6, py::arg("split_groups") = true,
-           py::arg("threads") = 0)
+           py::arg("threads") = 0, py::arg("warm_start") = true)
       .def_property(
           "method", [](const Options& o) { return std::string(method_name(o.method)); },
           [](Options& o, const std::string& s) { o.method = parse_method(s); })
@@ -182,7 +183,8 @@ void bind_solver(py::module_& m) {
       .def_readwrite("iteration_budget", &Options::iteration_budget)
       .def_readwrite("restart_budget", &Options::restart_budget)
       .def_readwrite("split_groups", &Options::split_groups)
-      .def_readwrite("threads", &Options::threads);
+      .def_readwrite("threads", &Options::threads)
+      .def_readwrite("warm_start", &Options::warm_start);
 
   py::class_<Result>(m, "Result", "One solved pose.")
       .def_property_readonly("basis",
@@ -283,7 +285,8 @@ void bind_solver(py::module_& m) {
       },
       py::arg("skeleton"), py::arg("basis0"), py::arg("targets"), py::arg("positions"),
       py::arg("rotations") = py::none(), py::arg("options") = py::none(), py::arg("poses") = py::none(),
-      "Solve F frames of goals in one call, each frame warm-started from the previous one; poses (F,n,4,4), "
+      "Solve F frames of goals in one call, each frame warm-started from the previous one (with "
+      "options.warm_start False: from its own pose, as solve() of that frame alone); poses (F,n,4,4), "
       "when given, is each frame's matrix_basis: the bones no target moves follow it, the others take its "
       "location and scale.");
 

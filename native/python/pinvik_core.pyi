@@ -94,6 +94,7 @@ class Options:
     restart_budget: float  # most work beyond the first run (restarts, targets set aside); an iteration costs rows x DOFs
     split_groups: bool  # each independent group its own problem, units upstream first; False: every target in one system (benchmarks)
     threads: int  # SequenceSolver: independent groups side by side on up to this many threads (0: one per core), the same bits as 1
+    warm_start: bool  # SequenceSolver: each frame from the previous result (True) or from its own pose, poses[f] else basis0, as Blender's IK (False: each frame solve() of its own inputs)
     @property
     def preferred(self) -> Optional[FloatArray]: ...
     def __init__(
@@ -117,6 +118,7 @@ class Options:
         restart_budget: float = 2e6,
         split_groups: bool = True,
         threads: int = 0,
+        warm_start: bool = True,
     ) -> None: ...
 
 class Result:
@@ -164,7 +166,9 @@ def solve_sequence(skeleton: Skeleton, basis0: npt.ArrayLike, targets: Sequence[
     location and scale (their rotation is solved, starting from the previous frame's). Each frame is what
     solve() gives from the previous frame's result to rounding (the angles a frame ends with carry over,
     where solve() decomposes its basis again), or a step apart where a solve ends on a threshold (a
-    stall short of an unreachable goal, the rest objective's last gain)."""
+    stall short of an unreachable goal, the rest objective's last gain). With Options.warm_start=False
+    each frame starts from its own pose instead (poses[f] whole, else basis0), as Blender's IK starts
+    from the keyed pose: it is then solve() of that frame alone, bit for bit."""
 
 class SequenceSolver:
     """solve_sequence in pieces: each solve() goes on from the last frame solved, so the pieces together

@@ -466,8 +466,11 @@ struct SequenceSolver::State {
   // other lanes solve theirs. A group reads only its own chains and the bones above them, which no
   // other group moves, so a lane's frames are bit for bit G's.
   // `whole`, every target on P and G, is the one lane of a single thread.
+  // Without warm starts every frame is a solve of its own, so lanes are blocks of frames instead: each
+  // a copy of `whole` on Problems of its own, solving one contiguous share of a piece's frames.
   struct Lane {
     std::vector<int> targets;  // indices into `targets`, in order
+    int block = -1, blocks = 1;  // a block: share `block` of `blocks` of a piece's frames; -1: all of them
     Problem* P = nullptr;
     GroupedProblem* G = nullptr;
     std::unique_ptr<Problem> own_P;  // a group's own (not whole's)
@@ -482,11 +485,31 @@ struct SequenceSolver::State {
   Lane whole;
   std::vector<Lane> lanes;
 
-  // `whole` on P and G; a lane per independent group where they go side by side.
+  // `whole` on P and G; a lane per independent group where they go side by side, or without warm
+  // starts a block of frames per thread (at most kMaxBlocks: each holds a copy of every Problem).
+  static constexpr int kMaxBlocks = 16;
+  int thread_count() const {
+    return opt.threads > 0 ? opt.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  }
   void make_lanes() {
     whole.P = &P, whole.G = G.get(), whole.start = basis0;
     for (int t = 0; t < static_cast<int>(targets.size()); ++t) whole.targets.push_back(t);
-    if (opt.threads == 1 || !opt.split_groups || G->size() < 2) return;
+    if (opt.threads == 1) return;
+    if (!opt.warm_start) {
+      const int count = std::min(kMaxBlocks, thread_count());
+      for (int i = 0; count > 1 && i < count; ++i) {
+        Lane L;
+        L.targets = whole.targets;
+        L.block = i, L.blocks = count;
+        L.own_P = std::make_unique<Problem>(skel, basis0, targets, opt);
+        L.own_G = std::make_unique<GroupedProblem>(skel, basis0, targets, opt, *L.own_P);
+        L.P = L.own_P.get(), L.G = L.own_G.get();
+        L.start = basis0;
+        lanes.push_back(std::move(L));
+      }
+      return;
+    }
+    if (!opt.split_groups || G->size() < 2) return;
     const std::vector<std::vector<int>> groups = P.independent_groups();
     if (groups.size() < 2) return;
     for (const std::vector<int>& group : groups) {
@@ -497,7 +520,7 @@ struct SequenceSolver::State {
       L.own_P = std::make_unique<Problem>(skel, basis0, mine, opt);
       L.own_G = std::make_unique<GroupedProblem>(skel, basis0, mine, opt, *L.own_P);
       L.P = L.own_P.get(), L.G = L.own_G.get();
-      L.G->follow_frames();
+      if (opt.warm_start) L.G->follow_frames();
       L.start = basis0;
       lanes.push_back(std::move(L));
     }
@@ -509,7 +532,10 @@ struct SequenceSolver::State {
   void step(Lane& L, int f, int before, const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
             const Mat4List& poses) {
     const int k = static_cast<int>(targets.size()), n = skel.bone_count();
-    if (!poses.empty()) {
+    if (!opt.warm_start) {  // the frame's own pose, as solve() of this frame alone starts
+      for (int b = 0; b < n; ++b) L.start[b] = poses.empty() ? basis0[b] : poses[static_cast<size_t>(f) * n + b];
+      L.G->reset(L.start);
+    } else if (!poses.empty()) {
       const Mat4List& previous = before > 0 ? L.r.basis : basis0;
       for (int b = 0; b < n; ++b) {
         const Mat4& pose = poses[static_cast<size_t>(f) * n + b];
@@ -534,7 +560,9 @@ struct SequenceSolver::State {
   void run_lane(Lane& L, const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
                 const Mat4List& poses, int frames, SequenceResult& s, double* rows, std::atomic<int>& stop) {
     const int k = static_cast<int>(targets.size()), n = skel.bone_count();
-    for (int f = 0; f < frames && f < stop.load(); ++f) {  // no frame past one that threw elsewhere
+    const int from = L.block < 0 ? 0 : static_cast<int>(static_cast<long>(frames) * L.block / L.blocks);
+    const int to = L.block < 0 ? frames : static_cast<int>(static_cast<long>(frames) * (L.block + 1) / L.blocks);
+    for (int f = from; f < to && f < stop.load(); ++f) {  // no frame past one that threw elsewhere
       try {
         step(L, f, done + f, positions, rotations, poses);
       } catch (...) {  // nothing may leave a thread
@@ -572,7 +600,7 @@ struct SequenceSolver::State {
       L.error = nullptr;
     }
     if (frames == 0) return;
-    const int wanted = opt.threads > 0 ? opt.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    const int wanted = thread_count();
     std::atomic<int> next{0}, stop{frames};
     const auto work = [&] {
       for (int i; (i = next.fetch_add(1)) < count;) run_lane(lanes[i], positions, rotations, poses, frames, s, rows, stop);
@@ -602,8 +630,9 @@ struct SequenceSolver::State {
       for (int b = 0; b < n; ++b) {
         const size_t at = static_cast<size_t>(f) * n + b;
         if (P.first_dof(b) < 0) {
-          // Without poses a frame keeps what the one before had (the last pose given, if any).
-          const Mat4& still = !poses.empty() ? poses[at] : before[b];
+          // Without poses a frame keeps what the one before had (the last pose given, if any), or
+          // starts from basis0 when no frame starts from the one before.
+          const Mat4& still = !poses.empty() ? poses[at] : opt.warm_start ? before[b] : basis0[b];
           if (rows) Eigen::Map<RowMat4>(rows + 16 * at) = still;
           else s.basis[at] = still;
         }
@@ -633,7 +662,7 @@ SequenceSolver::SequenceSolver(const Skeleton& skel, const Mat4List& basis0, con
   State& st = *state_;
   if (opt.method == Method::Analytic) detail::check_two_bone(st.P);
   st.G = std::make_unique<GroupedProblem>(st.skel, st.basis0, st.targets, st.opt, st.P);
-  st.G->follow_frames();
+  if (opt.warm_start) st.G->follow_frames();  // else each frame decomposes its start as solve() does
   st.make_lanes();
 }
 

@@ -654,3 +654,51 @@ TEST(Sequence, AGroupThatThrowsStopsTheSolverAsOneThreadDoes) {
   EXPECT_EQ(errors[0], errors[1]);
   EXPECT_NE(errors[0].find("turns in a non-uniformly scaled frame"), std::string::npos) << errors[0];
 }
+
+// Options::warm_start = false: every frame starts from its own pose (poses[f], else basis0), as
+// Blender's IK starts from the keyed pose, so it is solve() of that frame alone, bit for bit: on one
+// thread, and in blocks of frames side by side (2 and 3 of them, a one-frame piece leaving blocks
+// empty), across pieces with and without poses, on four limbs and on a redundant chain (six bones for
+// a point and a half), whose warm-started frames differ.
+TEST(Sequence, FramesFromTheirOwnPoseAreSolveOfEachFrameAlone) {
+  Rng g(931);
+  for (const bool limbs : {true, false}) {
+    Scene sc = limbs ? tree_limbs_scene(g, kFrames) : chain_scene(g, kFrames, false);
+    const int n = sc.skel.bone_count(), k = static_cast<int>(sc.targets.size());
+    Mat4List poses;
+    for (int f = 0; f < kFrames; ++f)
+      for (int b = 0; b < n; ++b)
+        poses.push_back(affine(joint_rotation(Vec3(0.03 * f, 0.02 * b, 0.1)), Vec3(0, 0.01 * f, 0)));
+    for (int threads : {1, 2, 3}) {
+      Options opt = options_for(Method::Dls);
+      opt.threads = threads;
+      opt.warm_start = false;
+      pinvik::SequenceSolver solver(sc.skel, sc.basis0, sc.targets, opt);
+      Options warm = opt;
+      warm.warm_start = true;
+      pinvik::SequenceSolver warm_solver(sc.skel, sc.basis0, sc.targets, warm);
+      int piece = 0, differs = 0;
+      for (const auto& [a, b] : {std::pair<int, int>{0, 6}, {6, 13}, {13, 14}, {14, kFrames}}) {
+        const bool posed = piece++ == 1;
+        const Mat4List given = posed ? Mat4List(poses.begin() + a * n, poses.begin() + b * n) : Mat4List{};
+        const std::vector<Vec3> goals(sc.positions.begin() + a * k, sc.positions.begin() + b * k);
+        const SequenceResult part = solver.solve(goals, {}, given);
+        const SequenceResult warm_part = warm_solver.solve(goals, {}, given);
+        for (int f = a; f < b; ++f) {
+          const Mat4List start = posed ? Mat4List(poses.begin() + f * n, poses.begin() + (f + 1) * n) : sc.basis0;
+          const Result ref = pinvik::solve(sc.skel, start, goals_of(sc, f), opt);
+          const std::string at = (limbs ? "limbs" : "chain") + std::string(", threads ") + std::to_string(threads) +
+                                 ", frame " + std::to_string(f);
+          for (int bone = 0; bone < n; ++bone) {
+            EXPECT_TRUE(same_bits(part.basis[(f - a) * n + bone], ref.basis[bone])) << at << " bone " << bone;
+            differs += !same_bits(warm_part.basis[(f - a) * n + bone], ref.basis[bone]);
+          }
+          for (int t = 0; t < k; ++t) EXPECT_EQ(part.residuals[(f - a) * k + t], ref.residuals[t]) << at;
+          EXPECT_EQ(part.iterations[f - a], ref.iterations) << at;
+          EXPECT_EQ(part.converged[f - a] != 0, ref.converged) << at;
+        }
+      }
+      EXPECT_GT(differs, 0) << "the warm start changes nothing here: no test of the option";
+    }
+  }
+}

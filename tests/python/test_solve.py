@@ -394,3 +394,27 @@ def test_threads_solve_groups_side_by_side_with_one_threads_bits():
     for bad in (-1, 4097):
         with pytest.raises(ValueError, match="options.threads"):
             pk.solve_sequence(skel, identity(5), goals, frames, None, pk.Options(threads=bad))
+
+
+def test_without_warm_start_each_frame_is_solve_from_its_own_pose():
+    """Options.warm_start=False: every frame starts from poses[f] (else basis0), as Blender's IK starts
+    from the keyed pose, so it is solve() of that frame alone, bit for bit; the default goes on from the
+    previous frame, which differs."""
+    skel, goals = two_limbs()
+    t = np.linspace(0, 1, 12)[:, None]
+    frames = np.stack([[1.0, 2.0, 0.5] + 0.6 * np.hstack([np.sin(3 * t), np.cos(2 * t), t]),
+                       [-0.8, 1.5, -0.6] + 0.5 * np.hstack([t, t ** 2, np.sin(t)])], axis=1)
+    poses = np.stack([identity(5)] * len(frames))
+    poses[:, 0, :3, 3] = np.hstack([0.1 * t, 0 * t, 0 * t])  # the root moves: the goals then differ per frame
+    assert pk.Options().warm_start and not pk.Options(warm_start=False).warm_start
+    for given in (None, poses):
+        cold = pk.solve_sequence(skel, identity(5), goals, frames, None, pk.Options(warm_start=False), given)
+        warm = pk.solve_sequence(skel, identity(5), goals, frames, None, pk.Options(), given)
+        differs = 0
+        for f in range(len(frames)):
+            for g, p in zip(goals, frames[f]):
+                g.position = p
+            alone = pk.solve(skel, identity(5) if given is None else poses[f], goals, pk.Options())
+            assert np.array_equal(cold.basis[f], alone.basis) and cold.iterations[f] == alone.iterations
+            differs += not np.array_equal(warm.basis[f], alone.basis)
+        assert differs > 0

@@ -53,8 +53,15 @@ struct Options {
   bool split_groups = true;
   // SequenceSolver: with two or more independent groups, each group's frames are solved on their own,
   // side by side on up to this many threads (0: one per core, 1: every frame's groups one after the
-  // other). A group never reads another's bones, so the bits are those of one thread.
+  // other). A group never reads another's bones, so the bits are those of one thread. Without warm
+  // starts (below) every frame is its own solve, and the threads take blocks of frames instead.
   int threads = 0;
+  // SequenceSolver: where each frame starts. true: from the previous frame's result, its angles kept
+  // (the fewest steps; but a chain with more DOFs than its goals ask for drifts in what they leave
+  // free, the path it took deciding a knee's swivel or a bone's twist). false: from the frame's own
+  // pose (poses[f], else basis0), as Blender's IK starts from the keyed pose: each frame is what
+  // solve() gives on its own, whatever frames came before.
+  bool warm_start = true;
 };
 
 struct Result {
