@@ -42,7 +42,8 @@ def options_from_settings(settings):
     pk = native.require()
     return pk.Options(method=settings.method, max_iterations=settings.iterations, tolerance=settings.tolerance,
                       rotation_tolerance=settings.tolerance, damping=settings.damping,
-                      rest_weight=settings.rest_weight, restarts=settings.restarts)
+                      rest_weight=settings.rest_weight, restarts=settings.restarts,
+                      warm_start=settings.bake_start == 'PREVIOUS')
 
 
 def native_targets(depsgraph, obj, rig, targets, frame_only=False, world=None):

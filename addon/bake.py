@@ -408,7 +408,8 @@ def _solve(pk, job, frames, options):
                         column[a:b, on] = value
                     else:
                         column[a:b] = value
-            start = basis[b - 1]
+            if opt.warm_start:  # the next run goes on from this one's last frame, else from the held pose
+                start = basis[b - 1]
             yield b / n_frames
     except ValueError as exc:
         raise PinvikError(f"Armature '{obj.name}': {named(rig, str(exc))}") from None

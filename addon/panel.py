@@ -62,7 +62,7 @@ class PINVIK_PT_main(bpy.types.Panel):
         box = layout.box()
         box.label(text="Solver")
         box.prop(settings, "method", text="")
-        for prop in ("iterations", "tolerance", "damping", "rest_weight", "restarts", "insert_keyframes"):
+        for prop in ("iterations", "tolerance", "damping", "rest_weight", "restarts", "bake_start", "insert_keyframes"):
             box.prop(settings, prop)
         layout.label(text=native.STATUS, icon='CHECKMARK')
 

@@ -64,6 +64,14 @@ class PINVIK_PG_settings(bpy.types.PropertyGroup):
     restarts: IntProperty(name="Restarts", default=20, min=0, max=1000,
                           description="When a solve misses, retries from nearby starts (the one nearest the "
                                       "current pose wins); 0 = off, faster on goals out of reach")
+    bake_start: EnumProperty(
+        name="Bake From", default='POSE',
+        description="Where each frame of a bake starts solving from",
+        items=[('POSE', "Keyed Pose", "Each frame from its keyed (or current) pose, as Blender's IK starts: the "
+                                      "bake shows what the constraints show, whatever frames came before"),
+               ('PREVIOUS', "Previous Frame", "Each frame from the one before: fewer steps on long chains, but "
+                                              "what the goals leave free (a knee's swivel, a bone's twist) drifts "
+                                              "with the motion over a long bake")])
     drag_preference: FloatProperty(name="Pose Preference", default=1.0, min=0.0, max=1.0,
                                    description="While dragging, how fast the bones the drag does not need go "
                                                "back to the pose the drag started from (within what the dragged "

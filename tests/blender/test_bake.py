@@ -22,22 +22,30 @@ def pose_at(obj, frame):
     return rigs.pose_matrices(obj)
 
 
-@pytest.mark.parametrize("mode", ['QUATERNION', 'XYZ', 'AXIS_ANGLE'])
-def test_bake_reaches_goals_and_equals_frame_by_frame(mode):
+@pytest.mark.parametrize("mode,start", [('QUATERNION', 'POSE'), ('XYZ', 'POSE'), ('AXIS_ANGLE', 'POSE'),
+                                        ('QUATERNION', 'PREVIOUS'), ('XYZ', 'PREVIOUS')])
+def test_bake_reaches_goals_and_equals_frame_by_frame(mode, start):
+    """Bake From 'Keyed Pose' solves each frame from the pose it has (here the same unkeyed pose on every
+    frame), as Blender's IK does; 'Previous Frame' from the frame before's solution."""
     obj = rigs.chain("Arm", n=3)
     twin = rigs.chain("Twin", n=3)
     for o in (obj, twin):
         for pb in o.pose.bones:
             pb.rotation_mode = mode
+        o.pinvik.bake_start = start
     goal = animated_goal()
     add_target(obj, "B2", goal)
     add_target(twin, "B2", goal)
+    held = [pb.matrix_basis.copy() for pb in twin.pose.bones]
     report = pinvik.api.bake(obj, 1, 21)
     assert report.residuals.shape == (21, 1) and report.converged.all()
     assert sorted(report.bones) == ["B0", "B1", "B2"]
     for f in range(1, 22):
         bpy.context.scene.frame_set(f)
-        pinvik.api.solve(twin)  # no animation: each frame starts from the previous solution
+        if start == 'POSE':
+            for pb, m in zip(twin.pose.bones, held):
+                pb.matrix_basis = m
+        pinvik.api.solve(twin)  # no animation: the solution stays in the pose for the next frame
         baked = pose_at(obj, f)
         assert np.linalg.norm(tail_world(obj, "B2") - rigs.f64(goal.matrix_world.translation)) <= 1e-5
         np.testing.assert_allclose(baked, rigs.pose_matrices(twin), atol=1e-5)
@@ -336,10 +344,13 @@ def test_a_pole_that_jumps_sides_shows_as_a_flip_and_a_smooth_bake_has_none():
     assert pinvik.api.bake(smooth, 1, 21).flips == {}
 
 
-def test_a_stretch_starts_from_the_keyed_scale_on_every_frame():
-    # As Blender's IK, which starts each frame from the pose: a limb stretched out of reach comes back to
-    # its own length once the goal is in reach again, rather than keeping the previous frame's stretch.
+@pytest.mark.parametrize("start", ['POSE', 'PREVIOUS'])
+def test_a_stretch_starts_from_the_keyed_scale_on_every_frame(start):
+    # A limb stretched out of reach does not keep the stretch once the goal is in reach again. From the
+    # keyed pose, as Blender's IK starts, every frame with the same goal is the same pose (from this
+    # straight chain both shrink it a little); from the previous frame it comes back to its own length.
     obj = rigs.chain("Arm", n=3)
+    obj.pinvik.bake_start = start
     for pb in obj.pose.bones:
         pb.ik_stretch = 0.3
     goal = rigs.empty("Goal", (0.0, 0.0, 4.2))  # beyond the 3 m chain on frames 1-5
@@ -353,6 +364,9 @@ def test_a_stretch_starts_from_the_keyed_scale_on_every_frame():
     assert report.residuals.max() <= 1e-5
     bpy.context.scene.frame_set(3)
     assert max(pb.scale.y for pb in obj.pose.bones) > 1.05  # stretched out of reach
+    if start == 'POSE':
+        np.testing.assert_array_equal(pose_at(obj, 6), pose_at(obj, 30))
+        return
     bpy.context.scene.frame_set(30)
     assert all(abs(pb.scale.y - 1.0) <= 1e-2 for pb in obj.pose.bones), [tuple(pb.scale) for pb in obj.pose.bones]
 
@@ -383,3 +397,29 @@ def test_the_solve_uses_as_many_threads_as_blender(monkeypatch, threads):
     given.threads = 2
     pinvik.api.bake(obj, 1, 21, options=given)
     assert seen == [threads, 2]
+
+
+@pytest.mark.parametrize("start", ['POSE', 'PREVIOUS'])
+def test_from_the_keyed_pose_a_redundant_chain_does_not_drift(start):
+    """Three free bones for a point leave the chain's swivel and twists free. Started from the keyed pose,
+    as Blender's IK starts, each frame depends only on itself: a goal that loops comes back to the same
+    pose on every lap. Started from the previous frame, the free part wanders with the path."""
+    obj = rigs.chain("Arm", n=3)
+    obj.pinvik.bake_start = start
+    goal = rigs.empty("Goal", (1.2, 0.0, 1.8))
+    lap, laps = 30, 4
+    for f in range(lap * laps + 1):
+        a = 2 * np.pi * f / lap
+        goal.location = (1.2 * np.cos(a), 1.2 * np.sin(a), 1.8 + 0.3 * np.sin(2 * a))
+        goal.keyframe_insert("location", frame=f + 1)
+    con = obj.pose.bones["B2"].constraints.new('IK')
+    con.target, con.chain_count = goal, 3
+    report = pinvik.api.bake(obj, 1, lap * laps + 1, source="constraints", after="mute")
+    assert report.residuals.max() <= 1e-5
+    names = [pb.name for pb in obj.pose.bones]
+    first, last = (rigs.heads_tails(obj, names, [1 + lap * k]) for k in (0, laps))
+    gap = np.linalg.norm(last - first, axis=-1).max()
+    if start == 'POSE':
+        assert gap <= 1e-5
+    else:
+        assert gap > 0.05  # what the option is for: the frame before carries over
