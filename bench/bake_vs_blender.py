@@ -321,6 +321,11 @@ def residuals(rigs, effectors, n_frames):
                 goal_at[r][f, i] = goal.matrix_world.translation
                 col += 1
     scene.frame_set(1)
+    rotations_of = []  # per rig, (F, chain bones, 3, 3): each chain bone's rotation in armature space
+    for r in range(len(rigs)):
+        bones = sorted({b for chain in chains[r] for b in chain})
+        m = poses[r][:, bones, :3, :3]
+        rotations_of.append(m / np.linalg.norm(m[..., :, :1], axis=-2, keepdims=True))
     pops = 0
     frames = np.arange(1.0, n_frames + 1)
     for r, (obj, _) in enumerate(rigs):
@@ -329,7 +334,7 @@ def residuals(rigs, effectors, n_frames):
         turns = pk.frame_turns(flips.in_anchor_space(poses[r], bones, anchor_of[r]))
         found = flips.find(frames, turns, bones, every[r], chains[r], lengths, goal_at[r])
         pops += sum(len(v) for v in found.values())
-    return out, pops
+    return out, pops, np.concatenate(rotations_of, axis=1)
 
 
 def stats(r):
@@ -357,8 +362,8 @@ def bake_blender(effectors, n_frames, n_armatures, skin=False, rig="human", meas
         seconds = time.perf_counter() - t0
     assert result == {'FINISHED'}, result
     bpy.ops.object.mode_set(mode='OBJECT')
-    res, pops = residuals(rigs, effectors, n_frames) if measure else (None, None)
-    return {"seconds": seconds, "peak_mb": peak.mb, "bones": n_keyed, "res": res, "pops": pops}
+    res, pops, rot = residuals(rigs, effectors, n_frames) if measure else (None, None, None)
+    return {"seconds": seconds, "peak_mb": peak.mb, "bones": n_keyed, "res": res, "pops": pops, "rot": rot}
 
 
 def sweep_seconds(rigs, n_frames):
@@ -438,10 +443,10 @@ def bake_pinvik(effectors, n_frames, n_armatures, skin=False, rig="human", measu
         seconds = time.perf_counter() - t0
         calls.append(seconds)
     own = np.concatenate([r.residuals for r in reports], axis=1)
-    res, pops = residuals(rigs, effectors, n_frames) if measure else (None, None)
+    res, pops, rot = residuals(rigs, effectors, n_frames) if measure else (None, None, None)
     not_conv = int(sum((~r.converged).sum() for r in reports))
     return {"seconds": seconds, "peak_mb": peak.mb, "bones": sum(len(r.bones) for r in reports),
-            "res": res, "pops": pops, "calls": calls, "sweep": sweep, "floor": floor, "frame_set_floor": frame_set_floor,
+            "res": res, "pops": pops, "rot": rot, "calls": calls, "sweep": sweep, "floor": floor, "frame_set_floor": frame_set_floor,
             "own_max": float(own.max()), "not_converged": not_conv,
             "iterations": float(np.mean([r.iterations.mean() for r in reports])),
             "timings": reports[0].timings, "flips": sum(r.summary()["flips"] for r in reports)}
@@ -491,7 +496,13 @@ def run_row(label, effectors, n_frames, n_armatures, blender=True, skin=False, r
 
 
 HEAD_CMP = ["case", "frames", "rigs", "bones", "tool", "runs", "bake s", "ms/frame", "median m", "p99 m", "max m",
-            "pops", "peak MB", "ratio"]
+            "pops", "from Blender rad", "peak MB", "ratio"]
+
+
+def mean_turn(a, b):
+    """Mean angle (rad) between two tools' chain-bone rotations, (F, m, 3, 3) each."""
+    c = (np.einsum("fbij,fbij->fb", a, b) - 1.0) / 2.0
+    return float(np.arccos(np.clip(c, -1.0, 1.0)).mean())
 
 
 def compare_rows(rows):
@@ -500,12 +511,13 @@ def compare_rows(rows):
         p, b = r["p"], r["b"]
         for tool, d in (("Blender", b), ("PinvIK", p)):
             if d is None:
-                out.append([r["label"], r["frames"], r["armatures"], "", tool, "", "skipped", "", "", "", "", "", "", ""])
+                out.append([r["label"], r["frames"], r["armatures"], "", tool, "", "skipped", "", "", "", "", "", "", "", ""])
                 continue
             med, p99, mx = stats(d["res"])
             ratio = f"{b['seconds'] / p['seconds']:.1f}x" if (tool == "PinvIK" and b is not None) else ""
             out.append([r["label"], r["frames"], r["armatures"], d["bones"], tool, d["runs"], f"{d['seconds']:.3f}",
                         f"{1000 * d['seconds'] / r['frames']:.3f}", e(med), e(p99), e(mx), d["pops"],
+                        f"{mean_turn(d['rot'], b['rot']):.3f}" if (tool == "PinvIK" and b is not None) else "",
                         f"{max(0.0, d['peak_mb']):.1f}", ratio])
     return table(HEAD_CMP, out)
 
@@ -540,7 +552,8 @@ def main():
              run_row("limbs 4x2, skinned", LIMBS, LIMB_FRAMES, 1, skin=True),
              run_row("cat: ear, eye, 2 fingers", ANIMAL, LIMB_FRAMES, 1, rig="cat")]
     print("\n(1), (2) Cases: one metarig, Blender bake vs PinvIK bake; residual = world effector-tail-to-goal distance;"
-          " pops = frames where a chain bone turns > 0.5 rad while its goals hardly move."
+          " pops = frames where a chain bone turns > 0.5 rad while its goals hardly move;"
+          "\nfrom Blender rad = mean angle between the two bakes' chain bones (armature space), over bones and frames."
           f"\n'skinned': the limb case with a mesh deformed by the rig ({SKIN_VERTS} vertices, Armature then "
           "Subdivision level 1)")
     print(compare_rows(cases))
