@@ -87,6 +87,8 @@ def bake(armature_object, frame_start, frame_end, step=1, targets=None, source="
     distance (armature units) of the full bake; None keys every frame.
     rotation_mode: key the rotations in this mode ('QUATERNION', an Euler order, 'AXIS_ANGLE') and switch
     the baked bones to it; None keeps each bone's own mode.
+    options: a pinvik_core.Options taken as given, its warm_start too (True, the core's default, starts
+    each frame from the one before); None reads the armature's settings, Bake From included.
     """
     steps = bake_steps(armature_object, frame_start, frame_end, step, targets, source, new_action, after, options,
                        max_error, rotation_mode)
@@ -116,6 +118,7 @@ class _Job:
     pole_world: np.ndarray = None  # (F, p, 4, 4) for the p targets with a pole, in target order
     first: int = 0  # index of its armature among the sampled sources, then its goals, then its poles
     moving: list = None  # rig bones the targets move
+    warm: bool = False  # each frame solved from the one before (Bake From: Previous Frame), else from its own pose
     posed: bool = False  # whether the pose is sampled (see _prepare)
     poses: np.ndarray = None  # (F, n, 4, 4) basis whose still bones follow the sampled pose, or None
     switching: object = None  # switching.Switching of its replaced constraints
@@ -146,10 +149,13 @@ def _prepare(job, depsgraph, world=None):
     job.moving = sorted({b for t in job.core_targets for b in job.rig.chain_bones(t)})
     still = [b for b in range(len(job.rig.names)) if b not in job.moving]
     # Sampled on every frame when keys, drivers or constraints move the bones above the chains, or
-    # locate or scale the chain bones: the solve follows them (it turns the chains only).
+    # locate or scale the chain bones: the solve follows them (it turns the chains only); and when
+    # each frame starts from its own pose, also when they turn the chain bones (Blender's IK starts
+    # from the keyed rotation).
     names = job.rig.names
+    chain_channels = ("location", "scale") if job.warm else ("",)
     job.posed = (bool(still) and not sampling.fixed_bones(job.obj, [names[b] for b in still])) or \
-        not sampling.fixed_bones(job.obj, [names[b] for b in job.moving], ("location", "scale"))
+        not sampling.fixed_bones(job.obj, [names[b] for b in job.moving], chain_channels)
 
 
 def _samples_quietly(scene, jobs, armatures):
@@ -232,7 +238,8 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
             raise PinvikError(f"Armature '{obj.name}' has nothing to bake: no enabled "
                               f"{'IK constraints' if source == 'constraints' else 'PinvIK targets'}")
         replaced = _replaced_constraints(obj, chosen)
-        jobs.append(_Job(obj, chosen, replaced, switching=switching_mod.Switching(obj, chosen, replaced)))
+        warm = options.warm_start if options is not None else obj.pinvik.bake_start == 'PREVIOUS'
+        jobs.append(_Job(obj, chosen, replaced, warm=warm, switching=switching_mod.Switching(obj, chosen, replaced)))
     scene = bpy.context.scene
     frames = np.arange(frame_start, frame_end + 1, step, dtype=np.float64)
     frame_before = scene.frame_current

@@ -457,6 +457,7 @@ struct SequenceSolver::State {
   std::unique_ptr<GroupedProblem> G;
   int done = 0;
   bool broken = false;  // a frame threw: the state is half a frame's
+  bool basis0_checked = false;  // require_pose_in_range has cleared it
   std::unique_ptr<TurnMeter> meter;
   bool meter_reads_P = false;  // the one Problem poses every measured bone (else FK of the result)
   Mat4List pose;               // that FK
@@ -673,7 +674,7 @@ int SequenceSolver::frames_done() const { return state_->done; }
 void SequenceSolver::track_turns(const std::vector<int>& bones, const std::vector<int>& anchors) {
   State& st = *state_;
   st.meter = std::make_unique<TurnMeter>(st.skel, bones, anchors);  // validates before anything changes
-  st.meter_reads_P = st.G->size() == 1;
+  st.meter_reads_P = st.G->size() == 1 && st.lanes.empty();  // blocks of frames never evaluate P
   for (int b : st.meter->measured()) st.meter_reads_P = st.meter_reads_P && st.P.poses_bone(b);
   st.pose.assign(st.skel.bone_count(), Mat4::Identity());
   if (st.done > 0) {  // called mid-sequence: the next frame's turns are from the last one solved
@@ -695,7 +696,11 @@ SequenceResult SequenceSolver::solve(const std::vector<Vec3>& positions, const s
   Problem& P = st.P;
   const int k = static_cast<int>(targets.size());
   const int n = skel.bone_count();
-  if (st.done == 0 && poses.empty()) require_pose_in_range(P, opt, st.basis0, "basis0");
+  // basis0 starts the first frame, or without warm starts every frame given no poses.
+  if (poses.empty() && !st.basis0_checked && (st.done == 0 || !opt.warm_start)) {
+    require_pose_in_range(P, opt, st.basis0, "basis0");
+    st.basis0_checked = true;
+  }
   detail::require(positions.size() % k == 0, "positions must hold frames x targets goals");
   const int frames = static_cast<int>(positions.size() / k);
   detail::require(rotations.empty() || rotations.size() == positions.size(),

@@ -423,3 +423,25 @@ def test_from_the_keyed_pose_a_redundant_chain_does_not_drift(start):
         assert gap <= 1e-5
     else:
         assert gap > 0.05  # what the option is for: the frame before carries over
+
+
+def test_from_the_keyed_pose_each_frame_starts_from_its_rotation_keys():
+    """FK keys under the IK: from the keyed pose each baked frame is the solve from that frame's keyed
+    rotations, as Blender's IK starts from them (a twin keyed alike, solved frame by frame)."""
+    obj, twin = rigs.chain("Arm", n=3), rigs.chain("Twin", n=3)
+    goal = animated_goal()
+    for o in (obj, twin):
+        for f, angle in ((1, 0.0), (21, 1.2)):
+            o.pose.bones["B0"].rotation_quaternion = (np.cos(angle / 2), 0.0, np.sin(angle / 2), 0.0)
+            o.pose.bones["B0"].keyframe_insert("rotation_quaternion", frame=f)
+        add_target(o, "B2", goal)
+    unkeyed = {n: twin.pose.bones[n].matrix_basis.copy() for n in ("B1", "B2")}
+    pinvik.api.bake(obj, 1, 21)
+    for f in (1, 7, 14, 21):
+        bpy.context.scene.frame_set(f)  # the twin's keys pose B0, the others as they were
+        for n, m in unkeyed.items():
+            twin.pose.bones[n].matrix_basis = m
+        pinvik.api.solve(twin)
+        bpy.context.view_layer.update()
+        solved = rigs.pose_matrices(twin)  # before the next frame set puts the twin's keyed B0 back
+        np.testing.assert_allclose(pose_at(obj, f), solved, atol=1e-5)

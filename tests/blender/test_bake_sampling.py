@@ -56,7 +56,9 @@ def test_the_armature_and_what_follows_it_are_hidden_while_sampling_and_shown_af
     assert seen == [True, True, True, False]
     assert [o.hide_viewport for o in (obj, cube, child, goal, hidden_before)] == [False] * 4 + [True]
     reaches_goal_in_world(obj, "B2", goal)
-    # A short bake leaves them visible: showing a subdivided mesh again costs more than it saves.
+    # A short bake leaves them visible: showing a subdivided mesh again costs more than it saves. (Its
+    # keys go first: keyed chain bones, each frame's start, would keep the armature evaluated.)
+    obj.animation_data_clear()
     seen = visibility_while_sampling(pinvik.bake.bake_steps(obj, 1, long - 1), [obj, cube, child, goal])
     assert seen == [True, False, False, False]
 

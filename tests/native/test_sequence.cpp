@@ -636,9 +636,10 @@ TEST(Sequence, AGroupThatThrowsStopsTheSolverAsOneThreadDoes) {
     for (const Target& t : targets) goals.push_back(t.position);
   }
   std::vector<std::string> errors;
-  for (int threads : {1, 2}) {
+  for (const auto& [threads, warm] : {std::pair{1, true}, {2, true}, {1, false}, {2, false}}) {
     Options opt;
     opt.threads = threads;
+    opt.warm_start = warm;  // without: blocks of frames, one of which throws
     pinvik::SequenceSolver solver(tree.skel, basis0, targets, opt);
     EXPECT_EQ(solver.solve({goals.begin(), goals.begin() + 2 * k}, {}, {poses.begin(), poses.begin() + 2 * n}).frames, 2);
     try {
@@ -650,8 +651,8 @@ TEST(Sequence, AGroupThatThrowsStopsTheSolverAsOneThreadDoes) {
     EXPECT_EQ(solver.frames_done(), 4) << "threads " << threads;
     EXPECT_THROW(solver.solve({goals.begin(), goals.begin() + k}, {}, {basis0.begin(), basis0.end()}), std::invalid_argument);
   }
-  ASSERT_EQ(errors.size(), 2u);
-  EXPECT_EQ(errors[0], errors[1]);
+  ASSERT_EQ(errors.size(), 4u);
+  for (size_t i = 1; i < errors.size(); ++i) EXPECT_EQ(errors[i], errors[0]);
   EXPECT_NE(errors[0].find("turns in a non-uniformly scaled frame"), std::string::npos) << errors[0];
 }
 
@@ -662,6 +663,7 @@ TEST(Sequence, AGroupThatThrowsStopsTheSolverAsOneThreadDoes) {
 // a point and a half), whose warm-started frames differ.
 TEST(Sequence, FramesFromTheirOwnPoseAreSolveOfEachFrameAlone) {
   Rng g(931);
+  std::vector<double> one_thread_turns;
   for (const bool limbs : {true, false}) {
     Scene sc = limbs ? tree_limbs_scene(g, kFrames) : chain_scene(g, kFrames, false);
     const int n = sc.skel.bone_count(), k = static_cast<int>(sc.targets.size());
@@ -674,15 +676,24 @@ TEST(Sequence, FramesFromTheirOwnPoseAreSolveOfEachFrameAlone) {
       opt.threads = threads;
       opt.warm_start = false;
       pinvik::SequenceSolver solver(sc.skel, sc.basis0, sc.targets, opt);
+      std::vector<int> bones, anchors;
+      for (int b = 1; b < n; ++b) bones.push_back(b), anchors.push_back(sc.skel.parent(b));
+      solver.track_turns(bones, anchors);
       Options warm = opt;
       warm.warm_start = true;
       pinvik::SequenceSolver warm_solver(sc.skel, sc.basis0, sc.targets, warm);
       int piece = 0, differs = 0;
+      std::vector<double> turns;
       for (const auto& [a, b] : {std::pair<int, int>{0, 6}, {6, 13}, {13, 14}, {14, kFrames}}) {
         const bool posed = piece++ == 1;
         const Mat4List given = posed ? Mat4List(poses.begin() + a * n, poses.begin() + b * n) : Mat4List{};
         const std::vector<Vec3> goals(sc.positions.begin() + a * k, sc.positions.begin() + b * k);
-        const SequenceResult part = solver.solve(goals, {}, given);
+        std::vector<double> rows(static_cast<size_t>(b - a) * n * 16, std::nan(""));
+        const bool into_rows = piece == 4;  // the last piece as the bake takes it
+        SequenceResult part = solver.solve(goals, {}, given, into_rows ? rows.data() : nullptr);
+        if (into_rows)
+          for (int i = 0; i < (b - a) * n; ++i) part.basis.push_back(Mat4(Eigen::Map<const pinvik::RowMat4>(rows.data() + 16 * i)));
+        turns.insert(turns.end(), part.turns.begin(), part.turns.end());
         const SequenceResult warm_part = warm_solver.solve(goals, {}, given);
         for (int f = a; f < b; ++f) {
           const Mat4List start = posed ? Mat4List(poses.begin() + f * n, poses.begin() + (f + 1) * n) : sc.basis0;
@@ -699,6 +710,36 @@ TEST(Sequence, FramesFromTheirOwnPoseAreSolveOfEachFrameAlone) {
         }
       }
       EXPECT_GT(differs, 0) << "the warm start changes nothing here: no test of the option";
+      // The turns are those of the bases returned (one thread's: FK of the results by the meter).
+      if (threads == 1) one_thread_turns = turns;
+      else EXPECT_EQ(turns, one_thread_turns) << "threads " << threads;
+      EXPECT_GT(*std::max_element(turns.begin(), turns.end()), 0.0);
+    }
+  }
+}
+
+// Without warm starts a piece without poses starts every frame from basis0, so basis0 is checked there
+// too, also after pieces with poses (solve() of such a frame refuses it alike).
+TEST(Sequence, FromTheirOwnPoseAnOverflowingBasis0IsRefusedWhereItStartsAFrame) {
+  const Skeleton deep = straight_chain(std::vector<double>(40, 1.0));
+  const Mat4List big(40, affine(1e12 * Mat3::Identity(), Vec3::Zero()));
+  Target tip;
+  tip.bone = 39;
+  tip.position = Vec3(0.0, 30.0, 0.0);
+  for (const bool warm : {true, false}) {
+    Options opt;
+    opt.warm_start = warm;
+    pinvik::SequenceSolver solver(deep, big, {tip}, opt);
+    solver.solve({tip.position}, {}, identity_basis(40));  // the first frame from a pose in range
+    if (warm) {
+      EXPECT_NO_THROW(solver.solve({tip.position}, {}, {})) << "goes on from the last frame, never from basis0";
+      continue;
+    }
+    try {
+      solver.solve({tip.position}, {}, {});
+      ADD_FAILURE() << "a frame started from an overflowing basis0";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("basis0"), std::string::npos) << e.what();
     }
   }
 }
