@@ -45,6 +45,9 @@ def parser():
                    help="replace the baked channels in the current action instead of keying a new one")
     p.add_argument("--after", choices=("keep", "mute", "remove"), default="mute",
                    help="what to do with baked IK constraints afterwards (default: mute)")
+    p.add_argument("--bake-from", choices=("pose", "previous"),
+                   help="each frame starts from its keyed pose, as Blender's IK does, or from the frame before "
+                        "(default: the armature's Bake From setting)")
     p.add_argument("--max-error", type=float,
                    help="key only the frames needed to keep every effector within this distance of the full bake")
     p.add_argument("--output", help="save the baked file here (.blend)")
@@ -101,8 +104,14 @@ def bake_open_file(args, output, report_path, plot_path):
     start, end = args.frames or (scene.frame_start, scene.frame_end)
     if bpy.context.view_layer.objects.get(obj.name) is not None:
         bpy.context.view_layer.objects.active = obj
+    options = None
+    if args.bake_from:  # the file's own setting stays as it is
+        options = pinvik.api.options_from_settings(obj.pinvik)
+        options.warm_start = args.bake_from == "previous"
+        options.threads = scene.render.threads  # as the bake takes them without options (blender -t N)
     report = pinvik.api.bake(obj, start, end, args.step, source=args.source, new_action=not args.current_action,
-                             after=args.after, progress=progress_line(obj.name), max_error=args.max_error)
+                             after=args.after, progress=progress_line(obj.name), max_error=args.max_error,
+                             options=options)
     summary = report.summary()
     for key, value in summary.items():
         print(f"{key:>22}: {value:.6g}" if isinstance(value, float) else f"{key:>22}: {value}")

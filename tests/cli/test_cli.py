@@ -39,6 +39,7 @@ def test_help_exits_zero():
     (("--armature", "Body", "--step", "0"), "argument --step: must be >= 1"),
     (("--armature", "Body", "--max-error", "-1"), "argument --max-error: must be > 0"),
     (("--armature", "Body", "--source", "bones"), "argument --source: invalid choice"),
+    (("--armature", "Body", "--bake-from", "rest"), "argument --bake-from: invalid choice"),
     (("--armature", "Body", "--files", "nowhere.blend", "--output-dir", "x"), "no such file 'nowhere.blend'"),
 ])
 def test_bad_arguments_exit_two_and_name_the_argument(scene, args, text):
@@ -90,6 +91,24 @@ def test_bake_writes_blend_report_and_plot_that_agree(scene, tmp_path):
                    check=True, capture_output=True, timeout=180, cwd=ROOT)
     measured = np.array(json.loads((tmp_path / "measured.json").read_text()))
     np.testing.assert_allclose(measured, residuals, atol=2e-6)
+
+
+def test_bake_from_chooses_where_each_frame_starts_and_leaves_the_setting(scene, tmp_path):
+    """--bake-from previous goes on from the frame before (fewer steps on the demo's body than from the
+    keyed pose, the armature's default); the file's Bake From setting is not changed by it."""
+    steps = {}
+    for start in ("pose", "previous"):
+        out, report = tmp_path / f"{start}.blend", tmp_path / f"{start}.json"
+        r = run("--armature", "Body", "--frames", "1-30", "--bake-from", start, "--output", out, "--report", report,
+                blend=scene)
+        assert r.returncode == 0, r.stderr
+        steps[start] = np.array(json.loads(report.read_text())["iterations"])
+    assert steps["previous"].sum() < steps["pose"].sum()
+    check = tmp_path / "setting.py"
+    check.write_text(f"import bpy\nopen({str(tmp_path / 'setting.txt')!r}, 'w').write(bpy.data.objects['Body'].pinvik.bake_start)\n")
+    subprocess.run(BLENDER + [str(tmp_path / "previous.blend"), "--python-exit-code", "1", "--python", str(check)],
+                   check=True, capture_output=True, timeout=180, cwd=ROOT)
+    assert (tmp_path / "setting.txt").read_text() == "POSE"
 
 
 def test_batch_over_files(scene, tmp_path):

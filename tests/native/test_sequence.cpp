@@ -121,8 +121,11 @@ void expect_sequence_matches_solve(const Scene& sc, const Options& opt, const st
     const Mat4List start = f == 0 ? sc.basis0 : Mat4List(seq.basis.begin() + (f - 1) * n, seq.basis.begin() + f * n);
     const Result ref = pinvik::solve(sc.skel, start, goals_of(sc, f), opt);
     const Mat4List got(seq.basis.begin() + f * n, seq.basis.begin() + (f + 1) * n);
-    for (int b = 0; b < n; ++b)
-      if (!moved[b]) EXPECT_TRUE(same_bits(got[b], start[b])) << label << " frame " << f << " bone " << b;
+    for (int b = 0; b < n; ++b) {
+      if (!moved[b]) {
+        EXPECT_TRUE(same_bits(got[b], start[b])) << label << " frame " << f << " bone " << b;
+      }
+    }
     EXPECT_LE(largest_difference(got, ref.basis), 1e-8) << label << " frame " << f;
     EXPECT_EQ(seq.converged[f] != 0, ref.converged) << label << " frame " << f;
     for (int t = 0; t < k; ++t) {
@@ -134,7 +137,9 @@ void expect_sequence_matches_solve(const Scene& sc, const Options& opt, const st
   }
   // The scene is meant to mix reached and unreached frames (unless a translating root reaches them all).
   EXPECT_GT(converged, 0) << label;
-  if (mixed) EXPECT_LT(converged, frames) << label;
+  if (mixed) {
+    EXPECT_LT(converged, frames) << label;
+  }
 }
 
 // solve_sequence in pieces of `sizes` frames (SequenceSolver) gives one call's bits.
