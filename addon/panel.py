@@ -52,6 +52,7 @@ class PINVIK_PT_main(bpy.types.Panel):
             _draw_target(layout.box(), obj, settings.targets[settings.active_index])
         layout.operator("pinvik.solve", icon='CON_KINEMATIC')
         layout.operator("pinvik.bake", icon='ACTION')
+        layout.prop(settings, "bake_start", text="From")  # under Bake: where its frames start
         solved = [t for t in settings.targets if t.residual >= 0]
         if solved:
             box = layout.box()
@@ -62,7 +63,7 @@ class PINVIK_PT_main(bpy.types.Panel):
         box = layout.box()
         box.label(text="Solver")
         box.prop(settings, "method", text="")
-        for prop in ("iterations", "tolerance", "damping", "rest_weight", "restarts", "bake_start", "insert_keyframes"):
+        for prop in ("iterations", "tolerance", "damping", "rest_weight", "restarts", "insert_keyframes"):
             box.prop(settings, prop)
         layout.label(text=native.STATUS, icon='CHECKMARK')
 
