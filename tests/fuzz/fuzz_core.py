@@ -185,11 +185,14 @@ def check_case(pk, case):
         if not (np.array_equal(np.concatenate([p.basis for p in pieces]), seq.basis)
                 and np.array_equal(np.concatenate([p.residuals for p in pieces]), seq.residuals)):
             broken.append("SequenceSolver in pieces differs from one solve_sequence")
+        def frame_targets(f):  # the targets with frame f's goals
+            return [pk.Target(t.bone, positions[f, i], rotation=t.rotation, weight=t.weight,
+                              rotation_weight=t.rotation_weight, chain=t.chain, use_tail=t.use_tail, pole=t.pole,
+                              pole_angle=t.pole_angle, priority=t.priority) for i, t in enumerate(targets)]
+
         start = basis
         for f in range(len(positions)):
-            frame = [pk.Target(t.bone, positions[f, i], rotation=t.rotation, weight=t.weight,
-                               rotation_weight=t.rotation_weight, chain=t.chain, use_tail=t.use_tail, pole=t.pole,
-                               pole_angle=t.pole_angle, priority=t.priority) for i, t in enumerate(targets)]
+            frame = frame_targets(f)
             one = pk.solve(skel, start, frame, opt)
             apart = max(np.abs(seq.basis[f] - one.basis).max(), np.abs(seq.residuals[f] - one.residuals).max())
             size = max(1.0, np.abs(one.basis).max(), np.abs(one.residuals).max())
@@ -209,6 +212,17 @@ def check_case(pk, case):
                 broken.append(f"solve_sequence frame {f} differs from solve() by {apart:.3g}")
                 break
             start = seq.basis[f]
+        # Without warm starts every frame is solve() from the sequence's basis, bit for bit, also in
+        # blocks of frames side by side.
+        opt.warm_start, opt.threads = False, 2
+        cold = pk.solve_sequence(skel, basis, targets, positions, None, opt)
+        opt.warm_start, opt.threads = True, 0
+        for f in range(len(positions)):
+            frame = frame_targets(f)
+            one = pk.solve(skel, basis, frame, opt)
+            if not (np.array_equal(cold.basis[f], one.basis) and np.array_equal(cold.residuals[f], one.residuals)):
+                broken.append(f"solve_sequence without warm starts, frame {f}, differs from solve() of it alone")
+                break
     # The bases become keys: finite channel values in any rotation mode, sign-continuous quaternions.
     mode = str(rng_mode(r.iterations))
     both = np.stack([basis, r.basis])
