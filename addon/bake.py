@@ -118,7 +118,7 @@ class _Job:
     pole_world: np.ndarray = None  # (F, p, 4, 4) for the p targets with a pole, in target order
     first: int = 0  # index of its armature among the sampled sources, then its goals, then its poles
     moving: list = None  # rig bones the targets move
-    warm: bool = False  # each frame solved from the one before (Bake From: Previous Frame), else from its own pose
+    options: object = None  # the pinvik_core.Options it solves with (bake_options, or the caller's)
     posed: bool = False  # whether the pose is sampled (see _prepare)
     poses: np.ndarray = None  # (F, n, 4, 4) basis whose still bones follow the sampled pose, or None
     switching: object = None  # switching.Switching of its replaced constraints
@@ -153,9 +153,18 @@ def _prepare(job, depsgraph, world=None):
     # each frame starts from its own pose, also when they turn the chain bones (Blender's IK starts
     # from the keyed rotation).
     names = job.rig.names
-    chain_channels = ("location", "scale") if job.warm else ("",)
+    chain_channels = ("location", "scale") if job.options.warm_start else ("",)
     job.posed = (bool(still) and not sampling.fixed_bones(job.obj, [names[b] for b in still])) or \
         not sampling.fixed_bones(job.obj, [names[b] for b in job.moving], chain_channels)
+
+
+def bake_options(obj):
+    """The pinvik_core.Options a bake of `obj` solves with when it is given none: the armature's settings,
+    Bake From included, on as many threads as Blender itself uses (every core, or what `blender -t N`
+    or the render's fixed thread count says: a farm's one-thread jobs stay so)."""
+    opt = api.options_from_settings(obj.pinvik)
+    opt.threads = bpy.context.scene.render.threads
+    return opt
 
 
 def _samples_quietly(scene, jobs, armatures):
@@ -238,8 +247,8 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
             raise PinvikError(f"Armature '{obj.name}' has nothing to bake: no enabled "
                               f"{'IK constraints' if source == 'constraints' else 'PinvIK targets'}")
         replaced = _replaced_constraints(obj, chosen)
-        warm = options.warm_start if options is not None else obj.pinvik.bake_start == 'PREVIOUS'
-        jobs.append(_Job(obj, chosen, replaced, warm=warm, switching=switching_mod.Switching(obj, chosen, replaced)))
+        jobs.append(_Job(obj, chosen, replaced, options=options if options is not None else bake_options(obj),
+                         switching=switching_mod.Switching(obj, chosen, replaced)))
     scene = bpy.context.scene
     frames = np.arange(frame_start, frame_end + 1, step, dtype=np.float64)
     frame_before = scene.frame_current
@@ -299,7 +308,7 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
     solved, share = [], (1.0 - SAMPLING_SHARE) / len(jobs)  # everything checked before anything is written
     for j, job in enumerate(jobs):
         low = SAMPLING_SHARE + j * share
-        solved.append((yield from _scaled(_solve(pk, job, frames, options), low, low + share, clock, "solve")))
+        solved.append((yield from _scaled(_solve(pk, job, frames), low, low + share, clock, "solve")))
     writing = time.perf_counter()
     plans = [_plan(job, frames, skel, basis, max_error, rotation_mode) for job, (skel, _, basis) in zip(jobs, solved)]
     for job, plan in zip(jobs, plans):
@@ -351,7 +360,7 @@ def _scaled(steps, low, high, clock, key):
         steps.close()
 
 
-def _solve(pk, job, frames, options):
+def _solve(pk, job, frames):
     """Generator: armature-space goals for all frames at once, a SequenceSolver over chunks of frames
     (yields the fraction of frames solved after each), poles applied; returns (skeleton, stats, basis)."""
     obj, rig = job.obj, job.rig
@@ -366,12 +375,7 @@ def _solve(pk, job, frames, options):
                           f"frame {frames[f]:g}")
     positions = local[:, :, :3, 3]
     rotations = goals.rotation_of(local) if any(t.rotation is not None for t in job.core_targets) else None
-    opt = options
-    if opt is None:
-        opt = api.options_from_settings(obj.pinvik)
-        # Independent groups go side by side on as many threads as Blender itself uses: every core, or
-        # what `blender -t N` or the render's fixed thread count says (a farm's one-thread jobs stay so).
-        opt.threads = bpy.context.scene.render.threads
+    opt = job.options
     n_frames, k = len(frames), len(job.core_targets)
     basis = np.empty((n_frames, len(rig.names), 4, 4))
     stats = {"residuals": np.empty((n_frames, k)), "rotation_residuals": np.empty((n_frames, k)),

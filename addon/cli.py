@@ -106,9 +106,8 @@ def bake_open_file(args, output, report_path, plot_path):
         bpy.context.view_layer.objects.active = obj
     options = None
     if args.bake_from:  # the file's own setting stays as it is
-        options = pinvik.api.options_from_settings(obj.pinvik)
+        options = pinvik.bake.bake_options(obj)
         options.warm_start = args.bake_from == "previous"
-        options.threads = scene.render.threads  # as the bake takes them without options (blender -t N)
     report = pinvik.api.bake(obj, start, end, args.step, source=args.source, new_action=not args.current_action,
                              after=args.after, progress=progress_line(obj.name), max_error=args.max_error,
                              options=options)

@@ -527,9 +527,10 @@ struct SequenceSolver::State {
     }
   }
 
-  // Frame f of a piece in lane L, `before` frames solved before it: its start (with poses, the frame's
-  // pose, the moved bones turned as the lane's previous result; else that result, basis0 at first),
-  // its goals (without rotations, each target's own, as one call keeps it), solved into L.r.
+  // Frame f of a piece in lane L, `before` frames solved before it: its start (without warm starts the
+  // frame's own pose, poses[f] else basis0; with them and poses, the frame's pose, the moved bones turned
+  // as the lane's previous result; else that result, basis0 at first), its goals (without rotations,
+  // each target's own, as one call keeps it), solved into L.r.
   void step(Lane& L, int f, int before, const std::vector<Vec3>& positions, const std::vector<Mat3>& rotations,
             const Mat4List& poses) {
     const int k = static_cast<int>(targets.size()), n = skel.bone_count();
