@@ -233,6 +233,9 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
         raise PinvikError(f"after must be 'keep', 'mute' or 'remove', not '{after}'")
     if rotation_mode is not None and rotation_mode not in ('QUATERNION', 'AXIS_ANGLE', *rotation_keys.EULER_ORDERS):
         raise PinvikError(f"rotation_mode must be 'QUATERNION', 'AXIS_ANGLE' or an Euler order, not '{rotation_mode}'")
+    if options is not None and not isinstance(options, pk.Options):
+        raise PinvikError(f"options must be a pinvik_core.Options (or None for the armature's settings), "
+                          f"not {type(options).__name__}")
     if max_error is not None and not max_error > 0:
         raise PinvikError(f"max_error must be > 0, not {max_error}")
     if targets is not None and len(objects) != 1:

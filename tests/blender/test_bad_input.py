@@ -200,6 +200,15 @@ def test_non_numeric_frames_name_the_argument(value, name):
     assert file_state() == before
 
 
+@pytest.mark.parametrize("options", [{"warm_start": False}, "dls", 0])
+def test_a_bake_refuses_options_that_are_not_options_before_it_reads_or_writes(options):
+    obj, _ = arm_with_goal()
+    before = file_state()
+    with pytest.raises(PinvikError, match="options must be a pinvik_core.Options"):
+        pinvik.api.bake(obj, 1, 3, options=options)
+    assert file_state() == before
+
+
 @pytest.mark.parametrize("method", ["pinv", "lm", "dls"])
 @pytest.mark.parametrize("case", ["all_locked", "head_of_root", "locked_with_rest"])
 def test_nothing_to_move_through_the_add_on_does_not_crash(method, case):
