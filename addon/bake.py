@@ -10,11 +10,11 @@ import bpy
 import numpy as np
 
 from . import api, compat, fcurve_sampling, flips, goals, key_reduction, keyframes, native, pole, pose_write
-from . import rotation_keys, sampling
+from . import pose_fcurves, rotation_keys, sampling
 from . import switching as switching_mod
 from . import targets as targets_mod
 from .errors import PinvikError
-from .rig_model import basis_from_pose, build_skeleton, named
+from .rig_model import basis_from_pose, build_skeleton, named, poses_of
 from .rig_read import check_armature, read_rig
 
 
@@ -120,6 +120,7 @@ class _Job:
     moving: list = None  # rig bones the targets move
     options: object = None  # the pinvik_core.Options it solves with (bake_options, or the caller's)
     posed: bool = False  # whether the pose is sampled (see _prepare)
+    keyed: bool = False  # posed, and only its F-curves pose it: its bases come from them (pose_fcurves)
     poses: np.ndarray = None  # (F, n, 4, 4) basis whose still bones follow the sampled pose, or None
     switching: object = None  # switching.Switching of its replaced constraints
     active: np.ndarray = None  # (F, k) bool: the targets that act on each frame
@@ -156,6 +157,7 @@ def _prepare(job, depsgraph, world=None):
     chain_channels = ("location", "scale") if job.options.warm_start else ("",)
     job.posed = (bool(still) and not sampling.fixed_bones(job.obj, [names[b] for b in still])) or \
         not sampling.fixed_bones(job.obj, [names[b] for b in job.moving], chain_channels)
+    job.keyed = job.posed and pose_fcurves.direct(job.obj, names)
 
 
 def bake_options(obj):
@@ -197,7 +199,9 @@ def _prepare_quietly(jobs, depsgraph, frames, known, clock):
             _prepare(job, depsgraph, first_frame)
     except PinvikError:
         return False
-    return not any(job.posed or not sampling.fixed_bones(job.obj, [job.rig.names[b] for b in job.moving])
+    # Keyed bones are no pose read: from their own pose, every frame starts from their keys on it.
+    return not any((job.posed and not (job.keyed and not job.options.warm_start))
+                   or (job.options.warm_start and not sampling.fixed_bones(job.obj, [job.rig.names[b] for b in job.moving]))
                    or any(".constraints[" in path for path in keyframes.animated_paths(job.obj)) for job in jobs)
 
 
@@ -278,7 +282,7 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
             for job in jobs:
                 _prepare(job, depsgraph)
         sources = _sources(jobs)
-        posed_jobs = [job for job in jobs if job.posed]
+        posed_jobs = [job for job in jobs if job.posed and not job.keyed]  # the sweep reads their poses
         probe = (lambda dg: [x for job in switched for x in job.switching.probe(dg)]) if switched else None
         world, poses, probed = yield from _scaled(
             sampling.sample(scene, frames, sources, [job.obj for job in jobs],
@@ -286,6 +290,15 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
                             known),
             0.0, SAMPLING_SHARE, clock, "sample")
         known.clear()  # copied into `world`: not held through the solve (5 MB for 4 goals x 10000 frames)
+        begun = time.perf_counter()
+        for job in jobs:
+            if job.keyed:
+                job.poses = pose_fcurves.bases(job.obj, job.rig.names, frames)
+                # Bases this far from singular give no singular frame below them; else the poses are
+                # held as sampled ones are, so that a bone above the chains scaled to 0 is refused alike.
+                if not (np.abs(np.linalg.det(job.poses[:, :, :3, :3])) > 1e-100).all():
+                    job.hold(poses_of(job.rig, job.poses))
+        clock["sample"] += time.perf_counter() - begun
     finally:
         for job in jobs:
             job.switching.restore()

@@ -6,7 +6,8 @@ remapping, has a world matrix Blender builds from its channels alone (BKE_object
 translation = location + delta_location, linear part = delta rotation @ rotation @ diag(scale *
 delta_scale), quaternions and axis-angle axes normalised. Its F-curves give those channels on any
 frame (FCurve.evaluate applies the curve's modifiers and extrapolation), so sampling such goals needs
-no scene evaluation at all; a channel without an F-curve keeps the object's current value. Anything
+no scene evaluation at all; a channel without an F-curve (or with a muted or empty one) keeps the
+object's current value. Anything
 else (a muted or non-default active action, an animated rotation mode, a disabled collection) takes
 the frame_set path.
 """
@@ -46,13 +47,21 @@ def direct(obj, scene, enabled):
 def _channels(obj, frames):
     """{data path: (F, size), or (1, size) where no F-curve moves it} of every transform channel on
     `frames` ((F,) float64)."""
-    out = {path: np.array(getattr(obj, path), dtype=np.float64)[None] for path in _CHANNELS}
+    defaults = {path: getattr(obj, path) for path in _CHANNELS}
     ad = obj.animation_data
-    if ad is None or ad.action is None:
-        return out
-    for fc in object_fcurves(obj, ad.action):
+    fcurves = () if ad is None or ad.action is None else object_fcurves(obj, ad.action)
+    return channel_values(fcurves, defaults, frames)
+
+
+def channel_values(fcurves, defaults, frames):
+    """{data path: (F, size) values on `frames`, or (1, size) where no F-curve moves it} of each channel
+    in `defaults` ({data path: its current value, a sequence}) as Blender's animation system sets it from
+    `fcurves`: a muted curve, and one with neither keys nor a generating modifier, leave the value as
+    it is (Blender skips them: BKE_fcurve_is_empty)."""
+    out = {path: np.array(value, dtype=np.float64).reshape(1, -1) for path, value in defaults.items()}
+    for fc in fcurves:
         path = fc.data_path
-        if path not in _CHANNELS or fc.mute or not 0 <= fc.array_index < _CHANNELS[path]:
+        if path not in out or fc.mute or not 0 <= fc.array_index < out[path].shape[1] or _empty(fc):
             continue
         if len(out[path]) == 1:
             out[path] = np.repeat(out[path], len(frames), axis=0)
@@ -61,6 +70,11 @@ def _channels(obj, frames):
         evaluate = fc.evaluate
         column[rest] = [evaluate(frames[f]) for f in rest]
     return out
+
+
+def _empty(fc):
+    """No keys and no modifier that makes a curve of its own: Blender does not evaluate it."""
+    return len(fc.keyframe_points) == 0 and not any(m.type in ('GENERATOR', 'FNGENERATOR') for m in fc.modifiers)
 
 
 def _take_keys(fc, frames, column):

@@ -69,6 +69,11 @@ def basis_from_pose(rig, pose, bones, skel=None):
         raise PinvikError(named(rig, str(exc))) from None
 
 
+def poses_of(rig, basis):
+    """(F, n, 4, 4) PoseBone.matrix of every bone from (F, n, 4, 4) matrix_basis, as Blender composes them."""
+    return _bare_skeleton(rig).fk(np.asarray(basis, dtype=np.float64))
+
+
 def named(rig, message):
     """A native message with its "bone N" written as the bone's name."""
     return re.sub(r"\bbone (\d+)", lambda m: f"bone '{rig.names[int(m.group(1))]}'"

@@ -355,6 +355,43 @@ def test_goals_moved_by_their_own_fcurves_bake_without_a_sweep_as_with_one():
     reaches_goal_in_world(obj, "B2", goal)
 
 
+def baked_values(obj):
+    curves = pinvik.keyframes.channel_fcurves(obj.animation_data.action, obj).fcurves
+    return {(fc.data_path, fc.array_index): np.array([k.co[1] for k in fc.keyframe_points]) for fc in curves}
+
+
+def test_a_rebake_over_its_own_keys_sets_no_frame_and_keys_what_a_sweep_would(monkeypatch):
+    """From the keyed pose, a second bake starts every frame from the first bake's keys. Read from the
+    armature's F-curves (pose_fcurves), that sets no frame; it keys what reading the pose by a frame_set
+    sweep keys, and what the first bake keyed (each frame starts solved)."""
+    obj = rigs.chain("Arm", n=3)
+    goal = animated_goal()
+    add_target(obj, "B2", goal)
+    scene = bpy.context.scene
+    scene.frame_set(7)
+    first = pinvik.api.bake(obj, 1, 21)
+    keys = baked_values(obj)
+    frames_set = []
+    bpy.app.handlers.frame_change_pre.append(lambda scene, *_: frames_set.append(scene.frame_current))
+    try:
+        again = pinvik.api.bake(obj, 1, 21)
+        assert frames_set == [] and scene.frame_current == 7
+        direct = baked_values(obj)
+        monkeypatch.setattr(pinvik.pose_fcurves, "direct", lambda obj, names: False)
+        obj.animation_data.action = bpy.data.actions[first.action]
+        pinvik.api.bake(obj, 1, 21)
+        assert len(frames_set) == 21 + 2 and scene.frame_current == 7  # the sweep, the first frame, frame 7
+        swept = baked_values(obj)
+    finally:
+        bpy.app.handlers.frame_change_pre.clear()
+    assert first.iterations.sum() > 0 and again.iterations.sum() == 0
+    assert keys.keys() == direct.keys() == swept.keys()
+    for channel, values in keys.items():
+        np.testing.assert_allclose(direct[channel], values, atol=1e-6)
+        np.testing.assert_allclose(swept[channel], direct[channel], atol=1e-6)
+    reaches_goal_in_world(obj, "B2", goal)
+
+
 def test_a_chain_keyed_to_turn_starts_from_its_pose_at_the_first_frame_whatever_frame_the_scene_is_on():
     """A chain whose rotations are keyed starts the bake from its keyed pose at the first frame (frames
     set for it), so baking from frame 17 keys exactly what baking from frame 1 does."""

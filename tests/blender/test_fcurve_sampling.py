@@ -79,6 +79,22 @@ def test_interpolation_modifiers_and_muted_curves_match_blender():
     check_direct(obj)
 
 
+def test_a_curve_without_keys_leaves_its_channel_as_blender_does():
+    """Blender skips an F-curve with no keys (and no generating modifier); one with a Generator makes its
+    own curve."""
+    from pinvik import keyframes
+    obj = empty()
+    for frame, x in ((1, 0.0), (11, 2.0)):
+        key(obj, "location", frame, (x, x, x))
+    curves = keyframes.object_fcurves(obj, obj.animation_data.action)
+    curves[1].keyframe_points.clear()
+    curves[2].keyframe_points.clear()
+    curves[2].modifiers.new('GENERATOR')
+    obj.location[1] = 4.0
+    check_direct(obj)
+    assert fcurve_sampling.world_matrices(obj, [5.0])[0, 1, 3] == 4.0
+
+
 @pytest.mark.parametrize("interpolation", ['BEZIER', 'LINEAR', 'CONSTANT', 'ELASTIC', 'BACK'])
 def test_values_read_on_keys_are_what_blender_evaluates_there_bit_for_bit(interpolation):
     """Frames on a key take its value in bulk, the others FCurve.evaluate: both must be Blender's."""
