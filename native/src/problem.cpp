@@ -239,7 +239,7 @@ void Problem::reset(const Mat4List& basis) {
     stretch_[b] = 1.0;
     location_[b] = parts_[b].location;
   }
-  if (check_basis_scales_) check_differentiable();
+  if (check_basis_scales_) check_differentiable(basis_in_);
   for (int j = 0; j < dof_count(); ++j) {
     const Dof& dof = dofs_[j];
     const int k = static_cast<int>(dof.kind);
@@ -268,7 +268,7 @@ void Problem::reset(const Mat4List& basis) {
 // orthogonalising, normalising and volume scale commute with rotations). A frame with non-uniform
 // scale or shear turns the bones below it non-rigidly, which only full inheritance follows linearly;
 // stretch scales what is below, which the scale-removing modes undo. Those cases are refused here.
-void Problem::check_differentiable() const {
+void Problem::check_differentiable(const Mat4List& basis) const {
   // Whether each needed bone's pose (u_pose) and frame (u_frame) are rotations times a uniform scale,
   // for any rotations the solver may set (they keep basis scales; stretch is uniform).
   std::vector<char> u_pose(n_, 1), u_frame(n_, 1);
@@ -291,7 +291,7 @@ void Problem::check_differentiable() const {
     else if (!how.rotation && how.scale != InheritScale::Full && how.scale != InheritScale::FixShear) frame = true;
     u_frame[b] = frame;
     const bool post = how.scale != InheritScale::Aligned || up;
-    u_pose[b] = frame && post && uniform(basis_in_[b].topLeftCorner<3, 3>().colwise().norm().transpose());
+    u_pose[b] = frame && post && uniform(basis[b].topLeftCorner<3, 3>().colwise().norm().transpose());
   }
   for (int t = 0; t < static_cast<int>(targets_.size()); ++t) {
     for (int b = targets_[t].bone; b >= 0; b = skel_.parent(b)) {

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <exception>
 #include <memory>
+#include <stdexcept>
 #include <thread>
 #include <utility>
 
@@ -564,7 +565,9 @@ struct SequenceSolver::State {
     const int k = static_cast<int>(targets.size()), n = skel.bone_count();
     const int from = L.block < 0 ? 0 : static_cast<int>(static_cast<long>(frames) * L.block / L.blocks);
     const int to = L.block < 0 ? frames : static_cast<int>(static_cast<long>(frames) * (L.block + 1) / L.blocks);
-    for (int f = from; f < to && f < stop.load(); ++f) {  // no frame past one that threw elsewhere
+    // No frame past one that threw elsewhere; that frame itself still runs, so that of two lanes that
+    // throw on one frame the first lane's error is rethrown, whichever threw first.
+    for (int f = from; f < to && f <= stop.load(); ++f) {
       try {
         step(L, f, done + f, positions, rotations, poses);
       } catch (...) {  // nothing may leave a thread
@@ -721,6 +724,11 @@ SequenceResult SequenceSolver::solve(const std::vector<Vec3>& positions, const s
     const Mat4List frame(poses.begin() + static_cast<long>(f) * n, poses.begin() + static_cast<long>(f + 1) * n);
     check_basis(skel, frame, ("poses[" + std::to_string(f) + "]").c_str());
     require_pose_in_range(P, opt, frame, "poses[" + std::to_string(f) + "]");
+    try {  // what the frame's start would throw, before any frame, naming the caller's targets
+      P.check_scales(frame);
+    } catch (const std::invalid_argument& e) {
+      throw std::invalid_argument("poses[" + std::to_string(f) + "]: " + e.what());
+    }
   }
   SequenceResult s;
   s.frames = frames, s.bones = n, s.targets = k;

@@ -285,11 +285,11 @@ TEST(Sequence, MatchesSolveWithStretchRootTranslationAndABoxedSwing) {
   expect_sequence_matches_solve(sc, opt, "stretch, root translation, boxed swing", false);
 }
 
-// A frame that throws (here: a pose that scales the frame of a moved bone unevenly above a bone that
-// inherits scale otherwise than fully, which PinvIK cannot differentiate) stops the solver: the error
-// names the bone, frames_done counts the frames before it, and the solver refuses to go on from a
-// half-solved frame.
-TEST(Sequence, ASolverThatThrewRefusesToGoOn) {
+// A pose that scales the frame of a moved bone unevenly above a bone that inherits scale otherwise
+// than fully (which PinvIK cannot differentiate) is refused before any frame of its piece: the error
+// names the pose and the bone, frames_done stays where it was, and the solver goes on with a good piece
+// as if the bad one had not been given.
+TEST(Sequence, APoseWithoutAnExactJacobianIsRefusedBeforeItsPiece) {
   Rng g(913);
   Skeleton s = chain_with_aligned_tip(g);
   const Mat4List basis0 = identity_basis(3);
@@ -301,24 +301,24 @@ TEST(Sequence, ASolverThatThrewRefusesToGoOn) {
   Mat4List poses;
   for (int f = 0; f < 5; ++f) {
     poses.insert(poses.end(), basis0.begin(), basis0.end());
-    if (f == 3) poses[f * 3] = trs(Vec3::Zero(), Mat3::Identity(), Vec3(1.0, 2.0, 0.5));
+    if (f == 4) poses[f * 3] = trs(Vec3::Zero(), Mat3::Identity(), Vec3(1.0, 2.0, 0.5));
   }
   const std::vector<Vec3> goals(5, t.position);
-  pinvik::SequenceSolver solver(s, basis0, {t}, Options{});
+  pinvik::SequenceSolver solver(s, basis0, {t}, Options{}), fresh(s, basis0, {t}, Options{});
   EXPECT_EQ(solver.solve({goals.begin(), goals.begin() + 3}, {}, {poses.begin(), poses.begin() + 9}).frames, 3);
   try {
     solver.solve({goals.begin() + 3, goals.end()}, {}, {poses.begin() + 9, poses.end()});
     FAIL() << "accepted a non-uniform frame above an ALIGNED bone";
   } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("bone 1 turns in a non-uniformly scaled frame"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("poses[1]: bone 1 turns in a non-uniformly scaled frame"), std::string::npos)
+        << e.what();
   }
   EXPECT_EQ(solver.frames_done(), 3);
-  try {
-    solver.solve({goals.front()}, {}, {basis0.begin(), basis0.end()});
-    FAIL() << "went on from a frame that threw";
-  } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("stopped on bad input at frame 3"), std::string::npos) << e.what();
-  }
+  const SequenceResult went_on = solver.solve({goals.begin() + 3, goals.begin() + 4}, {}, {poses.begin() + 9, poses.begin() + 12});
+  fresh.solve({goals.begin(), goals.begin() + 3}, {}, {poses.begin(), poses.begin() + 9});
+  const SequenceResult expected = fresh.solve({goals.begin() + 3, goals.begin() + 4}, {}, {poses.begin() + 9, poses.begin() + 12});
+  EXPECT_EQ(solver.frames_done(), 4);
+  for (int b = 0; b < 3; ++b) EXPECT_TRUE(went_on.basis[b] == expected.basis[b]) << "bone " << b;
 }
 
 // Pieces without rotations use each target's own, as one call does, whatever an earlier piece gave.
@@ -613,9 +613,10 @@ TEST(Sequence, GroupsSideBySideGiveOneThreadsBits) {
   }
 }
 
-// A lane whose frame throws stops the solver as one thread does: the same error, frames_done the
-// frames before it, and later calls refused.
-TEST(Sequence, AGroupThatThrowsStopsTheSolverAsOneThreadDoes) {
+// A pose one group's chain cannot be differentiated on is refused before its piece whatever the threads
+// (lanes of groups or blocks of frames): the same error, naming the caller's target, frames_done the
+// frames before the piece, and the solver goes on with a good piece.
+TEST(Sequence, APoseOneGroupCannotTakeIsRefusedAlikeOnEveryThreadCount) {
   Tree tree = humanoid_tree();
   const int n = tree.skel.bone_count();
   const int hand = tree.effectors[0], upper_arm = tree.skel.parent(tree.skel.parent(hand));
@@ -653,12 +654,13 @@ TEST(Sequence, AGroupThatThrowsStopsTheSolverAsOneThreadDoes) {
     } catch (const std::invalid_argument& e) {
       errors.push_back(e.what());
     }
-    EXPECT_EQ(solver.frames_done(), 4) << "threads " << threads;
-    EXPECT_THROW(solver.solve({goals.begin(), goals.begin() + k}, {}, {basis0.begin(), basis0.end()}), std::invalid_argument);
+    EXPECT_EQ(solver.frames_done(), 2) << "threads " << threads;
+    EXPECT_EQ(solver.solve({goals.begin(), goals.begin() + k}, {}, {basis0.begin(), basis0.end()}).frames, 1);
   }
   ASSERT_EQ(errors.size(), 4u);
   for (size_t i = 1; i < errors.size(); ++i) EXPECT_EQ(errors[i], errors[0]);
-  EXPECT_NE(errors[0].find("turns in a non-uniformly scaled frame"), std::string::npos) << errors[0];
+  EXPECT_NE(errors[0].find("poses[2]: bone " + std::to_string(tree.skel.parent(hand)) + " turns in a non-uniformly scaled frame above "
+                           "bones of targets[0]"), std::string::npos) << errors[0];
 }
 
 // Options::warm_start = false: every frame starts from its own pose (poses[f], else basis0), as

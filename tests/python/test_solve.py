@@ -418,3 +418,37 @@ def test_without_warm_start_each_frame_is_solve_from_its_own_pose():
             assert np.array_equal(cold.basis[f], alone.basis) and cold.iterations[f] == alone.iterations
             differs += not np.array_equal(warm.basis[f], alone.basis)
         assert differs > 0
+
+
+def two_limbs_on_a_still_root(partial):
+    """A root no target moves and two two-bone chains on it (two independent groups); the lower bone of
+    the chains in `partial` inherits no scale, so a non-uniformly scaled root leaves its chain without an
+    exact Jacobian."""
+    heads = [(0, 0, 0), (0.1, 0, 1), (0.1, 0, 2), (-0.1, 0, 1), (-0.1, 0, 2)]
+    rest = identity(5)
+    rest[:, :3, 3] = heads
+    skel = pk.Skeleton([-1, 0, 1, 0, 3], rest, [1.0] * 5)
+    for chain in partial:
+        skel.set_inheritance((2, 4)[chain], inherit_rotation=True, inherit_scale='NONE', local_location=True)
+    targets = [pk.Target(2, [0.5, 0, 2.5], chain=2), pk.Target(4, [-0.5, 0, 2.5], chain=2)]
+    return skel, targets
+
+
+@pytest.mark.parametrize("warm", [True, False])
+def test_a_pose_no_chain_can_be_differentiated_on_is_refused_before_any_frame_by_the_callers_target(warm):
+    """The frame's pose is checked with every target before any frame is solved: the error names the
+    pose and the caller's target (a group's own Problem named its first target targets[0]), the same
+    whatever the threads, and nothing is written. Both chains broken: the first one's error, always."""
+    poses = np.tile(np.eye(4), (4, 5, 1, 1))
+    poses[2, 0, :3, :3] = np.diag([1.0, 2.0, 0.5])
+    for partial, named in (((1,), r"poses\[2\]: bone 3 .* targets\[1\]"), ((0, 1), r"poses\[2\]: bone 1 .* targets\[0\]")):
+        skel, targets = two_limbs_on_a_still_root(partial)
+        positions = np.array([[t.position for t in targets]] * 4)
+        for threads in (1, 2, 2, 2, 3):
+            solver = pk.SequenceSolver(skel, identity(5), targets, pk.Options(threads=threads, warm_start=warm))
+            out = np.full((4, 5, 4, 4), 7.0)
+            with pytest.raises(ValueError, match=named):
+                solver.solve(positions, poses=poses, out=out)
+            assert solver.frames_done == 0 and (out == 7.0).all()
+        with pytest.raises(ValueError, match=named.split(": ")[1]):  # solve() of that pose alone says the same
+            pk.solve(skel, poses[2], targets)

@@ -45,6 +45,12 @@ class Problem {
   // everything above), what a new Problem on that basis would hold; basis_for keeps every other bone
   // as the Problem was built (solve_sequence merges only the bones with DOFs).
   void reset(const Mat4List& basis);
+  // Throws what reset(basis) would for scales that leave a chain without an exact Jacobian, naming this
+  // Problem's targets; changes nothing. A sequence checks every pose with the Problem of all targets
+  // before any frame, so a group's or unit's own Problem never names its targets by its own indices.
+  void check_scales(const Mat4List& basis) const {
+    if (check_basis_scales_) check_differentiable(basis);
+  }
   // For a Problem that solves frame after frame (solve_sequence): reset() keeps the angles of a bone
   // whose new basis is bit for bit the one this Problem made of them, as long as they lie where the
   // decomposition would put them (decomposing again gives them back only to rounding, at a fifth of a
@@ -124,7 +130,7 @@ class Problem {
   void apply(const VecX& theta);
   void cache_rotation(int bone);
   void swing_terms(int bone, Vec3& swing_y, Eigen::Vector2d& jl) const;
-  void check_differentiable() const;
+  void check_differentiable(const Mat4List& basis) const;
 
   const Skeleton& skel_;
   Mat4List basis_in_;
