@@ -138,6 +138,7 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
   location_.assign(n_, Vec3::Zero());
   first_dof_.assign(n_, -1);
   rotation_.assign(n_, Mat3::Identity());
+  swing_.assign(n_, Swing{});
   for (int b = 0; b < n_; ++b) {
     if (!moving[b]) continue;
     const JointSettings& ik = skel.ik(b);
@@ -232,10 +233,18 @@ void Problem::reset(const Mat4List& basis) {
     basis_in_[b] = work_basis_[b] = basis[b];
   }
   theta0_.resize(dof_count());
+  decomposed_.resize(n_);
   for (int b = 0; b < n_; ++b) {
     if (first_dof_[b] < 0 || kept_[b]) continue;
-    parts_[b] = split_basis(basis[b]);
-    angles_[b] = swing_twist_angles(parts_[b].rotation);
+    Decomposed& d = decomposed_[b];
+    if (!d.valid || !same_bits(basis[b], d.basis)) {  // the same bits decompose to the same bits
+      d.basis = basis[b];
+      d.parts = split_basis(basis[b]);
+      d.angles = swing_twist_angles(d.parts.rotation);
+      d.valid = true;
+    }
+    parts_[b] = d.parts;
+    angles_[b] = d.angles;
     stretch_[b] = 1.0;
     location_[b] = parts_[b].location;
   }
@@ -361,18 +370,19 @@ Quat swing_of(const Vec3& a, double& t, double& hs, double& hc) {
 
 void Problem::cache_rotation(int b) {
   const Vec3& a = angles_[b];
-  double t, hs, hc;
-  const Quat swing = swing_of(a, t, hs, hc);
+  Swing& sw = swing_[b];
+  sw.q = swing_of(a, sw.t, sw.hs, sw.hc);
   const Quat twist(std::cos(0.5 * a.y()), 0.0, std::sin(0.5 * a.y()), 0.0);
-  rotation_[b] = (swing * twist).toRotationMatrix();
+  rotation_[b] = (sw.q * twist).toRotationMatrix();
 }
 
-// What the Jacobian needs of a bone's swing at angles a: S e_y, the twist axis in the parent frame, and
-// the coefficients of the swing's left Jacobian (I + c0 W + c1 W^2). Computed when a Jacobian is, not on
-// every evaluate.
+// What the Jacobian needs of a bone's swing at its angles: S e_y, the twist axis in the parent frame, and
+// the coefficients of the swing's left Jacobian (I + c0 W + c1 W^2), from the swing apply() made of the
+// same angles. Computed when a Jacobian is, not on every evaluate.
 void Problem::swing_terms(int b, Vec3& swing_y, Eigen::Vector2d& jl) const {
-  double t, hs, hc;
-  swing_y = swing_of(angles_[b], t, hs, hc).toRotationMatrix().col(1);
+  const Swing& sw = swing_[b];  // the pose evaluated is the last apply's
+  const double t = sw.t, hs = sw.hs, hc = sw.hc;
+  swing_y = sw.q.toRotationMatrix().col(1);
   if (t < 1e-4) {
     jl = Eigen::Vector2d(0.5 - t * t / 24.0, 1.0 / 6.0 - t * t / 120.0);
   } else {

@@ -169,9 +169,24 @@ class Problem {
   std::vector<BasisParts> parts_;  // split of the input basis per bone
   std::vector<Vec3> angles_;       // working swing-twist angles per bone
   std::vector<char> kept_;         // per bone: reset() kept its angles (scratch)
+  // The last basis each bone was decomposed from, and what it gave: without warm starts every frame of
+  // a sequence starts from the same basis0 (or the same pose), decomposed once (3 us of a frame's 60 on
+  // the benchmark's body).
+  struct Decomposed {
+    Mat4 basis = Mat4::Zero();
+    BasisParts parts;
+    Vec3 angles = Vec3::Zero();
+    bool valid = false;
+  };
+  std::vector<Decomposed> decomposed_;
   std::vector<double> stretch_;
   std::vector<Vec3> location_;
   std::vector<Mat3> rotation_;            // per bone: S(x, z) T(y) at the last apply
+  struct Swing {  // per bone, at the last apply: the swing and its angle's trigonometry (for the Jacobian)
+    Quat q = Quat::Identity();
+    double t = 0.0, hs = 0.0, hc = 1.0;
+  };
+  std::vector<Swing> swing_;
   struct BoxedSwing {
     int bone, jx, jz;  // its RotX and RotZ DOFs (-1: locked)
   };
