@@ -3,6 +3,7 @@
 
     report = pinvik.api.bake(obj, 1, 250)          # all enabled targets, into a new action
 """
+import re
 import time
 from dataclasses import dataclass, field
 
@@ -199,9 +200,7 @@ def _prepare_quietly(jobs, depsgraph, frames, known, clock):
             _prepare(job, depsgraph, first_frame)
     except PinvikError:
         return False
-    # Keyed bones are no pose read: from their own pose, every frame starts from their keys on it.
-    return not any((job.posed and not (job.keyed and not job.options.warm_start))
-                   or (job.options.warm_start and not sampling.fixed_bones(job.obj, [job.rig.names[b] for b in job.moving]))
+    return not any(job.posed or not sampling.fixed_bones(job.obj, [job.rig.names[b] for b in job.moving])
                    or any(".constraints[" in path for path in keyframes.animated_paths(job.obj)) for job in jobs)
 
 
@@ -412,7 +411,7 @@ def _solve(pk, job, frames):
         # Runs of frames on which the same targets act, each solved from the last frame before it; within
         # a run, chunks of one SequenceSolver (together one call's bits), so a long bake can be cancelled
         # and shows progress while it solves.
-        solver, solver_on = None, None
+        solver, solver_on, a, on = None, None, 0, []
         for a, b, on in runs:
             if not on:  # no IK acts: Blender shows the pose beneath
                 basis[a:b] = held[a:b]
@@ -438,8 +437,12 @@ def _solve(pk, job, frames):
             if opt.warm_start:  # the next run goes on from this one's last frame, else from the held pose
                 start = basis[b - 1]
             yield b / n_frames
-    except ValueError as exc:
-        raise PinvikError(f"Armature '{obj.name}': {named(rig, str(exc))}") from None
+    except ValueError as exc:  # the solver counts frames from the run's first and targets among those acting
+        message = re.sub(r"\bposes\[(\d+)\]", lambda m: f"frame {frames[a + int(m.group(1))]:g}", str(exc))
+        message = re.sub(r"\btargets\[(\d+)\]", lambda m: f"target {on[int(m.group(1))] + 1} "
+                         f"('{job.targets[on[int(m.group(1))]].bone}')" if int(m.group(1)) < len(on) else m.group(0),
+                         message)
+        raise PinvikError(f"Armature '{obj.name}': {named(rig, message)}") from None
     if poles:
         pole_positions = _in_armature_space(job.arm_world, job.pole_world)[:, :, :3, 3]
         for j, i in enumerate(poles):  # all the frames it acts on in one batch

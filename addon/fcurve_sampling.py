@@ -41,7 +41,20 @@ def direct(obj, scene, enabled):
         return False
     # An animated rotation mode changes what the channels mean; animated visibility, whether Blender
     # evaluates the object at all.
-    return not any(fc.data_path in ("rotation_mode", "hide_viewport") for fc in object_fcurves(obj, ad.action))
+    curves = object_fcurves(obj, ad.action)
+    return not any(fc.data_path in ("rotation_mode", "hide_viewport") for fc in curves) and \
+        all(readable(fc) for fc in curves if fc.data_path in _CHANNELS)
+
+
+def readable(fc):
+    """Whether channel_values reads `fc` as Blender's animation system plays it: not in a muted group
+    (what Blender then does differs between versions), a valid path, and not empty with modifiers (Blender
+    may make values of those or skip them)."""
+    if fc.group is not None and fc.group.mute:
+        return False
+    if not getattr(fc, "is_valid", True):
+        return False
+    return len(fc.keyframe_points) > 0 or len(fc.modifiers) == 0
 
 
 def _channels(obj, frames):
@@ -56,8 +69,8 @@ def _channels(obj, frames):
 def channel_values(fcurves, defaults, frames):
     """{data path: (F, size) values on `frames`, or (1, size) where no F-curve moves it} of each channel
     in `defaults` ({data path: its current value, a sequence}) as Blender's animation system sets it from
-    `fcurves`: a muted curve, and one with neither keys nor a generating modifier, leave the value as
-    it is (Blender skips them: BKE_fcurve_is_empty)."""
+    `fcurves` (each one `readable`): a muted curve, and one with neither keys nor modifiers, leave the
+    value as it is (Blender skips them: BKE_fcurve_is_empty)."""
     out = {path: np.array(value, dtype=np.float64).reshape(1, -1) for path, value in defaults.items()}
     for fc in fcurves:
         path = fc.data_path
@@ -73,8 +86,8 @@ def channel_values(fcurves, defaults, frames):
 
 
 def _empty(fc):
-    """No keys and no modifier that makes a curve of its own: Blender does not evaluate it."""
-    return len(fc.keyframe_points) == 0 and not any(m.type in ('GENERATOR', 'FNGENERATOR') for m in fc.modifiers)
+    """No keys and no modifiers: Blender does not evaluate it (BKE_fcurve_is_empty)."""
+    return len(fc.keyframe_points) == 0 and len(fc.modifiers) == 0
 
 
 def _take_keys(fc, frames, column):

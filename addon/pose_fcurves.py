@@ -4,8 +4,9 @@
 A bake that starts every frame from the keyed pose needs each bone's matrix_basis on every frame; after
 a first bake, every chain bone is keyed. Read by a frame_set sweep that evaluates the armature, that
 costs 0.24 ms a frame on the benchmark's metarig (four times the whole first bake). When nothing but
-the armature's action moves the bones read (no driver on them, no NLA, no constraint on them, no IK
-that could turn them), Blender's matrix_basis is BKE_pchan_to_mat4 of the bone's channels: location
+the armature's action moves the bones read, on any frame (no driver on them, no NLA, no constraint on
+them, no IK acting, no key or driver on any constraint, no Armature-data animation, the armature in
+Pose Position), Blender's matrix_basis is BKE_pchan_to_mat4 of the bone's channels: location
 (dropped for a bone connected to its parent), then the rotation in the bone's mode (a quaternion
 normalised, a zero one read as (0, 1, 0, 0); an axis-angle's axis normalised, a zero axis no
 rotation; Euler angles in their order), times diag(scale). Those channels on any frame are their
@@ -17,8 +18,7 @@ import numpy as np
 from . import fcurve_sampling, rotation_keys
 from .keyframes import object_fcurves
 
-# Read once per bake as they stand (rig_read): keyed, they would be another pose's settings.
-_SETTINGS = ("rotation_mode", "ik_", "lock_ik_", "use_ik_")
+_TRANSFORMS = ("location", "rotation_quaternion", "rotation_euler", "rotation_axis_angle", "scale")
 
 
 def _prefix(name):
@@ -27,8 +27,14 @@ def _prefix(name):
 
 def direct(obj, names):
     """True when the bases of the named bones of armature `obj` on every frame follow from its action's
-    F-curves alone (see above), with IK constraints silenced as a bake silences them."""
+    F-curves alone (see above), with IK constraints silenced as a bake silences them. Conservative:
+    anything that could pose them otherwise, now or on another frame, says False (the sweep reads it)."""
     if bpy.context.scene.render.frame_map_old != bpy.context.scene.render.frame_map_new:
+        return False
+    data = obj.data
+    if data.pose_position != 'POSE' or (data.animation_data is not None and (
+            data.animation_data.action is not None or len(data.animation_data.drivers)
+            or len(data.animation_data.nla_tracks))):
         return False
     if any(not c.mute for n in names for c in obj.pose.bones[n].constraints):
         return False
@@ -38,7 +44,8 @@ def direct(obj, names):
     if ad is None:
         return True
     prefixes = tuple(_prefix(n) for n in names)
-    if any(fc.data_path.startswith(prefixes) for fc in ad.drivers):
+    # A driver on those bones, or on any constraint (one that is muted now may act on another frame).
+    if any(fc.data_path.startswith(prefixes) or ".constraints[" in fc.data_path for fc in ad.drivers):
         return False
     if len(ad.nla_tracks) or getattr(ad, "use_tweak_mode", False):
         return False
@@ -46,8 +53,19 @@ def direct(obj, names):
         return True
     if ad.action_blend_type != 'REPLACE' or ad.action_influence != 1.0 or ad.action_extrapolation != 'HOLD':
         return False
-    settings = tuple(p + s for p in prefixes for s in _SETTINGS)
-    return not any(fc.data_path.startswith(settings) for fc in object_fcurves(obj, ad.action))
+    transforms = tuple(p + t for p in prefixes for t in _TRANSFORMS)
+    for fc in object_fcurves(obj, ad.action):
+        path = fc.data_path
+        if ".constraints[" in path:  # keys that switch a constraint, here or anywhere
+            return False
+        if not path.startswith(prefixes):
+            continue
+        # Only transform channels read as Blender plays them: any other setting of theirs keyed (IK
+        # settings, the rotation mode, B-Bone shape) takes the sweep.
+        if not (path.startswith(transforms) and path[path.rfind(".") + 1:] in _TRANSFORMS
+                and fcurve_sampling.readable(fc)):
+            return False
+    return True
 
 
 def bases(obj, names, frames):

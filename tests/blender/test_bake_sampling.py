@@ -260,6 +260,29 @@ def test_a_goal_in_an_excluded_collection_is_named_unless_a_constraint_pulls_it_
     reaches_goal_in_world(obj, "B2", goal)
 
 
+def test_a_pose_no_chain_can_be_differentiated_on_is_named_by_frame_and_target_and_nothing_is_written():
+    """A bone above the second target's chain keyed to a non-uniform scale on frame 11, over a bone that
+    inherits no scale: the error names the frame and that target by its bone (the solver's own message
+    counts poses from the piece and targets among those acting)."""
+    obj = rigs.chain("Arm", n=4)
+    obj.data.bones["B3"].inherit_scale = 'NONE'
+    root = obj.pose.bones["B0"]
+    for f, s in ((1, (1.0, 1.0, 1.0)), (11, (1.0, 2.0, 0.5)), (21, (1.0, 1.0, 1.0))):
+        root.scale = s
+        root.keyframe_insert("scale", frame=f)
+    for fc in pinvik.keyframes.object_fcurves(obj, obj.animation_data.action):
+        for kp in fc.keyframe_points:
+            kp.interpolation = 'CONSTANT'  # the scale is uneven on frames 11-20 only
+    other = rigs.empty("Other", (0.5, 0.5, 0.5))
+    add_target(obj, "B0", other, chain=1)
+    add_target(obj, "B3", animated_goal(), chain=2)
+    action = obj.animation_data.action
+    with pytest.raises(PinvikError, match=r"'Arm': frame 11: bone 'B2' turns in a non-uniformly scaled frame "
+                                          r"above bones of target 2 \('B3'\)"):
+        pinvik.api.bake(obj, 1, 21)
+    assert obj.animation_data.action == action and not obj.hide_viewport
+
+
 def test_a_bone_above_the_chain_scaled_to_zero_is_named_and_nothing_is_written():
     obj = rigs.chain("Arm", n=4)
     root = obj.pose.bones["B0"]
@@ -360,10 +383,11 @@ def baked_values(obj):
     return {(fc.data_path, fc.array_index): np.array([k.co[1] for k in fc.keyframe_points]) for fc in curves}
 
 
-def test_a_rebake_over_its_own_keys_sets_no_frame_and_keys_what_a_sweep_would(monkeypatch):
+def test_a_rebake_over_its_own_keys_sweeps_no_frames_and_keys_what_a_sweep_would(monkeypatch):
     """From the keyed pose, a second bake starts every frame from the first bake's keys. Read from the
-    armature's F-curves (pose_fcurves), that sets no frame; it keys what reading the pose by a frame_set
-    sweep keys, and what the first bake keyed (each frame starts solved)."""
+    armature's F-curves (pose_fcurves), that needs no sweep (the first frame is set to read the rig
+    there); it keys what reading the pose by a frame_set sweep keys, and what the first bake keyed (each
+    frame starts solved)."""
     obj = rigs.chain("Arm", n=3)
     goal = animated_goal()
     add_target(obj, "B2", goal)
@@ -375,10 +399,11 @@ def test_a_rebake_over_its_own_keys_sets_no_frame_and_keys_what_a_sweep_would(mo
     bpy.app.handlers.frame_change_pre.append(lambda scene, *_: frames_set.append(scene.frame_current))
     try:
         again = pinvik.api.bake(obj, 1, 21)
-        assert frames_set == [] and scene.frame_current == 7
+        assert frames_set == [1, 7] and scene.frame_current == 7  # the first frame and back: no sweep
         direct = baked_values(obj)
         monkeypatch.setattr(pinvik.pose_fcurves, "direct", lambda obj, names: False)
         obj.animation_data.action = bpy.data.actions[first.action]
+        frames_set.clear()
         pinvik.api.bake(obj, 1, 21)
         assert len(frames_set) == 21 + 2 and scene.frame_current == 7  # the sweep, the first frame, frame 7
         swept = baked_values(obj)

@@ -80,19 +80,26 @@ def test_interpolation_modifiers_and_muted_curves_match_blender():
 
 
 def test_a_curve_without_keys_leaves_its_channel_as_blender_does():
-    """Blender skips an F-curve with no keys (and no generating modifier); one with a Generator makes its
-    own curve."""
+    """Blender skips an F-curve with no keys and no modifiers; one with modifiers, or in a muted group
+    (Blender versions differ on what that plays), takes the sweep."""
     from pinvik import keyframes
     obj = empty()
     for frame, x in ((1, 0.0), (11, 2.0)):
         key(obj, "location", frame, (x, x, x))
     curves = keyframes.object_fcurves(obj, obj.animation_data.action)
     curves[1].keyframe_points.clear()
-    curves[2].keyframe_points.clear()
-    curves[2].modifiers.new('GENERATOR')
     obj.location[1] = 4.0
     check_direct(obj)
     assert fcurve_sampling.world_matrices(obj, [5.0])[0, 1, 3] == 4.0
+    enabled = sampling._enabled_objects(bpy.context.view_layer)
+    curves[1].modifiers.new('GENERATOR')
+    assert not fcurve_sampling.direct(obj, bpy.context.scene, enabled)
+    curves[1].modifiers.remove(curves[1].modifiers[0])
+    assert fcurve_sampling.direct(obj, bpy.context.scene, enabled)
+    groups = keyframes.channel_fcurves(obj.animation_data.action, obj).groups
+    curves[0].group = group = groups.new("Muted")
+    group.mute = True
+    assert not fcurve_sampling.direct(obj, bpy.context.scene, enabled)
 
 
 @pytest.mark.parametrize("interpolation", ['BEZIER', 'LINEAR', 'CONSTANT', 'ELASTIC', 'BACK'])

@@ -94,8 +94,24 @@ def _constraint(obj):
     obj.pose.bones["B1"].constraints.new('COPY_ROTATION').target = rigs.empty("Other", (1, 0, 0))
 
 
-def _ik_elsewhere(obj):
+def _ik_elsewhere(obj):  # on a bone not read, whose chain turns those read
     obj.pose.bones["B2"].constraints.new('IK').target = rigs.empty("Goal", (1, 1, 0))
+
+
+def _muted_ik_driven_elsewhere(obj):  # muted now, acting from frame 8 on
+    c = obj.pose.bones["B2"].constraints.new('IK')
+    c.target, c.mute = rigs.empty("Goal", (1, 1, 0)), True
+    c.driver_add("mute").driver.expression = "frame < 8"
+
+
+def _muted_constraint_keyed(obj):  # on a bone read, muted now, keyed to act on frame 8
+    c = obj.pose.bones["B0"].constraints.new('COPY_ROTATION')
+    c.target = rigs.empty("Other", (1, 0, 0))
+    c.mute = True
+    c.keyframe_insert("mute", frame=1)
+    c.mute = False
+    c.keyframe_insert("mute", frame=8)
+    c.mute = True
 
 
 def _influence(obj):
@@ -110,18 +126,45 @@ def _ik_setting(obj):
     obj.pose.bones["B1"].keyframe_insert("ik_stretch", frame=1)
 
 
+def _group_muted(obj):  # Blender versions differ on what a muted group plays
+    groups = keyframes.channel_fcurves(obj.animation_data.action, obj).groups
+    group = groups.get("Muted") or groups.new("Muted")
+    for fc in bone_fcurves(obj, "B0"):
+        fc.group = group
+    group.mute = True
+
+
+def _empty_curve_with_a_modifier(obj):
+    fc = bone_fcurves(obj, "B0")[0]
+    fc.keyframe_points.clear()
+    fc.modifiers.new('LIMITS')
+
+
+def _rest_position(obj):
+    obj.data.pose_position = 'REST'
+
+
+def _armature_data_animated(obj):
+    obj.data.bones["B1"].use_inherit_rotation = False
+    obj.data.keyframe_insert('bones["B1"].use_inherit_rotation', frame=1)
+
+
 def _time_remapping(obj):
     bpy.context.scene.render.frame_map_new = 200
 
 
-@pytest.mark.parametrize("change", [_driver, _nla, _constraint, _ik_elsewhere, _influence, _rotation_mode,
-                                    _ik_setting, _time_remapping])
-def test_what_else_can_pose_a_bone_takes_the_sweep(change):
+@pytest.mark.parametrize("change", [_driver, _nla, _constraint, _ik_elsewhere, _muted_ik_driven_elsewhere,
+                                    _muted_constraint_keyed, _influence, _rotation_mode, _ik_setting, _group_muted,
+                                    _empty_curve_with_a_modifier, _rest_position, _armature_data_animated,
+                                    _time_remapping])
+def test_what_else_can_pose_a_bone_on_any_frame_takes_the_sweep(change):
     obj = rigs.chain("Arm", n=3)
     key(obj.pose.bones["B0"], "rotation_quaternion", 1, (1.0, 0.2, 0.0, 0.0))
-    assert pose_fcurves.direct(obj, NAMES)
+    key(obj.pose.bones["B0"], "rotation_quaternion", 9, (1.0, 0.0, 0.3, 0.0))
+    names = ["B0", "B1"]  # B2 is not read
+    assert pose_fcurves.direct(obj, names)
     change(obj)
-    assert not pose_fcurves.direct(obj, NAMES)
+    assert not pose_fcurves.direct(obj, names)
 
 
 def test_a_driver_or_constraint_on_a_bone_not_read_leaves_the_others_direct():
@@ -129,5 +172,8 @@ def test_a_driver_or_constraint_on_a_bone_not_read_leaves_the_others_direct():
     key(obj.pose.bones["B0"], "rotation_quaternion", 1, (1.0, 0.2, 0.0, 0.0))
     obj.pose.bones["B2"].driver_add("location", 0).driver.expression = "frame * 0.01"
     obj.pose.bones["B2"].constraints.new('COPY_ROTATION').target = rigs.empty("Other", (1, 0, 0))
+    obj.pose.bones["B2"]["prop"] = 1.0
+    obj.pose.bones["B1"]["prop"] = 1.0
+    obj.pose.bones["B1"].keyframe_insert('["prop"]', frame=1)  # a custom property poses nothing
     assert pose_fcurves.direct(obj, ["B0", "B1"])
     assert not pose_fcurves.direct(obj, NAMES)
