@@ -438,7 +438,8 @@ def _solve(pk, job, frames):
                 start = basis[b - 1]
             yield b / n_frames
     except ValueError as exc:  # the solver counts frames from the run's first and targets among those acting
-        message = re.sub(r"\bposes\[(\d+)\]", lambda m: f"frame {frames[a + int(m.group(1))]:g}", str(exc))
+        message = re.sub(r"\bposes\[(\d+)\](?:\[(\d+)\])?", lambda m: f"frame {frames[a + int(m.group(1))]:g}"
+                         + (f": bone {m.group(2)}" if m.group(2) else ""), str(exc))
         message = re.sub(r"\btargets\[(\d+)\]", lambda m: f"target {on[int(m.group(1))] + 1} "
                          f"('{job.targets[on[int(m.group(1))]].bone}')" if int(m.group(1)) < len(on) else m.group(0),
                          message)

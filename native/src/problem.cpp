@@ -61,7 +61,8 @@ void validate_target(const Target& t, int index, int n) {
 
 }  // namespace
 
-Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt)
+Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt,
+                 bool check_scales)
     : skel_(skel), opt_(opt), targets_(targets), n_(skel.bone_count()) {
   check_basis(skel, basis, "basis");
   validate_options(opt, n_);
@@ -199,7 +200,9 @@ Problem::Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<
   effector_.assign(k, Vec3::Zero());
   position_error_.assign(k, Vec3::Zero());
   rotation_error_.assign(k, Vec3::Zero());
+  scales_deferred_ = !check_scales;
   reset(basis);
+  scales_deferred_ = false;
 }
 
 namespace {
@@ -248,7 +251,7 @@ void Problem::reset(const Mat4List& basis) {
     stretch_[b] = 1.0;
     location_[b] = parts_[b].location;
   }
-  if (check_basis_scales_) check_differentiable(basis_in_);
+  if (check_basis_scales_ && !scales_deferred_) check_differentiable(basis_in_);
   for (int j = 0; j < dof_count(); ++j) {
     const Dof& dof = dofs_[j];
     const int k = static_cast<int>(dof.kind);
@@ -309,7 +312,7 @@ void Problem::check_differentiable(const Mat4List& basis) const {
       for (int j = first_dof_[b]; j < dof_count() && dofs_[j].bone == b; ++j) stretch |= dofs_[j].kind == DofKind::Stretch;
       require(u_frame[b] && !stretch, [&] {
         return "bone " + std::to_string(b) + (stretch ? " may stretch" : " turns in a non-uniformly scaled frame") +
-               " above bones of targets[" + std::to_string(t) +
+               " above bones of targets[" + std::to_string(caller_target(t)) +
                "] that inherit scale or rotation otherwise than fully, which PinvIK cannot differentiate exactly; " +
                (stretch ? "set its ik_stretch to 0" : "give the bones above it uniform scale") +
                " or those below full inheritance";

@@ -4,6 +4,7 @@
 #include <exception>
 #include <memory>
 #include <stdexcept>
+#include <string>
 #include <thread>
 #include <utility>
 
@@ -352,10 +353,17 @@ class GroupedProblem {
     }
     for (const Problem::Unit& unit : units_) {
       std::vector<Target> mine;
-      for (int t : unit.targets) mine.push_back(targets[t]);
-      owned_.push_back(std::make_unique<Problem>(skel, basis, mine, opt));
+      std::vector<int> names;
+      for (int t : unit.targets) mine.push_back(targets[t]), names.push_back(all.caller_target(t));
+      owned_.push_back(std::make_unique<Problem>(skel, basis, mine, opt, false));
+      owned_.back()->name_targets(std::move(names));
       problems_.push_back(owned_.back().get());
     }
+  }
+  // What each unit's reset would throw for the basis's scales (a unit downstream starts from what the
+  // units before it made of the basis, the same scales).
+  void check_scales(const Mat4List& basis) const {
+    for (const Problem* P : problems_) P->check_scales(basis);
   }
   int size() const { return static_cast<int>(units_.size()); }
   static Problem::Unit whole(int k) {
@@ -433,11 +441,12 @@ std::vector<std::vector<int>> independent_groups(const Skeleton& skel, const Mat
 }
 
 Result solve(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt) {
-  Problem P(skel, basis, targets, opt);
+  Problem P(skel, basis, targets, opt, false);
   if (opt.method == Method::Analytic) detail::check_two_bone(P);
   require_pose_in_range(P, opt, basis, "basis");
   Result r;
   GroupedProblem G(skel, basis, targets, opt, P);
+  G.check_scales(basis);  // with the units it solves in: each needs only its own chains exact
   if (G.size() == 1)
     r.basis = P.basis_for(solve_problem(P, opt, r));  // the usual case: no merge needed
   else
@@ -449,7 +458,7 @@ Result solve(const Skeleton& skel, const Mat4List& basis, const std::vector<Targ
 // frame's result, which the next frame starts from.
 struct SequenceSolver::State {
   State(const Skeleton& s, const Mat4List& b, const std::vector<Target>& t, const Options& o)
-      : skel(s), basis0(b), targets(t), opt(o), P(skel, basis0, targets, opt) {}
+      : skel(s), basis0(b), targets(t), opt(o), P(skel, basis0, targets, opt, false) {}
   Skeleton skel;  // a copy: the Problems refer to it, and the caller's may go
   Mat4List basis0;
   std::vector<Target> targets;
@@ -503,7 +512,7 @@ struct SequenceSolver::State {
         Lane L;
         L.targets = whole.targets;
         L.block = i, L.blocks = count;
-        L.own_P = std::make_unique<Problem>(skel, basis0, targets, opt);
+        L.own_P = std::make_unique<Problem>(skel, basis0, targets, opt, false);
         L.own_G = std::make_unique<GroupedProblem>(skel, basis0, targets, opt, *L.own_P);
         L.P = L.own_P.get(), L.G = L.own_G.get();
         L.start = basis0;
@@ -519,12 +528,25 @@ struct SequenceSolver::State {
       L.targets = group;
       std::vector<Target> mine;
       for (int t : group) mine.push_back(targets[t]);
-      L.own_P = std::make_unique<Problem>(skel, basis0, mine, opt);
+      L.own_P = std::make_unique<Problem>(skel, basis0, mine, opt, false);
+      L.own_P->name_targets(group);
       L.own_G = std::make_unique<GroupedProblem>(skel, basis0, mine, opt, *L.own_P);
       L.P = L.own_P.get(), L.G = L.own_G.get();
       if (opt.warm_start) L.G->follow_frames();
       L.start = basis0;
       lanes.push_back(std::move(L));
+    }
+  }
+
+  // L's Problems reset to L.start, frame f's start; what the start's bones are refused for (a Problem
+  // calls its input `basis`) named as the frame's pose, poses[f][bone], when it comes from poses.
+  static void reset_from(Lane& L, int f, bool posed) {
+    try {
+      L.G->reset(L.start);
+    } catch (const std::invalid_argument& e) {
+      const std::string what = e.what();
+      if (!posed || what.rfind("basis[", 0) != 0) throw;
+      throw std::invalid_argument("poses[" + std::to_string(f) + "][" + what.substr(6));
     }
   }
 
@@ -537,7 +559,7 @@ struct SequenceSolver::State {
     const int k = static_cast<int>(targets.size()), n = skel.bone_count();
     if (!opt.warm_start) {  // the frame's own pose, as solve() of this frame alone starts
       for (int b = 0; b < n; ++b) L.start[b] = poses.empty() ? basis0[b] : poses[static_cast<size_t>(f) * n + b];
-      L.G->reset(L.start);
+      reset_from(L, f, !poses.empty());
     } else if (!poses.empty()) {
       const Mat4List& previous = before > 0 ? L.r.basis : basis0;
       for (int b = 0; b < n; ++b) {
@@ -545,7 +567,7 @@ struct SequenceSolver::State {
         L.start[b] = L.P->first_dof(b) < 0 ? pose
                      : replace_rotation(pose, split_basis(pose), split_basis(previous[b]).rotation.toRotationMatrix(), 1.0);
       }
-      L.G->reset(L.start);
+      reset_from(L, f, true);
     } else if (before > 0) {
       std::swap(L.start, L.r.basis);  // G.solve sets r.basis afresh
       L.G->reset(L.start);            // warm start: what solve() on the previous result sees
@@ -667,6 +689,7 @@ SequenceSolver::SequenceSolver(const Skeleton& skel, const Mat4List& basis0, con
   State& st = *state_;
   if (opt.method == Method::Analytic) detail::check_two_bone(st.P);
   st.G = std::make_unique<GroupedProblem>(st.skel, st.basis0, st.targets, st.opt, st.P);
+  st.G->check_scales(st.basis0);
   if (opt.warm_start) st.G->follow_frames();  // else each frame decomposes its start as solve() does
   st.make_lanes();
 }
@@ -725,7 +748,7 @@ SequenceResult SequenceSolver::solve(const std::vector<Vec3>& positions, const s
     check_basis(skel, frame, ("poses[" + std::to_string(f) + "]").c_str());
     require_pose_in_range(P, opt, frame, "poses[" + std::to_string(f) + "]");
     try {  // what the frame's start would throw, before any frame, naming the caller's targets
-      P.check_scales(frame);
+      st.G->check_scales(frame);
     } catch (const std::invalid_argument& e) {
       throw std::invalid_argument("poses[" + std::to_string(f) + "]: " + e.what());
     }

@@ -452,3 +452,51 @@ def test_a_pose_no_chain_can_be_differentiated_on_is_refused_before_any_frame_by
             assert solver.frames_done == 0 and (out == 7.0).all()
         with pytest.raises(ValueError, match=named.split(": ")[1]):  # solve() of that pose alone says the same
             pk.solve(skel, poses[2], targets)
+
+
+def test_scales_are_checked_on_the_units_a_solve_is_made_of():
+    """A pose that leaves a chain's derivative inexact only for a downstream target's view of an upstream
+    bone: solved in units (the default), no unit differentiates through that bone, so solve() and the
+    sequence both solve it (a frame from its own pose is solve() of it, bit for bit); as one unit
+    (split_groups off) both refuse it, naming that target."""
+    rest = identity(4)
+    rest[:, 2, 3] = [0, 1, 2, 3]
+    skel = pk.Skeleton([-1, 0, 1, 2], rest, [1.0] * 4)
+    skel.set_inheritance(2, inherit_rotation=True, inherit_scale='NONE', local_location=True)
+    targets = [pk.Target(1, [0.3, 0.2, 1.9], chain=1), pk.Target(3, [0.2, 0.1, 2.9], chain=1)]
+    poses = np.tile(np.eye(4), (3, 4, 1, 1))
+    poses[1, 0, :3, :3] = np.diag([1.0, 1.5, 0.8])
+    positions = np.array([[t.position for t in targets]] * 3)
+    alone = pk.solve(skel, poses[1], targets)
+    for warm in (True, False):
+        seq = pk.solve_sequence(skel, identity(4), targets, positions, poses=poses,
+                                options=pk.Options(warm_start=warm, threads=2))
+        assert seq.basis.shape == (3, 4, 4, 4)
+    assert np.array_equal(seq.basis[1], alone.basis)
+    whole = pk.Options(split_groups=False)
+    with pytest.raises(ValueError, match=r"bone 1 turns in a non-uniformly scaled frame above bones of targets\[1\]"):
+        pk.solve(skel, poses[1], targets, whole)
+    with pytest.raises(ValueError, match=r"poses\[1\]: bone 1 .* targets\[1\]"):
+        pk.solve_sequence(skel, identity(4), targets, positions, poses=poses, options=whole)
+
+
+def test_a_frame_whose_own_pose_is_refused_stops_the_solver_there_naming_the_pose_and_bone():
+    """From its own pose, a frame whose locked swing axis and the other's limits allow no swing below pi
+    is refused when it starts (its pose, poses[2][bone 1], named): the frames before it are done, and the
+    solver goes no further (it would start from half a frame)."""
+    rest = identity(3)
+    rest[:, 1, 3] = [0, 1, 2]
+    skel = pk.Skeleton([-1, 0, 1], rest, [1.0] * 3)
+    skel.set_ik(1, lock=(True, False, False), use_limit=(False, False, True), min=(0, 0, 2.0), max=(0, 0, 2.5))
+    target = pk.Target(2, [0.3, 2.5, 0.2], chain=2)
+    poses = np.tile(np.eye(4), (4, 3, 1, 1))
+    c, s = np.cos(2.5), np.sin(2.5)
+    poses[2, 1, 1:3, 1:3] = [[c, -s], [s, c]]  # x turned 2.5: with z at least 2.0 no swing below pi
+    positions = np.array([[target.position]] * 4)
+    for threads in (1, 2):
+        solver = pk.SequenceSolver(skel, identity(3), [target], pk.Options(warm_start=False, threads=threads))
+        with pytest.raises(ValueError, match=r"poses\[2\]\[1\]: its locked x angle and the z limits"):
+            solver.solve(positions, poses=poses)
+        assert solver.frames_done == 2
+        with pytest.raises(ValueError, match="stopped on bad input at frame 2"):
+            solver.solve(positions[:1], poses=poses[:1])

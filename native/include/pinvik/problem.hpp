@@ -26,7 +26,10 @@ struct Dof {
 class Problem {
  public:
   // Validates targets and options against the skeleton; throws std::invalid_argument naming them.
-  Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt);
+  // With check_scales false, the basis's scales are left to check_scales (a Problem of all targets that
+  // solves in units checks with the units' Problems: each needs only its own chains differentiable).
+  Problem(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt,
+          bool check_scales = true);
 
   int dof_count() const { return static_cast<int>(dofs_.size()); }
   int row_count() const { return rows_; }
@@ -45,12 +48,15 @@ class Problem {
   // everything above), what a new Problem on that basis would hold; basis_for keeps every other bone
   // as the Problem was built (solve_sequence merges only the bones with DOFs).
   void reset(const Mat4List& basis);
-  // Throws what reset(basis) would for scales that leave a chain without an exact Jacobian, naming this
-  // Problem's targets; changes nothing. A sequence checks every pose with the Problem of all targets
-  // before any frame, so a group's or unit's own Problem never names its targets by its own indices.
+  // Throws what reset(basis) would for scales that leave a chain without an exact Jacobian; changes
+  // nothing. A sequence checks every pose so before its first frame.
   void check_scales(const Mat4List& basis) const {
     if (check_basis_scales_) check_differentiable(basis);
   }
+  // The caller's index of each target, for messages: a Problem of some of the caller's targets (a unit,
+  // a group) names them as the caller does.
+  void name_targets(std::vector<int> caller) { caller_targets_ = std::move(caller); }
+  int caller_target(int t) const { return caller_targets_.empty() ? t : caller_targets_[t]; }
   // For a Problem that solves frame after frame (solve_sequence): reset() keeps the angles of a bone
   // whose new basis is bit for bit the one this Problem made of them, as long as they lie where the
   // decomposition would put them (decomposing again gives them back only to rounding, at a fifth of a
@@ -163,6 +169,8 @@ class Problem {
   std::vector<int> anchor_;
   std::vector<char> partial_below_;
   bool check_basis_scales_ = false;
+  bool scales_deferred_ = false;   // the constructor's reset leaves them to check_scales
+  std::vector<int> caller_targets_;
   std::vector<int> needed_;        // bones whose pose FK must compute, parents first
   std::vector<char> posed_bone_;   // per bone: in needed_
   std::vector<int> first_dof_;     // per bone: index of its first DOF or -1

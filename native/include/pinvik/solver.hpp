@@ -123,9 +123,10 @@ class SequenceSolver {
   SequenceSolver(const SequenceSolver&) = delete;
   SequenceSolver& operator=(const SequenceSolver&) = delete;
   // The next frames: arguments as solve_sequence's, frame indices in messages counted from this piece.
-  // Bad input found before the first frame changes nothing (every pose is checked then, with every
-  // target, also for scales no chain can be differentiated in); a frame that throws stops the solver
-  // (every later call refuses), and frames_done() then counts the frames before it. With `basis_rows`, each
+  // Bad input found before the first frame changes nothing (every pose is checked then, also for scales
+  // that leave a chain of the units it solves in without an exact Jacobian); a frame that throws (a
+  // start refused: poses[f][bone]) stops the solver (every later call refuses), and frames_done() then
+  // counts the frames before it. With `basis_rows`, each
   // frame's bases go there instead of into the result's `basis` (left empty): frames x bones row-major
   // 4x4 matrices, as a C-ordered (frames, bones, 4, 4) array holds them (no copy of a large rig's every
   // bone on every frame on its way to the caller).
