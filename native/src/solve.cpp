@@ -437,7 +437,7 @@ const char* method_name(Method m) {
 
 std::vector<std::vector<int>> independent_groups(const Skeleton& skel, const Mat4List& basis,
                                                  const std::vector<Target>& targets, const Options& opt) {
-  return Problem(skel, basis, targets, opt).independent_groups();
+  return Problem(skel, basis, targets, opt, false).independent_groups();  // it solves nothing
 }
 
 Result solve(const Skeleton& skel, const Mat4List& basis, const std::vector<Target>& targets, const Options& opt) {
