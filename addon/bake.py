@@ -293,6 +293,11 @@ def bake_steps(armature_objects, frame_start, frame_end, step=1, targets=None, s
         for job in jobs:
             if job.keyed:
                 job.poses = pose_fcurves.bases(job.obj, job.rig.names, frames)
+                bad = np.argwhere(~np.isfinite(job.poses).all(axis=(2, 3)))
+                if len(bad):  # a key Blender would pose as NaN
+                    f, b = bad[0]
+                    raise PinvikError(f"Armature '{job.obj.name}': bone '{job.rig.names[b]}' is keyed to a "
+                                      f"non-finite value at frame {frames[f]:g}")
                 # Bases this far from singular give no singular frame below them; else the poses are
                 # held as sampled ones are, so that a bone above the chains scaled to 0 is refused alike.
                 if not (np.abs(np.linalg.det(job.poses[:, :, :3, :3])) > 1e-100).all():

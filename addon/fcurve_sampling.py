@@ -33,17 +33,24 @@ def direct(obj, scene, enabled):
     ad = obj.animation_data
     if ad is None:
         return True
-    if len(ad.drivers) or len(ad.nla_tracks) or getattr(ad, "use_tweak_mode", False):
+    if len(ad.drivers) or not plays_as_keyed(ad):
         return False
     if ad.action is None:
         return True
-    if ad.action_blend_type != 'REPLACE' or ad.action_influence != 1.0 or ad.action_extrapolation != 'HOLD':
-        return False
     # An animated rotation mode changes what the channels mean; animated visibility, whether Blender
     # evaluates the object at all.
     curves = object_fcurves(obj, ad.action)
     return not any(fc.data_path in ("rotation_mode", "hide_viewport") for fc in curves) and \
         all(readable(fc) for fc in curves if fc.data_path in _CHANNELS)
+
+
+def plays_as_keyed(ad):
+    """Whether AnimData `ad` plays its action's curves as they are: no NLA, not in tweak mode, the
+    action (if any) at full influence, Replace, Hold."""
+    if len(ad.nla_tracks) or getattr(ad, "use_tweak_mode", False):
+        return False
+    return ad.action is None or (ad.action_blend_type == 'REPLACE' and ad.action_influence == 1.0
+                                 and ad.action_extrapolation == 'HOLD')
 
 
 def readable(fc):

@@ -47,12 +47,10 @@ def direct(obj, names):
     # A driver on those bones, or on any constraint (one that is muted now may act on another frame).
     if any(fc.data_path.startswith(prefixes) or ".constraints[" in fc.data_path for fc in ad.drivers):
         return False
-    if len(ad.nla_tracks) or getattr(ad, "use_tweak_mode", False):
+    if not fcurve_sampling.plays_as_keyed(ad):
         return False
     if ad.action is None:
         return True
-    if ad.action_blend_type != 'REPLACE' or ad.action_influence != 1.0 or ad.action_extrapolation != 'HOLD':
-        return False
     transforms = tuple(p + t for p in prefixes for t in _TRANSFORMS)
     for fc in object_fcurves(obj, ad.action):
         path = fc.data_path
@@ -89,7 +87,7 @@ def bases(obj, names, frames):
         ch = fcurve_sampling.channel_values(by_bone.get(prefix, ()), wanted, frames)
         rot = ch[prefix + rotation]
         if mode == 'QUATERNION':  # Blender's normalize_qt: a zero quaternion is (0, 1, 0, 0)
-            rot = np.where(np.linalg.norm(rot, axis=1, keepdims=True) > 0, rot, [0.0, 1.0, 0.0, 0.0])
+            rot = np.where(np.linalg.norm(rot, axis=1, keepdims=True) == 0, [0.0, 1.0, 0.0, 0.0], rot)
         R = rotation_keys.matrices(rot, mode)
         out[:, i, :3, :3] = R * ch[prefix + "scale"][:, None, :]
         if not obj.data.bones[name].use_connect:  # Blender drops a connected bone's location

@@ -283,6 +283,24 @@ def test_a_pose_no_chain_can_be_differentiated_on_is_named_by_frame_and_target_a
     assert obj.animation_data.action == action and not obj.hide_viewport
 
 
+def test_a_chain_bone_keyed_to_nan_is_refused_by_name_and_frame_and_nothing_is_written():
+    """From the keyed pose, a rotation key of NaN (Blender poses the bone as NaN there) is refused, naming
+    the bone and the first frame it reaches, before anything is written (a NaN quaternion read as zero
+    had started that frame from a half turn)."""
+    obj = rigs.chain("Arm", n=3)
+    b1 = obj.pose.bones["B1"]
+    for f in (1, 5, 9):
+        b1.keyframe_insert("rotation_quaternion", frame=f)
+    curve = next(fc for fc in pinvik.keyframes.object_fcurves(obj, obj.animation_data.action)
+                 if fc.data_path.endswith("rotation_quaternion") and fc.array_index == 1)
+    curve.keyframe_points[1].co[1] = float("nan")
+    add_target(obj, "B2", animated_goal(), chain=2)
+    action = obj.animation_data.action
+    with pytest.raises(PinvikError, match=r"'Arm': bone 'B1' is keyed to a non-finite value at frame 2\b"):
+        pinvik.api.bake(obj, 1, 21)
+    assert obj.animation_data.action == action and not obj.hide_viewport
+
+
 def test_a_bone_above_the_chain_scaled_to_zero_is_named_and_nothing_is_written():
     obj = rigs.chain("Arm", n=4)
     root = obj.pose.bones["B0"]
